@@ -1,0 +1,1 @@
+//! INTERFACE STUB — the protocol helper writes the angle quantizers and lookup tables.
