@@ -7,7 +7,9 @@
 
 pub mod angles;
 pub mod codebook;
+pub mod frame;
 pub mod generate;
+pub mod msg;
 pub mod node_id;
 pub mod point_count;
 pub mod quant;

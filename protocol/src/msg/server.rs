@@ -1,0 +1,139 @@
+//! Messages the server sends: the handshake answer with its model list, the startup phase of
+//! §5.2.1 (a model's codec: quantization and codebooks), cut deltas, errors and keep-alive.
+
+use serde::{Deserialize, Serialize};
+
+use crate::node_id::NodeId;
+use crate::quant::{ModelCodec, ModelKind};
+
+/// Everything the server can say to a client.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ServerMsg {
+    Welcome {
+        version: u32,
+        server_name: String,
+        models: Vec<ModelSummary>,
+    },
+    ModelInfo(ModelInfo),
+    Update(Update),
+    Error {
+        code: ErrorCode,
+        message: String,
+    },
+    Pong {
+        nonce: u64,
+    },
+    Bye,
+}
+
+/// One entry of the Welcome model list.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    pub name: String,
+    pub kind: ModelKind,
+    pub nodes: u64,
+    pub input_points: u64,
+}
+
+/// The startup phase of one model: everything needed to decode its node records.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    pub name: String,
+    pub codec: ModelCodec,
+    pub nodes: u64,
+    pub max_depth: u32,
+    pub input_points: u64,
+}
+
+/// One step of the server's mirror of the client's cut; applying `ops` in order to the
+/// client's cut must give `cut_len` nodes with digest `cut_digest`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Update {
+    /// Per-session update counter, from 0.
+    pub seq: u64,
+    /// `seq` of the View this answers (0 for the initial/resume update).
+    pub view_seq: u32,
+    pub ops: Vec<DeltaOp>,
+    pub cut_len: u32,
+    /// See [`crate::msg::cut_digest`].
+    pub cut_digest: u64,
+    /// False when the byte budget stopped refinement before the cut met the view.
+    pub converged: bool,
+}
+
+/// One change of the cut. Node ids are heap ids, so children and parents need no bytes.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DeltaOp {
+    /// First update of a session: the cut becomes {root}; `record` is the root's node record.
+    Root { record: Vec<u8> },
+    /// `node` leaves the cut, `2n` and `2n+1` enter; `children` = their two records
+    /// concatenated (2 × record length).
+    Split { node: NodeId, children: Vec<u8> },
+    /// The two children of `node` leave the cut and `node` re-enters; no payload, the client
+    /// keeps every ancestor of its cut.
+    Merge { node: NodeId },
+}
+
+/// Machine-readable reason of a [`ServerMsg::Error`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ErrorCode {
+    BadVersion,
+    UnknownModel,
+    BadView,
+    BadResume,
+    FrameTooLarge,
+    Malformed,
+    RateLimited,
+    TooManyClients,
+    MemoryLimit,
+    Internal,
+    NoModelOpen,
+}
+
+impl ErrorCode {
+    /// Every code, for metrics that report a counter per code.
+    pub const ALL: [ErrorCode; 11] = [
+        ErrorCode::BadVersion,
+        ErrorCode::UnknownModel,
+        ErrorCode::BadView,
+        ErrorCode::BadResume,
+        ErrorCode::FrameTooLarge,
+        ErrorCode::Malformed,
+        ErrorCode::RateLimited,
+        ErrorCode::TooManyClients,
+        ErrorCode::MemoryLimit,
+        ErrorCode::Internal,
+        ErrorCode::NoModelOpen,
+    ];
+
+    /// Stable snake_case name (metric labels, logs).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorCode::BadVersion => "bad_version",
+            ErrorCode::UnknownModel => "unknown_model",
+            ErrorCode::BadView => "bad_view",
+            ErrorCode::BadResume => "bad_resume",
+            ErrorCode::FrameTooLarge => "frame_too_large",
+            ErrorCode::Malformed => "malformed",
+            ErrorCode::RateLimited => "rate_limited",
+            ErrorCode::TooManyClients => "too_many_clients",
+            ErrorCode::MemoryLimit => "memory_limit",
+            ErrorCode::Internal => "internal",
+            ErrorCode::NoModelOpen => "no_model_open",
+        }
+    }
+}
+
+impl Update {
+    /// Node payload bytes carried by this update (what a byte budget limits).
+    pub fn payload_bytes(&self) -> usize {
+        self.ops
+            .iter()
+            .map(|op| match op {
+                DeltaOp::Root { record } => record.len(),
+                DeltaOp::Split { children, .. } => children.len(),
+                DeltaOp::Merge { .. } => 0,
+            })
+            .sum()
+    }
+}
