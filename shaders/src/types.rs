@@ -1,0 +1,123 @@
+//! `#[repr(C)]` mirrors of the structs the WGSL modules share with the host. WGSL lays out
+//! `vec3<f32>` with 16-byte alignment, so every vec3 here is followed by a 4-byte scalar that
+//! fills its slot; the size asserts at the bottom catch any drift between the two sides.
+
+use bytemuck::{Pod, Zeroable};
+
+/// `Frame` in common.wgsl: everything that changes per frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct FrameUniforms {
+    pub clip_from_model: [[f32; 4]; 4],
+    pub view_from_model: [[f32; 4]; 4],
+    /// Inward frustum planes (n, w): p inside when n·p + w ≥ 0.
+    pub planes: [[f32; 4]; 6],
+    /// xyz eye, w focal length in pixels.
+    pub eye_focal: [f32; 4],
+    /// xyz unit view direction, w near plane.
+    pub forward_near: [f32; 4],
+    /// xyz unit direction towards the light in view space, w ambient.
+    pub light_view: [f32; 4],
+    /// diffuse, specular, shininess, lit (1.0) or unlit (0.0).
+    pub material: [f32; 4],
+    /// width px, height px, point diameter px, splat scale in σ.
+    pub viewport: [f32; 4],
+    /// slot count, point capacity, sample mode, flags.
+    pub params: [u32; 4],
+    /// pseudo-random seed lo, hi, render mode, unused.
+    pub seed: [u32; 4],
+}
+
+/// `params[2]` values.
+pub const SAMPLE_MODE_QUASI: u32 = 0;
+pub const SAMPLE_MODE_PSEUDO: u32 = 1;
+
+/// `params[3]` bits.
+pub const FLAG_BACKFACE_CULL: u32 = 1;
+pub const FLAG_WRITE_POINTS: u32 = 2;
+pub const FLAG_TWO_SIDED: u32 = 4;
+
+/// `GpuNode.flags` bits.
+pub const NODE_OCCUPIED: u32 = 1;
+pub const NODE_HAS_COLOR: u32 = 2;
+
+/// `GpuNode` in common.wgsl: one decoded statistical node in a slot of the node buffer.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuNode {
+    pub mu_p: [f32; 3],
+    pub flags: u32,
+    /// xyz f_p^i, w σ_p^i.
+    pub frame_p: [[f32; 4]; 3],
+    /// xyz f_n^i, w σ_n¹, σ_n², 0.
+    pub frame_n: [[f32; 4]; 3],
+    pub mu_c: [f32; 3],
+    /// Low 32 bits of the node id (pseudo-random streams are per node).
+    pub id_lo: u32,
+    /// xyz f_c^i, w σ_c^i.
+    pub frame_c: [[f32; 4]; 3],
+    pub cone_sin: f32,
+    pub cone_cos: f32,
+    pub id_hi: u32,
+    pub pad: u32,
+}
+
+/// `GpuPoint` in common.wgsl: one generated point.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuPoint {
+    pub position: [f32; 3],
+    /// RGBA8 unorm as WGSL's `pack4x8unorm` (r in the low byte).
+    pub color: u32,
+    pub normal: [f32; 3],
+    /// Node slot the point came from.
+    pub slot: u32,
+}
+
+/// `NodeDraw` in common.wgsl: where a slot's points went this frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct NodeDraw {
+    pub offset: u32,
+    pub count: u32,
+}
+
+/// `DrawState` in generate.wgsl: indirect draw arguments, then this frame's counters.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct DrawState {
+    pub vertex_count: u32,
+    pub instance_count: u32,
+    pub first_vertex: u32,
+    pub first_instance: u32,
+    /// Points requested by all visible nodes (may exceed the capacity).
+    pub requested: u32,
+    pub visible_nodes: u32,
+    pub pad: [u32; 2],
+}
+
+/// `Tables` in cull.wgsl: Sobol direction numbers and the Table 3.1 counts.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct Tables {
+    /// `SOBOL_DIRECTIONS[d][k]` at `d * 32 + k`.
+    pub sobol: [u32; 256],
+    /// Counts for integer extents (a1, a2, a3) ∈ 1..=4 at `(a1-1)*16 + (a2-1)*4 + (a3-1)`.
+    pub counts: [u32; 64],
+}
+
+impl Default for Tables {
+    fn default() -> Self {
+        Self {
+            sobol: [0; 256],
+            counts: [0; 64],
+        }
+    }
+}
+
+const _: () = assert!(std::mem::size_of::<FrameUniforms>() == 336);
+const _: () = assert!(std::mem::size_of::<GpuNode>() == 192);
+const _: () = assert!(std::mem::size_of::<GpuPoint>() == 32);
+const _: () = assert!(std::mem::size_of::<NodeDraw>() == 8);
+const _: () = assert!(std::mem::size_of::<DrawState>() == 32);
+const _: () = assert!(std::mem::size_of::<Tables>() == 1280);

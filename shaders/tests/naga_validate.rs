@@ -1,0 +1,70 @@
+//! Every assembled WGSL module parses and validates with naga (the front end wgpu uses), and
+//! every .wgsl file of the crate is part of some module.
+
+use std::path::Path;
+
+use naga::valid::{Capabilities, ValidationFlags, Validator};
+
+#[test]
+fn every_module_validates() {
+    for (name, source) in cas_shaders::MODULES {
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+        let mut validator = Validator::new(ValidationFlags::all(), Capabilities::all());
+        if let Err(e) = validator.validate(&module) {
+            panic!("{name}: {}", e.emit_to_string(source));
+        }
+    }
+}
+
+#[test]
+fn every_wgsl_file_is_listed_and_used() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("wgsl");
+    let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+        .expect("wgsl dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".wgsl"))
+        .collect();
+    on_disk.sort();
+    assert_eq!(on_disk, cas_shaders::FILES);
+    for file in cas_shaders::FILES {
+        let text = std::fs::read_to_string(dir.join(file)).expect("read");
+        assert!(
+            cas_shaders::MODULES
+                .iter()
+                .any(|(_, m)| m.contains(text.as_str())),
+            "{file} is in no module"
+        );
+    }
+}
+
+/// The host mirrors have the sizes naga lays the WGSL structs out with.
+#[test]
+fn host_mirrors_match_wgsl_layouts() {
+    use cas_shaders::types::*;
+    use std::mem::size_of;
+    let expected: &[(&str, usize)] = &[
+        ("Frame", size_of::<FrameUniforms>()),
+        ("GpuNode", size_of::<GpuNode>()),
+        ("GpuPoint", size_of::<GpuPoint>()),
+        ("NodeDraw", size_of::<NodeDraw>()),
+        ("DrawState", size_of::<DrawState>()),
+        ("Tables", size_of::<Tables>()),
+    ];
+    let mut found = std::collections::HashSet::new();
+    for (_, source) in cas_shaders::MODULES {
+        let module = naga::front::wgsl::parse_str(source).expect("parse");
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).expect("layout");
+        for (handle, ty) in module.types.iter() {
+            let Some(name) = ty.name.as_deref() else {
+                continue;
+            };
+            if let Some((_, size)) = expected.iter().find(|(n, _)| *n == name) {
+                assert_eq!(layouter[handle].size as usize, *size, "{name}");
+                found.insert(name.to_owned());
+            }
+        }
+    }
+    assert_eq!(found.len(), expected.len(), "structs seen: {found:?}");
+}

@@ -1,0 +1,74 @@
+// Per-node culling and point count, mirroring `cas_protocol::view::ViewGeometry` operation for
+// operation (same f32 formulas, same order) so a node the CPU would cull is culled here too and
+// both sides ask Table 3.1 for the same count.
+
+struct Tables {
+    // SOBOL_DIRECTIONS[d][k] at index d * 32 + k, four words per vector.
+    sobol: array<vec4<u32>, 64>,
+    // points_for_extents for integer extents (a1, a2, a3) in 1..=4 at (a1-1)*16 + (a2-1)*4 + (a3-1).
+    counts: array<vec4<u32>, 16>,
+}
+
+fn sphere_in_frustum(center: vec3<f32>, radius: f32) -> bool {
+    for (var i = 0u; i < 6u; i++) {
+        let p = frame.planes[i];
+        if !(dot(p.xyz, center) + p.w >= -radius) {
+            return false;
+        }
+    }
+    return true;
+}
+
+fn cone_faces_away(node: GpuNode) -> bool {
+    let to_eye = frame.eye_focal.xyz - node.mu_p;
+    let dist = length(to_eye);
+    let radius = node.frame_p[0].w * GAMMA;
+    if !(dist > radius) {
+        return false;
+    }
+    let sin_beta = radius / dist;
+    let cos_beta = sqrt(max(1.0 - sin_beta * sin_beta, 0.0));
+    let cos_sum = node.cone_cos * cos_beta - node.cone_sin * sin_beta;
+    if !(cos_sum > 0.0) {
+        return false;
+    }
+    let sin_sum = node.cone_sin * cos_beta + node.cone_cos * sin_beta;
+    return dot(node.frame_n[2].xyz, to_eye) < -sin_sum * dist;
+}
+
+fn node_visible(node: GpuNode) -> bool {
+    if (node.flags & NODE_OCCUPIED) == 0u {
+        return false;
+    }
+    if !sphere_in_frustum(node.mu_p, node.frame_p[0].w * GAMMA) {
+        return false;
+    }
+    if (frame.params.w & FLAG_BACKFACE_CULL) != 0u && cone_faces_away(node) {
+        return false;
+    }
+    return true;
+}
+
+// alpha^i = gamma sigma_p^i F / z, with z clamped to the near plane.
+fn extents_px(node: GpuNode) -> vec3<f32> {
+    let z = dot(frame.forward_near.xyz, node.mu_p - frame.eye_focal.xyz);
+    let px_per_unit = frame.eye_focal.w / max(z, frame.forward_near.w);
+    let gamma_sigma = vec3<f32>(node.frame_p[0].w, node.frame_p[1].w, node.frame_p[2].w) * GAMMA;
+    return gamma_sigma * px_per_unit;
+}
+
+fn extent_class(alpha_px: f32) -> u32 {
+    return u32(clamp(ceil(alpha_px), 1.0, 4.0)) - 1u;
+}
+
+fn count_for_extents(alpha_px: vec3<f32>) -> u32 {
+    let i = extent_class(alpha_px.x) * 16u + extent_class(alpha_px.y) * 4u + extent_class(alpha_px.z);
+    return tables.counts[i / 4u][i % 4u];
+}
+
+fn points_to_generate(node: GpuNode) -> u32 {
+    if !node_visible(node) {
+        return 0u;
+    }
+    return count_for_extents(extents_px(node));
+}
