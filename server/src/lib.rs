@@ -3,5 +3,8 @@
 //! point builder (thesis §3.2.1, §4.2), the archive format, the quality measures of §6.2.3, and
 //! the streaming server. Everything a client sees goes through `cas-protocol`.
 
+pub mod archive;
+pub mod cli;
+pub mod eval;
 pub mod import;
 pub mod sp;

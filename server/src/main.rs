@@ -1,1 +1,88 @@
-fn main() {}
+//! The `cas-server` binary: parses the command line, sets up logging on stderr and runs one
+//! subcommand from [`cas_server::cli`], adding context to its errors.
+
+use std::io::{IsTerminal, Write};
+
+use anyhow::Context;
+use cas_server::cli::build::{BuildArgs, BuildOptions, build_archive};
+use cas_server::cli::eval::EvalArgs;
+use cas_server::cli::inspect::InspectArgs;
+use cas_server::cli::progress::Bars;
+use clap::{Parser, Subcommand};
+use tracing_subscriber::EnvFilter;
+
+/// Context-aware samples: build statistical point archives from scans, inspect and evaluate them.
+#[derive(Parser, Debug)]
+#[command(name = "cas-server", version, about)]
+struct Cli {
+    /// More log output on stderr (-v debug, -vv trace); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Only warnings and errors on stderr.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Build a .cas archive from input scans or meshes.
+    Build(BuildArgs),
+    /// Describe an archive: counts, balance (APR, σAPR), sizes.
+    Inspect(InspectArgs),
+    /// Measure an archive against its input (PSNR at a cut, bits per vertex).
+    Eval(EvalArgs),
+    /// Stream archives to TCP/WebSocket clients and serve the web client over HTTP.
+    Serve(cas_server::serve::ServeArgs),
+}
+
+fn init_logging(cli: &Cli) {
+    let default = match (cli.quiet, cli.verbose) {
+        (true, _) => "warn",
+        (false, 0) => "info",
+        (false, 1) => "debug",
+        (false, _) => "trace",
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+}
+
+fn print(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("writing to stdout")
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    init_logging(&cli);
+    match &cli.command {
+        Command::Build(args) => {
+            let summary = build_archive(
+                &args.inputs,
+                &BuildOptions::from(args),
+                &args.output,
+                &Bars::new(),
+            )
+            .with_context(|| format!("building {}", args.output.display()))?;
+            print(&cas_server::cli::build::describe(&summary, &args.output))
+        }
+        Command::Inspect(args) => {
+            let text = cas_server::cli::inspect::run(args)
+                .with_context(|| format!("inspecting {}", args.archive.display()))?;
+            print(&text)
+        }
+        Command::Eval(args) => {
+            let text = cas_server::cli::eval::run(args, &Bars::new())
+                .with_context(|| format!("evaluating {}", args.archive.display()))?;
+            print(&text)
+        }
+        Command::Serve(args) => cas_server::serve::run_serve(args.clone()),
+    }
+}

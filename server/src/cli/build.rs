@@ -1,0 +1,242 @@
+//! `cas-server build`: the whole path from input files to a `.cas` archive: import (with
+//! normals), the tree, classification into codebooks, encoding and the atomic write.
+//! [`build_archive`] is the pipeline itself, callable from tests without a process.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use cas_protocol::ModelCodec;
+use cas_protocol::quant::ModelKind;
+use cas_protocol::sp::SpEncoder;
+use clap::Args;
+use rayon::prelude::*;
+use serde::Serialize;
+use thiserror::Error;
+
+use super::progress::PhaseProgress;
+use crate::archive::{ArchiveError, ArchiveParts, write_archive};
+use crate::import::{ImportError, ImportOptions, import_paths};
+use crate::sp::{BuildError, BuildParams, BuildPhase, build_codebooks, build_tree, quant_params};
+
+/// Arguments of `cas-server build`.
+#[derive(Args, Clone, Debug)]
+pub struct BuildArgs {
+    /// Input files (PLY, OBJ, OFF, PCD, LAS/LAZ/COPC, XYZ, Stanford .conf); several are merged.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// Archive to write (written to a temporary file first, then renamed).
+    #[arg(short, long, value_name = "OUT.cas")]
+    pub output: PathBuf,
+    /// Nodes with fewer points than this become leaves (6..=30).
+    #[arg(long, default_value_t = 16, value_name = "N")]
+    pub leaf_size: usize,
+    /// Codebook sizes for σ_p, σ_n, σ_c (at most 4096, 4096, 64).
+    #[arg(long, value_name = "P,N,C", value_parser = parse_codebook_sizes, default_value = "4096,4096,64")]
+    pub codebook_sizes: [usize; 3],
+    /// Ignore the input's colours (13-byte nodes instead of 17).
+    #[arg(long)]
+    pub no_color: bool,
+    /// Skip the β curvature shrink of σ_p (to measure what it buys).
+    #[arg(long)]
+    pub no_beta: bool,
+    /// Leave out the node → input point map (only `eval` uses it; smaller file).
+    #[arg(long)]
+    pub no_point_map: bool,
+}
+
+/// Parses `P,N,C`.
+pub fn parse_codebook_sizes(text: &str) -> Result<[usize; 3], String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [p, n, c] = parts.as_slice() else {
+        return Err(format!("expected three sizes P,N,C, got {text:?}"));
+    };
+    let parse = |s: &str| s.parse::<usize>().map_err(|e| format!("{s:?}: {e}"));
+    Ok([parse(p)?, parse(n)?, parse(c)?])
+}
+
+/// Settings of one build.
+#[derive(Clone, Debug)]
+pub struct BuildOptions {
+    pub params: BuildParams,
+    pub import: ImportOptions,
+    pub point_map: bool,
+}
+
+impl From<&BuildArgs> for BuildOptions {
+    fn from(args: &BuildArgs) -> Self {
+        Self {
+            params: BuildParams {
+                leaf_size: args.leaf_size,
+                codebook_sizes: args.codebook_sizes,
+                color: !args.no_color,
+                beta: !args.no_beta,
+            },
+            import: ImportOptions::default(),
+            point_map: !args.no_point_map,
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Import(#[from] ImportError),
+    #[error("building the tree: {0}")]
+    Build(#[from] BuildError),
+    #[error(transparent)]
+    Archive(#[from] ArchiveError),
+}
+
+/// Seconds spent in one phase.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PhaseTime {
+    pub phase: &'static str,
+    pub secs: f64,
+}
+
+/// What a build produced.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BuildSummary {
+    pub input_points: u64,
+    pub nodes: usize,
+    pub has_color: bool,
+    pub archive_bytes: u64,
+    pub phases: Vec<PhaseTime>,
+}
+
+/// Runs a phase, timing it and telling `progress`.
+fn phase<T>(
+    name: &'static str,
+    progress: &dyn PhaseProgress,
+    times: &mut Vec<PhaseTime>,
+    f: impl FnOnce() -> T,
+) -> T {
+    progress.begin(name, None);
+    let started = Instant::now();
+    let out = f();
+    progress.end();
+    let secs = started.elapsed().as_secs_f64();
+    tracing::info!(phase = name, secs = format!("{secs:.2}"), "done");
+    times.push(PhaseTime { phase: name, secs });
+    out
+}
+
+/// Imports `inputs`, builds, classifies, encodes and writes the archive to `output`.
+pub fn build_archive(
+    inputs: &[PathBuf],
+    opts: &BuildOptions,
+    output: &Path,
+    progress: &dyn PhaseProgress,
+) -> Result<BuildSummary, PipelineError> {
+    opts.params.validate()?;
+    let mut times = Vec::new();
+    let mut cloud = phase("import + normals", progress, &mut times, || {
+        import_paths(inputs, &opts.import)
+    })?;
+    if !opts.params.color {
+        cloud.colors = None;
+    }
+    tracing::info!(
+        points = cloud.positions.len(),
+        color = cloud.colors.is_some(),
+        "imported"
+    );
+
+    let started = Instant::now();
+    let current = std::sync::Mutex::new(None::<BuildPhase>);
+    let on_progress = |p: crate::sp::BuildProgress| {
+        if let Ok(mut cur) = current.lock()
+            && *cur != Some(p.phase)
+        {
+            *cur = Some(p.phase);
+            let name = match p.phase {
+                BuildPhase::Split => "build: split",
+                BuildPhase::Statistics => "build: statistics",
+            };
+            progress.begin(name, Some(p.total));
+        }
+        progress.update(p.done, p.total);
+    };
+    let tree = build_tree(&cloud, &opts.params, &on_progress)?;
+    progress.end();
+    times.push(PhaseTime {
+        phase: "build",
+        secs: started.elapsed().as_secs_f64(),
+    });
+    tracing::info!(
+        nodes = tree.len(),
+        secs = format!("{:.2}", started.elapsed().as_secs_f64()),
+        "tree built"
+    );
+
+    let codebooks = phase("classify", progress, &mut times, || {
+        build_codebooks(&tree.nodes, opts.params.codebook_sizes)
+    });
+    let has_color = tree.nodes.first().is_some_and(|n| n.color.is_some());
+    let codec = ModelCodec {
+        kind: ModelKind::Statistical,
+        quant: quant_params(&cloud, &tree),
+        codebooks,
+        has_color,
+    };
+    let input_points = cloud.positions.len() as u64;
+    drop(cloud); // the largest allocation; not needed past quantization
+    let records = phase("encode", progress, &mut times, || {
+        encode_nodes(&tree.nodes, &codec)
+    });
+    let parts = ArchiveParts::from_sp_tree(
+        &tree,
+        codec,
+        records,
+        opts.params.leaf_size as u32,
+        opts.point_map,
+    );
+    let nodes = tree.len();
+    drop(tree);
+    let archive_bytes = phase("write", progress, &mut times, || {
+        write_archive(output, &parts)
+    })?;
+    Ok(BuildSummary {
+        input_points,
+        nodes,
+        has_color,
+        archive_bytes,
+        phases: times,
+    })
+}
+
+/// Classifies and encodes every node, in parallel chunks that keep breadth-first order.
+fn encode_nodes(nodes: &[cas_protocol::SpNode], codec: &ModelCodec) -> Vec<u8> {
+    let encoder = SpEncoder::new(codec);
+    let len = encoder.record_len();
+    let chunks: Vec<Vec<u8>> = nodes
+        .par_chunks(4096)
+        .map(|chunk| {
+            let mut out = Vec::with_capacity(chunk.len() * len);
+            for node in chunk {
+                encoder.encode(node, encoder.classify(node), &mut out);
+            }
+            out
+        })
+        .collect();
+    chunks.concat()
+}
+
+/// Human summary printed by the CLI.
+pub fn describe(summary: &BuildSummary, output: &Path) -> String {
+    let total: f64 = summary.phases.iter().map(|p| p.secs).sum();
+    let phases: Vec<String> = summary
+        .phases
+        .iter()
+        .map(|p| format!("{} {:.1} s", p.phase, p.secs))
+        .collect();
+    format!(
+        "wrote {} ({} bytes): {} input points, {} nodes, {} colour\nphases: {} (total {total:.1} s)\n",
+        output.display(),
+        summary.archive_bytes,
+        summary.input_points,
+        summary.nodes,
+        if summary.has_color { "with" } else { "no" },
+        phases.join(", "),
+    )
+}

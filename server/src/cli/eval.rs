@@ -1,0 +1,162 @@
+//! `cas-server eval`: the §6.2.3 quality measures of an archive against the input it was built
+//! from, at one cut or a sweep of cuts (a rate–distortion curve), as text, JSON or CSV.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+use thiserror::Error;
+
+use super::progress::PhaseProgress;
+use crate::archive::{Archive, ArchiveError};
+use crate::eval::{EvalError, EvalReport, Matching, evaluate};
+use crate::import::{ImportError, ImportOptions, import_paths};
+
+/// Arguments of `cas-server eval`.
+#[derive(Args, Clone, Debug)]
+pub struct EvalArgs {
+    /// Archive to measure.
+    #[arg(value_name = "FILE.cas")]
+    pub archive: PathBuf,
+    /// The input files the archive was built from (same files, same order).
+    #[arg(long, required = true, num_args = 1.., value_name = "INPUT")]
+    pub against: Vec<PathBuf>,
+    /// Cut at this depth (nodes at depth L plus shallower leaves); default: all leaves.
+    #[arg(long, value_name = "L", conflicts_with = "levels")]
+    pub level: Option<u32>,
+    /// Several cuts for a rate–distortion sweep, e.g. `8,10,12,leaves`.
+    #[arg(long, value_name = "A,B,..", value_delimiter = ',', value_parser = parse_level)]
+    pub levels: Vec<LevelArg>,
+    /// Print JSON (one object; an array with --levels).
+    #[arg(long, conflicts_with = "csv")]
+    pub json: bool,
+    /// Print CSV with a header row.
+    #[arg(long)]
+    pub csv: bool,
+}
+
+/// A cut depth, or all leaves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LevelArg(pub Option<u32>);
+
+fn parse_level(text: &str) -> Result<LevelArg, String> {
+    match text.trim() {
+        "leaves" | "leaf" => Ok(LevelArg(None)),
+        t => t
+            .parse()
+            .map(|l| LevelArg(Some(l)))
+            .map_err(|e| format!("{t:?}: {e} (a depth or \"leaves\")")),
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum EvalCliError {
+    #[error(transparent)]
+    Archive(#[from] ArchiveError),
+    #[error(transparent)]
+    Import(#[from] ImportError),
+    #[error(transparent)]
+    Eval(#[from] EvalError),
+    #[error("encoding JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// Measures and renders the result.
+pub fn run(args: &EvalArgs, progress: &dyn PhaseProgress) -> Result<String, EvalCliError> {
+    let started = Instant::now();
+    let archive = Archive::open(&args.archive)?;
+    progress.begin("import + normals", None);
+    let cloud = import_paths(&args.against, &ImportOptions::default());
+    progress.end();
+    let cloud = cloud?;
+    let levels: Vec<Option<u32>> = if args.levels.is_empty() {
+        vec![args.level]
+    } else {
+        args.levels.iter().map(|l| l.0).collect()
+    };
+    let on_phase = |name: &str| {
+        tracing::debug!(phase = name, "eval");
+        progress.begin(name, None);
+    };
+    let reports = evaluate(&archive, &cloud, &levels, &on_phase)?;
+    progress.end();
+    tracing::info!(
+        secs = format!("{:.2}", started.elapsed().as_secs_f64()),
+        "evaluated"
+    );
+    if args.json {
+        return Ok(if args.levels.is_empty() {
+            serde_json::to_string_pretty(&reports.first())?
+        } else {
+            serde_json::to_string_pretty(&reports)?
+        } + "\n");
+    }
+    if args.csv {
+        return Ok(csv(&reports));
+    }
+    Ok(reports.iter().map(describe).collect::<Vec<_>>().join("\n"))
+}
+
+const CSV_HEADER: &str = "level,nodes_in_cut,generated_points,rms,psnr_db,rms_plane,psnr_plane_db,\
+                          rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching";
+
+fn csv(reports: &[EvalReport]) -> String {
+    let mut out = String::from(CSV_HEADER);
+    out.push('\n');
+    for r in reports {
+        out.push_str(&format!(
+            "{},{},{},{:e},{:.3},{:e},{:.3},{:e},{:.3},{:.4},{},{:e},{}\n",
+            r.level,
+            r.nodes_in_cut,
+            r.generated_points,
+            r.rms,
+            r.psnr_db,
+            r.rms_plane,
+            r.psnr_plane_db,
+            r.rms_reverse,
+            r.psnr_reverse_db,
+            r.bits_per_vertex,
+            r.codebook_bytes,
+            r.peak,
+            matching_name(r.matching),
+        ));
+    }
+    out
+}
+
+fn matching_name(m: Matching) -> &'static str {
+    match m {
+        Matching::NodePoints => "node_points",
+        Matching::WholeModel => "whole_model",
+    }
+}
+
+fn describe(r: &EvalReport) -> String {
+    let matching = match r.matching {
+        Matching::NodePoints => "nearest original point of the same node",
+        Matching::WholeModel => {
+            "nearest input point of the whole model (the archive has no point map, so this is \
+             not the node-restricted thesis measure)"
+        }
+    };
+    format!(
+        "cut at level {}: {} nodes, {} generated points\n\
+         \x20 thesis PSNR   {:7.2} dB  (RMS {:.4e}; {matching})\n\
+         \x20 plane PSNR    {:7.2} dB  (RMS {:.4e}; to the tangent plane of the nearest input point)\n\
+         \x20 reverse PSNR  {:7.2} dB  (RMS {:.4e}; input → nearest generated point)\n\
+         \x20 peak (bbox diagonal) {:.4e}\n\
+         \x20 bits/vertex   {:.3} (node records of the cut; codebooks {} bytes more)\n",
+        r.level,
+        r.nodes_in_cut,
+        r.generated_points,
+        r.psnr_db,
+        r.rms,
+        r.psnr_plane_db,
+        r.rms_plane,
+        r.psnr_reverse_db,
+        r.rms_reverse,
+        r.peak,
+        r.bits_per_vertex,
+        r.codebook_bytes,
+    )
+}

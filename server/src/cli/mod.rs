@@ -1,0 +1,8 @@
+//! The `cas-server` subcommands as library code: each module holds its clap arguments and a
+//! function that does the work and returns what to print, so tests call them without spawning
+//! a process and the binary only parses, sets up logging and adds error context.
+
+pub mod build;
+pub mod eval;
+pub mod inspect;
+pub mod progress;

@@ -1,0 +1,294 @@
+//! Quality of an archive against its input (thesis §6.2.3). At a cut, every node generates as
+//! many points as it represents (quasi-random, as a client would), and three distances are
+//! measured, each reported as RMS and as PSNR = 20·log10(bbox diagonal / RMS):
+//!
+//! - the thesis measure: each generated point to the nearest *original point of its node*
+//!   (found through the archive's point map; without one, to the nearest input point of the
+//!   whole model, and the report says so);
+//! - point-to-plane (MPEG D2 style): each generated point to the tangent plane of its nearest
+//!   input point over the whole model, using that point's normal. The thesis measure has a floor
+//!   set by the input's own sample spacing; this one does not;
+//! - reverse: each input point to the nearest generated point, so holes count too.
+//!
+//! Bits per vertex count the cut's node records only; the codebooks are reported separately.
+
+mod cut;
+pub mod nearest;
+
+use std::borrow::Cow;
+
+use cas_protocol::generate::{GeneratedPoint, SampleMode, generate_points};
+use cas_protocol::sp::SpDecoder;
+use cas_protocol::sp::codec::CodecError;
+use rayon::prelude::*;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::archive::{Archive, ArchiveError};
+use crate::import::PointCloud;
+pub use cut::cut_at_level;
+use nearest::PointIndex;
+
+#[derive(Debug, Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Archive(#[from] ArchiveError),
+    #[error("{path}: node {index}: {source}")]
+    Decode {
+        path: String,
+        index: usize,
+        source: CodecError,
+    },
+    #[error(
+        "the input has {input} points but the archive was built from {archive}; evaluate against \
+         the same input files"
+    )]
+    InputMismatch { input: usize, archive: u64 },
+    #[error("the input has no points")]
+    EmptyInput,
+}
+
+/// Which original points the thesis measure matches against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Matching {
+    /// The node's own input points, through the point map (the thesis measure).
+    NodePoints,
+    /// Any input point of the model: the archive has no point map.
+    WholeModel,
+}
+
+/// One evaluated cut. Field names are part of the CLI's JSON contract.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EvalReport {
+    pub level: u32,
+    pub nodes_in_cut: usize,
+    pub generated_points: u64,
+    /// Thesis measure, model-local units.
+    pub rms: f64,
+    pub psnr_db: f64,
+    pub rms_plane: f64,
+    pub psnr_plane_db: f64,
+    pub rms_reverse: f64,
+    pub psnr_reverse_db: f64,
+    /// Node bytes of the cut × 8 / input points.
+    pub bits_per_vertex: f64,
+    /// Codebook bytes as stored (f32 entries), not in `bits_per_vertex`.
+    pub codebook_bytes: u64,
+    /// Bounding-box diagonal of the input: the PSNR peak.
+    pub peak: f64,
+    pub matching: Matching,
+}
+
+/// Moves `cloud` into the archive's frame (its offset may differ from the archive's by
+/// float rounding of the import, or entirely if another tool produced it).
+pub fn reference_positions<'a>(archive: &Archive, cloud: &'a PointCloud) -> Cow<'a, [[f32; 3]]> {
+    let offset = archive.codec().quant.offset;
+    let delta = [0, 1, 2].map(|k| cloud.offset[k] - offset[k]);
+    if delta == [0.0; 3] {
+        Cow::Borrowed(&cloud.positions)
+    } else {
+        Cow::Owned(
+            cloud
+                .positions
+                .iter()
+                .map(|p| [0, 1, 2].map(|k| (f64::from(p[k]) + delta[k]) as f32))
+                .collect(),
+        )
+    }
+}
+
+fn bbox_diagonal(points: &[[f32; 3]]) -> f64 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(f64::from(p[k]));
+            hi[k] = hi[k].max(f64::from(p[k]));
+        }
+    }
+    (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+fn psnr_db(peak: f64, rms: f64) -> f64 {
+    20.0 * (peak / rms).log10()
+}
+
+/// Everything measured at one cut, as sums of squares.
+#[derive(Default, Clone, Copy)]
+struct Sums {
+    thesis: f64,
+    plane: f64,
+}
+
+impl std::ops::Add for Sums {
+    type Output = Sums;
+    fn add(self, o: Sums) -> Sums {
+        Sums {
+            thesis: self.thesis + o.thesis,
+            plane: self.plane + o.plane,
+        }
+    }
+}
+
+/// Evaluates the cut at each of `levels` (`None` = all leaves) against `cloud`, the input the
+/// archive was built from. `phase` is told what is being done, for progress display.
+pub fn evaluate(
+    archive: &Archive,
+    cloud: &PointCloud,
+    levels: &[Option<u32>],
+    phase: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<EvalReport>, EvalError> {
+    if cloud.positions.is_empty() {
+        return Err(EvalError::EmptyInput);
+    }
+    phase("reading point map");
+    let point_map = archive.read_point_map()?;
+    if point_map.is_some() && cloud.positions.len() as u64 != archive.input_points() {
+        return Err(EvalError::InputMismatch {
+            input: cloud.positions.len(),
+            archive: archive.input_points(),
+        });
+    }
+    phase("indexing input");
+    let positions = reference_positions(archive, cloud);
+    let peak = bbox_diagonal(&positions);
+    let whole = PointIndex::new(&positions);
+    let starts = archive.point_starts();
+    let decoder = SpDecoder::new(archive.codec());
+    let mut reports = Vec::with_capacity(levels.len());
+    for level in levels {
+        let level = level
+            .unwrap_or(archive.max_depth())
+            .min(archive.max_depth());
+        phase(&format!("level {level}: generating and matching"));
+        let cut = cut_at_level(archive, level);
+        let ctx = CutContext {
+            archive,
+            decoder: &decoder,
+            positions: &positions,
+            normals: &cloud.normals,
+            whole: &whole,
+            point_map: point_map.as_deref(),
+            starts: &starts,
+        };
+        let (sums, generated) = ctx.measure(&cut)?;
+        phase(&format!("level {level}: reverse distances"));
+        let generated_index = PointIndex::new(&generated);
+        let reverse = generated_index.sum_nearest_dist2(&positions);
+        let n_generated = generated.len().max(1) as f64;
+        let rms = (sums.thesis / n_generated).sqrt();
+        let rms_plane = (sums.plane / n_generated).sqrt();
+        let rms_reverse = (reverse / positions.len() as f64).sqrt();
+        reports.push(EvalReport {
+            level,
+            nodes_in_cut: cut.len(),
+            generated_points: generated.len() as u64,
+            rms,
+            psnr_db: psnr_db(peak, rms),
+            rms_plane,
+            psnr_plane_db: psnr_db(peak, rms_plane),
+            rms_reverse,
+            psnr_reverse_db: psnr_db(peak, rms_reverse),
+            bits_per_vertex: (cut.len() * archive.record_len() * 8) as f64
+                / archive.input_points().max(1) as f64,
+            codebook_bytes: archive.codebook_bytes(),
+            peak,
+            matching: if point_map.is_some() {
+                Matching::NodePoints
+            } else {
+                Matching::WholeModel
+            },
+        });
+    }
+    Ok(reports)
+}
+
+/// What every node of a cut is measured against.
+struct CutContext<'a> {
+    archive: &'a Archive,
+    decoder: &'a SpDecoder,
+    positions: &'a [[f32; 3]],
+    normals: &'a [[f32; 3]],
+    whole: &'a PointIndex<'a>,
+    point_map: Option<&'a [u32]>,
+    starts: &'a [u32],
+}
+
+impl CutContext<'_> {
+    /// Generates every cut node's points and sums the thesis and plane distances; returns the
+    /// generated positions too, for the reverse measure.
+    fn measure(&self, cut: &[usize]) -> Result<(Sums, Vec<[f32; 3]>), EvalError> {
+        let total: usize = cut
+            .iter()
+            .map(|&i| self.archive.point_count(i) as usize)
+            .sum();
+        let mut generated = vec![[0f32; 3]; total];
+        let mut slices = Vec::with_capacity(cut.len());
+        let mut rest = generated.as_mut_slice();
+        for &i in cut {
+            let (head, tail) = rest.split_at_mut(self.archive.point_count(i) as usize);
+            slices.push(head);
+            rest = tail;
+        }
+        let sums = cut
+            .par_iter()
+            .zip(slices.into_par_iter())
+            .map_init(Vec::new, |buf, (&index, out)| {
+                self.measure_node(index, out, buf)
+            })
+            .try_reduce(Sums::default, |a, b| Ok(a + b))?;
+        Ok((sums, generated))
+    }
+
+    fn measure_node(
+        &self,
+        index: usize,
+        out: &mut [[f32; 3]],
+        buf: &mut Vec<GeneratedPoint>,
+    ) -> Result<Sums, EvalError> {
+        let node = self
+            .decoder
+            .decode(self.archive.record(index))
+            .map_err(|source| EvalError::Decode {
+                path: self.archive.path().display().to_string(),
+                index,
+                source,
+            })?;
+        buf.clear();
+        generate_points(&node, out.len() as u32, SampleMode::Quasi, buf);
+        for (o, g) in out.iter_mut().zip(buf.iter()) {
+            *o = g.position.to_array();
+        }
+        let thesis = match self.point_map {
+            Some(map) => {
+                let start = self.starts[index] as usize;
+                let originals: Vec<[f32; 3]> = map[start..start + out.len()]
+                    .iter()
+                    .map(|&p| self.positions[p as usize])
+                    .collect();
+                PointIndex::new(&originals).sum_nearest_dist2(out)
+            }
+            None => self.whole.sum_nearest_dist2(out),
+        };
+        let plane_one = |g: &[f32; 3]| match self.whole.nearest(g) {
+            Some((q, _)) => {
+                let (p, n) = (
+                    self.positions[q],
+                    self.normals.get(q).copied().unwrap_or([0.0; 3]),
+                );
+                let d = (g[0] - p[0]) * n[0] + (g[1] - p[1]) * n[1] + (g[2] - p[2]) * n[2];
+                f64::from(d * d)
+            }
+            None => 0.0,
+        };
+        let plane = if out.len() > 4096 {
+            out.par_chunks(4096)
+                .map(|c| c.iter().map(plane_one).sum::<f64>())
+                .sum()
+        } else {
+            out.iter().map(plane_one).sum()
+        };
+        Ok(Sums { thesis, plane })
+    }
+}

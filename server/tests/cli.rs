@@ -1,0 +1,217 @@
+//! The `cas-server` binary end to end on the Stanford bunny: build, inspect and eval with the
+//! JSON field names scripts rely on, `--help` everywhere, and bad arguments as clean errors.
+
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cas-server"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().unwrap()
+}
+
+fn bunny() -> Option<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let found = [
+        root.join("../data/bunny.obj"),
+        root.join("../../shared/data/meshes/bunny.obj"),
+    ]
+    .into_iter()
+    .find(|p| p.exists());
+    if found.is_none() {
+        println!("bunny.obj not found (data/ or ../shared/data); skipping");
+    }
+    found
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn json(out: &Output) -> Value {
+    assert!(out.status.success(), "{}", stderr(out));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn num(v: &Value, field: &str) -> f64 {
+    v.get(field)
+        .and_then(Value::as_f64)
+        .unwrap_or_else(|| panic!("field {field} missing in {v}"))
+}
+
+#[test]
+fn help_works_for_every_subcommand() {
+    for args in [
+        &["--help"][..],
+        &["build", "--help"],
+        &["inspect", "--help"],
+        &["eval", "--help"],
+    ] {
+        let out = run(args);
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Usage"), "{args:?}: {text}");
+    }
+    let text = String::from_utf8_lossy(&run(&["build", "--help"]).stdout).into_owned();
+    for flag in [
+        "--leaf-size",
+        "--codebook-sizes",
+        "--no-color",
+        "--no-beta",
+        "--no-point-map",
+    ] {
+        assert!(text.contains(flag), "build --help lacks {flag}");
+    }
+}
+
+#[test]
+fn bad_arguments_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.cas");
+    let not_archive = dir.path().join("not.cas");
+    std::fs::write(&not_archive, b"solid bunny\n").unwrap();
+    let unknown = dir.path().join("points.unknown");
+    std::fs::write(&unknown, b"1 2 3\n").unwrap();
+    let out_path = dir.path().join("out.cas");
+    let out = out_path.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, i32, &str)> = vec![
+        (vec![], 2, "Usage"),
+        (vec!["build"], 2, "INPUT"),
+        (vec!["build", "in.obj"], 2, "--output"),
+        (
+            vec!["build", "in.obj", "-o", out, "--codebook-sizes", "1,2"],
+            2,
+            "P,N,C",
+        ),
+        (
+            vec!["build", "in.obj", "-o", out, "--leaf-size", "x"],
+            2,
+            "leaf-size",
+        ),
+        (
+            vec!["build", unknown.to_str().unwrap(), "-o", out],
+            1,
+            "points.unknown",
+        ),
+        (
+            vec!["build", "does-not-exist.obj", "-o", out],
+            1,
+            "does-not-exist.obj",
+        ),
+        (vec!["inspect", missing.to_str().unwrap()], 1, "missing.cas"),
+        (
+            vec!["inspect", not_archive.to_str().unwrap()],
+            1,
+            "not a .cas archive",
+        ),
+        (vec!["eval", not_archive.to_str().unwrap()], 2, "--against"),
+        (
+            vec![
+                "eval",
+                not_archive.to_str().unwrap(),
+                "--against",
+                "a.obj",
+                "--levels",
+                "x",
+            ],
+            2,
+            "levels",
+        ),
+        (vec!["frobnicate"], 2, "frobnicate"),
+    ];
+    for (args, code, needle) in cases {
+        let out = run(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(!out_path.exists());
+}
+
+#[test]
+fn build_inspect_eval_on_bunny() {
+    let Some(input) = bunny() else { return };
+    let input = input.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let archive_path = dir.path().join("bunny.cas");
+    let archive = archive_path.to_str().unwrap();
+    let out = run(&["-q", "build", input, "-o", archive]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("35947 input points"));
+
+    let info = json(&run(&["inspect", archive, "--json"]));
+    assert_eq!(num(&info, "input_points"), 35947.0);
+    let (nodes, leaves) = (num(&info, "nodes"), num(&info, "leaves"));
+    assert_eq!(nodes, 2.0 * leaves - 1.0, "a full binary tree");
+    // Leaves hold fewer than leaf-size (16) points, so there are more than n / 16; balanced
+    // splits keep them from being tiny (on average more than 8 points).
+    assert!(leaves > 35947.0 / 16.0 && leaves < 35947.0 / 8.0, "{info}");
+    let depth = num(&info, "max_depth");
+    assert!(depth >= leaves.log2().ceil() && depth <= 40.0, "{info}");
+    assert_eq!(num(&info, "bytes_per_node"), 13.0, "bunny has no colour");
+    // The 2-means split is forced back inside 30–70 % (§3.2.1), so no split is worse than
+    // 7/3, and the mean is far lower: the thesis reports APR 1.17–1.24 and σAPR 1.06–1.16.
+    let (apr, sigma_apr) = (num(&info, "apr"), num(&info, "sigma_apr"));
+    assert!((1.0..1.5).contains(&apr), "APR {apr}");
+    assert!((1.0..1.5).contains(&sigma_apr), "σAPR {sigma_apr}");
+    let bytes = num(&info, "archive_bytes");
+    assert_eq!(
+        bytes,
+        std::fs::metadata(&archive_path).unwrap().len() as f64
+    );
+    let bpp = num(&info, "bits_per_input_point");
+    let expected = (bytes - num(&info, "point_map_bytes")) * 8.0 / 35947.0;
+    assert!((bpp - expected).abs() < 1e-9 && bpp > num(&info, "node_bits_per_input_point"));
+
+    let text = run(&["inspect", archive]);
+    assert!(text.status.success() && String::from_utf8_lossy(&text.stdout).contains("APR"));
+
+    let eval = json(&run(&["-q", "eval", archive, "--against", input, "--json"]));
+    for field in [
+        "level",
+        "nodes_in_cut",
+        "generated_points",
+        "rms",
+        "psnr_db",
+        "psnr_plane_db",
+        "psnr_reverse_db",
+        "bits_per_vertex",
+        "codebook_bytes",
+    ] {
+        assert!(num(&eval, field).is_finite(), "{field}: {eval}");
+    }
+    assert_eq!(num(&eval, "level"), depth);
+    assert_eq!(num(&eval, "nodes_in_cut"), leaves);
+    assert_eq!(num(&eval, "generated_points"), 35947.0);
+    assert!(num(&eval, "psnr_db") > 50.0, "{eval}");
+    // Distance to a tangent plane never exceeds the distance to the plane's point.
+    assert!(
+        num(&eval, "psnr_plane_db") > num(&eval, "psnr_db"),
+        "{eval}"
+    );
+    assert!(num(&eval, "psnr_reverse_db") > 40.0, "{eval}");
+    assert!((num(&eval, "bits_per_vertex") - leaves * 13.0 * 8.0 / 35947.0).abs() < 1e-9);
+    assert!(num(&eval, "codebook_bytes") > 0.0);
+
+    let sweep = run(&[
+        "-q",
+        "eval",
+        archive,
+        "--against",
+        input,
+        "--levels",
+        "4,8,leaves",
+        "--csv",
+    ]);
+    assert!(sweep.status.success(), "{}", stderr(&sweep));
+    let csv = String::from_utf8_lossy(&sweep.stdout).into_owned();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(csv.starts_with("level,nodes_in_cut,"), "{csv}");
+}

@@ -1,0 +1,145 @@
+//! The §6.2.3 measures on a real model: cuts cover every input point once, quality and rate
+//! grow with the cut level, and the whole-model fallback behaves as a nearest-point bound.
+
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
+
+use std::path::{Path, PathBuf};
+
+use cas_server::archive::{Archive, ArchiveParts, write_archive};
+use cas_server::cli::build::{BuildOptions, build_archive};
+use cas_server::cli::progress::NoProgress;
+use cas_server::eval::{EvalError, Matching, cut_at_level, evaluate};
+use cas_server::import::{ImportOptions, PointCloud, import_paths};
+use cas_server::sp::BuildParams;
+
+fn bunny() -> Option<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let found = [
+        root.join("../data/bunny.obj"),
+        root.join("../../shared/data/meshes/bunny.obj"),
+    ]
+    .into_iter()
+    .find(|p| p.exists());
+    if found.is_none() {
+        println!("bunny.obj not found (data/ or ../shared/data); skipping");
+    }
+    found
+}
+
+fn build_bunny(dir: &Path, input: &Path) -> (Archive, PointCloud) {
+    let opts = BuildOptions {
+        params: BuildParams::default(),
+        import: ImportOptions::default(),
+        point_map: true,
+    };
+    let out = dir.join("bunny.cas");
+    build_archive(&[input.to_path_buf()], &opts, &out, &NoProgress).unwrap();
+    let cloud = import_paths(&[input.to_path_buf()], &ImportOptions::default()).unwrap();
+    (Archive::open(&out).unwrap(), cloud)
+}
+
+#[test]
+fn every_cut_covers_each_input_point_once() {
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (archive, _) = build_bunny(dir.path(), &input);
+    for level in 0..=archive.max_depth() + 1 {
+        let cut = cut_at_level(&archive, level);
+        let in_cut: std::collections::HashSet<usize> = cut.iter().copied().collect();
+        let points: u64 = cut.iter().map(|&i| u64::from(archive.point_count(i))).sum();
+        assert_eq!(points, archive.input_points(), "level {level}");
+        for &i in &cut {
+            let mut up = archive.parent(i);
+            while let Some(p) = up {
+                assert!(
+                    !in_cut.contains(&p),
+                    "level {level}: {p} is an ancestor of {i}"
+                );
+                up = archive.parent(p);
+            }
+        }
+    }
+    assert_eq!(
+        cut_at_level(&archive, archive.max_depth()).len(),
+        archive.leaf_count()
+    );
+}
+
+#[test]
+fn quality_and_rate_grow_with_the_level() {
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (archive, cloud) = build_bunny(dir.path(), &input);
+    let levels = [Some(4), Some(6), Some(8), Some(10), None];
+    let reports = evaluate(&archive, &cloud, &levels, &|_| {}).unwrap();
+    for pair in reports.windows(2) {
+        assert!(pair[1].nodes_in_cut > pair[0].nodes_in_cut);
+        assert!(pair[1].bits_per_vertex > pair[0].bits_per_vertex);
+        assert!(pair[1].psnr_db > pair[0].psnr_db, "{pair:?}");
+    }
+    let leaves = reports.last().unwrap();
+    assert_eq!(leaves.level, archive.max_depth());
+    assert_eq!(leaves.nodes_in_cut, archive.leaf_count());
+    assert_eq!(leaves.matching, Matching::NodePoints);
+    let expected_bpv =
+        (archive.leaf_count() * archive.record_len() * 8) as f64 / cloud.positions.len() as f64;
+    assert!((leaves.bits_per_vertex - expected_bpv).abs() < 1e-9);
+    for r in &reports {
+        assert_eq!(r.generated_points, archive.input_points());
+        for v in [r.psnr_db, r.psnr_plane_db, r.psnr_reverse_db] {
+            assert!(v.is_finite() && v > 20.0, "{r:?}");
+        }
+    }
+    // The thesis reports ~70 dB for dense scans; bunny's sample spacing caps the leaves lower.
+    assert!(leaves.psnr_db > 50.0, "{leaves:?}");
+    assert!(leaves.psnr_db > reports[1].psnr_db + 5.0, "{reports:?}");
+}
+
+#[test]
+fn whole_model_matching_is_never_worse_than_per_node() {
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (archive, cloud) = build_bunny(dir.path(), &input);
+    // Same records without the point map, so the generated points are identical.
+    let parts = ArchiveParts {
+        codec: archive.codec().clone(),
+        input_points: archive.input_points(),
+        leaf_size: archive.header().leaf_size,
+        first_child: archive.first_child_array().to_vec(),
+        point_count: archive.point_counts().to_vec(),
+        records: archive.records().to_vec(),
+        record_len: archive.record_len(),
+        point_map: None,
+    };
+    let no_map_path = dir.path().join("no-map.cas");
+    write_archive(&no_map_path, &parts).unwrap();
+    let no_map = Archive::open(&no_map_path).unwrap();
+    let levels = [Some(6), None];
+    let with = evaluate(&archive, &cloud, &levels, &|_| {}).unwrap();
+    let without = evaluate(&no_map, &cloud, &levels, &|_| {}).unwrap();
+    for (a, b) in with.iter().zip(&without) {
+        assert_eq!(b.matching, Matching::WholeModel);
+        // Any input point is at least as near as the nearest one of the node.
+        assert!(b.rms <= a.rms * (1.0 + 1e-6), "{a:?} {b:?}");
+        // Parallel sums may round differently; the measures themselves do not change.
+        assert!((a.psnr_plane_db - b.psnr_plane_db).abs() < 1e-9);
+        assert!((a.psnr_reverse_db - b.psnr_reverse_db).abs() < 1e-9);
+        assert_eq!(a.bits_per_vertex, b.bits_per_vertex);
+    }
+    // Near the root a node's own points are few of the model's, so the bound is strict.
+    assert!(without[0].rms < with[0].rms);
+}
+
+#[test]
+fn other_input_is_refused() {
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (archive, mut cloud) = build_bunny(dir.path(), &input);
+    cloud.positions.truncate(1000);
+    cloud.normals.truncate(1000);
+    let err = evaluate(&archive, &cloud, &[None], &|_| {}).unwrap_err();
+    assert!(
+        matches!(err, EvalError::InputMismatch { input: 1000, .. }),
+        "{err}"
+    );
+}
