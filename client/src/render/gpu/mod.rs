@@ -1,0 +1,417 @@
+//! The wgpu renderer: knows no UI and no network. It owns the [`NodeStore`] and its GPU
+//! mirror; each [`Renderer::render`] uploads only the slots that changed, then either expands
+//! every visible node into points in a compute pass (count from the camera, atomic
+//! allocation, indirect draw) or draws points the CPU generated and uploaded, or one of the
+//! node inspection views; points are 1.8 px squares, depth-tested, shaded and multisampled.
+
+mod buffers;
+mod pipelines;
+mod stats;
+
+use cas_protocol::msg::Camera;
+use cas_shaders::types::{DrawState, GpuPoint, NodeDraw, Tables};
+use wgpu::util::DeviceExt;
+use wgpu::{BindGroup, Buffer, BufferUsages, Device, Queue, TextureFormat, TextureView};
+
+use super::RenderError;
+use super::cpu_gen;
+use super::node_store::NodeStore;
+use super::settings::{Generation, RenderMode, RenderSettings};
+use super::uniforms::frame_uniforms;
+use buffers::{NodeBuffers, PointBuffer, max_points, point_bytes};
+use pipelines::{DEPTH_FORMAT, Pipelines};
+pub use stats::{FrameStats, map_blocking};
+
+const WORKGROUP: u64 = 64;
+
+struct BindGroups {
+    generate: BindGroup,
+    points: BindGroup,
+    nodes: BindGroup,
+}
+
+struct Attachments {
+    size: [u32; 2],
+    msaa_color: Option<TextureView>,
+    depth: TextureView,
+}
+
+/// See the module docs.
+pub struct Renderer {
+    device: Device,
+    queue: Queue,
+    format: TextureFormat,
+    msaa: u32,
+    pipelines: Pipelines,
+    store: NodeStore,
+    frame: Buffer,
+    tables: Buffer,
+    quasi: Buffer,
+    nodes: NodeBuffers,
+    points: PointBuffer,
+    state: Buffer,
+    bind_groups: Option<BindGroups>,
+    attachments: Option<Attachments>,
+    stats: stats::StatsReadback,
+    last: FrameStats,
+}
+
+impl Renderer {
+    /// A renderer drawing into `format` targets with `msaa` samples (1 or 4).
+    pub fn new(
+        device: &Device,
+        queue: &Queue,
+        format: TextureFormat,
+        msaa: u32,
+    ) -> Result<Self, RenderError> {
+        if !matches!(msaa, 1 | 4) {
+            return Err(RenderError::Msaa(msaa));
+        }
+        let mut tables = Tables::default();
+        for a1 in 1..=4u32 {
+            for a2 in 1..=4u32 {
+                for a3 in 1..=4u32 {
+                    let i = ((a1 - 1) * 16 + (a2 - 1) * 4 + (a3 - 1)) as usize;
+                    tables.counts[i] = cas_protocol::point_count::points_for_extents([
+                        a1 as f32, a2 as f32, a3 as f32,
+                    ]);
+                }
+            }
+        }
+        let quasi: Vec<[f32; 8]> = cas_protocol::generate::unit_sample::quasi_table()
+            .iter()
+            .map(|s| s.to_array())
+            .collect();
+        let init = |label: &str, contents: &[u8], usage: BufferUsages| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage,
+            })
+        };
+        Ok(Renderer {
+            pipelines: Pipelines::new(device, format, msaa),
+            frame: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("cas frame"),
+                size: std::mem::size_of::<cas_shaders::types::FrameUniforms>() as u64,
+                usage: BufferUsages::UNIFORM | BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            tables: init(
+                "cas tables",
+                bytemuck::bytes_of(&tables),
+                BufferUsages::UNIFORM,
+            ),
+            quasi: init(
+                "cas quasi",
+                bytemuck::cast_slice(&quasi),
+                BufferUsages::STORAGE,
+            ),
+            nodes: NodeBuffers::new(device, 4096),
+            points: PointBuffer::new(device, 1 << 20),
+            state: init(
+                "cas draw state",
+                bytemuck::bytes_of(&DrawState::default()),
+                BufferUsages::STORAGE
+                    | BufferUsages::INDIRECT
+                    | BufferUsages::COPY_SRC
+                    | BufferUsages::COPY_DST,
+            ),
+            stats: stats::StatsReadback::new(device),
+            bind_groups: None,
+            attachments: None,
+            store: NodeStore::new(),
+            last: FrameStats::default(),
+            device: device.clone(),
+            queue: queue.clone(),
+            format,
+            msaa,
+        })
+    }
+
+    /// The nodes drawn; changes reach the GPU at the next render.
+    pub fn nodes(&mut self) -> &mut NodeStore {
+        &mut self.store
+    }
+
+    pub fn store(&self) -> &NodeStore {
+        &self.store
+    }
+
+    pub fn format(&self) -> TextureFormat {
+        self.format
+    }
+
+    pub fn msaa(&self) -> u32 {
+        self.msaa
+    }
+
+    /// Statistics of the last encoded frame (GPU counters once read back).
+    pub fn last_stats(&self) -> FrameStats {
+        self.last
+    }
+
+    pub fn point_capacity(&self) -> u64 {
+        self.points.capacity
+    }
+
+    /// Grows the point buffer to hold `points` (up to the device's limit).
+    pub fn reserve_points(&mut self, points: u64) {
+        if points > self.points.capacity && self.points.capacity < max_points(&self.device) {
+            self.points = PointBuffer::new(&self.device, points + points / 4);
+            self.bind_groups = None;
+        }
+    }
+
+    fn bind_groups(&mut self) -> &BindGroups {
+        let device = &self.device;
+        let (frame, nodes, points) = (&self.frame, &self.nodes, &self.points);
+        let (tables, state, quasi, p) = (&self.tables, &self.state, &self.quasi, &self.pipelines);
+        self.bind_groups.get_or_insert_with(|| {
+            let group = |layout, buffers: &[&Buffer]| {
+                let entries: Vec<wgpu::BindGroupEntry> = buffers
+                    .iter()
+                    .enumerate()
+                    .map(|(i, b)| wgpu::BindGroupEntry {
+                        binding: i as u32,
+                        resource: b.as_entire_binding(),
+                    })
+                    .collect();
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: None,
+                    layout,
+                    entries: &entries,
+                })
+            };
+            BindGroups {
+                generate: group(
+                    &p.generate_layout,
+                    &[
+                        frame,
+                        tables,
+                        &nodes.nodes,
+                        &nodes.draws,
+                        &points.points,
+                        state,
+                        quasi,
+                    ],
+                ),
+                points: group(&p.points_layout, &[frame, &points.points]),
+                nodes: group(&p.nodes_layout, &[frame, &nodes.nodes, &nodes.draws]),
+            }
+        })
+    }
+
+    /// The multisampled colour (when MSAA is on) and depth views for `size`.
+    fn attachments(&mut self, size: [u32; 2]) -> (Option<TextureView>, TextureView) {
+        if let Some(a) = &self.attachments
+            && a.size == size
+        {
+            return (a.msaa_color.clone(), a.depth.clone());
+        }
+        let texture = |format, usage| {
+            self.device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: None,
+                    size: wgpu::Extent3d {
+                        width: size[0],
+                        height: size[1],
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: self.msaa,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+                .create_view(&Default::default())
+        };
+        let a = Attachments {
+            size,
+            msaa_color: (self.msaa > 1)
+                .then(|| texture(self.format, wgpu::TextureUsages::RENDER_ATTACHMENT)),
+            depth: texture(DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
+        };
+        let views = (a.msaa_color.clone(), a.depth.clone());
+        self.attachments = Some(a);
+        views
+    }
+
+    /// Encodes one frame into `target` (a `viewport_px`-sized view of the renderer's format).
+    /// Call [`Renderer::after_submit`] once the encoder is submitted.
+    pub fn render(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        camera: &Camera,
+        viewport_px: [u32; 2],
+        settings: &RenderSettings,
+        target: &TextureView,
+    ) {
+        let viewport_px = viewport_px.map(|v| v.max(1));
+        let (node_bytes, grown) = self.nodes.sync(&self.device, &self.queue, &mut self.store);
+        if grown {
+            self.bind_groups = None;
+        }
+        let mut stats = FrameStats {
+            nodes: self.store.len() as u64,
+            slots: self.store.slot_count() as u64,
+            uploaded_node_bytes: node_bytes,
+            ..FrameStats::default()
+        };
+        let gpu_points =
+            settings.mode == RenderMode::Points && settings.generation == Generation::Gpu;
+        let mut cpu_count = None;
+        if settings.mode == RenderMode::Points && settings.generation == Generation::Cpu {
+            let points: Vec<GpuPoint> =
+                cpu_gen::generate_gpu_points(&self.store, camera, viewport_px, settings);
+            self.reserve_points(points.len() as u64);
+            let n = points.len().min(self.points.capacity as usize);
+            let data: &[u8] = bytemuck::cast_slice(&points[..n]);
+            if !data.is_empty() {
+                self.queue.write_buffer(&self.points.points, 0, data);
+            }
+            stats.uploaded_point_bytes = data.len() as u64;
+            stats.generated_points = Some(points.len() as u64);
+            cpu_count = Some(n as u32);
+        }
+        let slots = self.store.slot_count() as u32;
+        let uniforms = frame_uniforms(
+            camera,
+            viewport_px,
+            settings,
+            slots,
+            self.points.capacity as u32,
+            gpu_points,
+        );
+        // Staged through the encoder so several renders per submission stay ordered.
+        let staging = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: None,
+                contents: bytemuck::bytes_of(&uniforms),
+                usage: BufferUsages::COPY_SRC,
+            });
+        encoder.copy_buffer_to_buffer(&staging, 0, &self.frame, 0, staging.size());
+        encoder.clear_buffer(&self.state, 0, None);
+        let groups_needed = u64::from(slots).div_ceil(WORKGROUP);
+        let max_x = u64::from(
+            self.device
+                .limits()
+                .max_compute_workgroups_per_dimension
+                .max(1),
+        );
+        let (gx, gy) = (groups_needed.min(max_x), groups_needed.div_ceil(max_x));
+        let bind = self.bind_groups();
+        let (generate_group, points_group, nodes_group) = (
+            bind.generate.clone(),
+            bind.points.clone(),
+            bind.nodes.clone(),
+        );
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_bind_group(0, &generate_group, &[]);
+            if gx > 0 {
+                pass.set_pipeline(&self.pipelines.generate);
+                pass.dispatch_workgroups(gx as u32, gy as u32, 1);
+            }
+            pass.set_pipeline(&self.pipelines.finalize);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        let (msaa_color, depth) = self.attachments(viewport_px);
+        let [r, g, b, a] = settings.background.map(f64::from);
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("cas frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: msaa_color.as_ref().unwrap_or(target),
+                    depth_slice: None,
+                    resolve_target: msaa_color.as_ref().map(|_| target),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            match self.pipelines.node_view(settings.mode) {
+                None => {
+                    pass.set_pipeline(&self.pipelines.points);
+                    pass.set_bind_group(0, &points_group, &[]);
+                    match cpu_count {
+                        Some(n) => pass.draw(0..4, 0..n),
+                        None => pass.draw_indirect(&self.state, 0),
+                    }
+                }
+                Some((pipeline, vertices)) => {
+                    pass.set_pipeline(pipeline);
+                    pass.set_bind_group(0, &nodes_group, &[]);
+                    pass.draw(0..vertices, 0..slots);
+                }
+            }
+        }
+        self.stats.encode_copy(encoder, &self.state);
+        self.last = stats;
+    }
+
+    /// Starts reading back the frame's GPU counters; call after submitting `render`'s encoder.
+    pub fn after_submit(&mut self) {
+        self.stats.start_map();
+    }
+
+    /// The GPU counters of the last frame that finished: blocking waits for the GPU. Grows
+    /// the point buffer when that frame asked for more points than fitted, so the caller may
+    /// want to render again (`FrameStats::overflowed`).
+    pub fn poll_stats(&mut self, blocking: bool) -> Result<Option<FrameStats>, RenderError> {
+        let Some(state) = self.stats.poll(&self.device, blocking)? else {
+            return Ok(None);
+        };
+        let mut s = self.last;
+        s.visible_nodes = Some(u64::from(state.visible_nodes));
+        if s.generated_points.is_none() {
+            s.generated_points = Some(u64::from(state.requested));
+        }
+        s.drawn_points = Some(u64::from(state.instance_count));
+        s.overflowed = u64::from(state.requested) > u64::from(state.instance_count)
+            && s.uploaded_point_bytes == 0;
+        if s.overflowed {
+            self.reserve_points(u64::from(state.requested));
+        }
+        self.last = s;
+        Ok(Some(s))
+    }
+
+    /// Reads back the per-slot draw ranges and the generated points of the last frame
+    /// (blocking; for tests and inspection).
+    pub fn read_generated(&self) -> Result<(Vec<NodeDraw>, Vec<GpuPoint>), RenderError> {
+        let slots = self.store.slot_count() as u64;
+        let draws: Vec<NodeDraw> = stats::read_buffer(
+            &self.device,
+            &self.queue,
+            &self.nodes.draws,
+            slots * std::mem::size_of::<NodeDraw>() as u64,
+        )?;
+        let total = draws
+            .iter()
+            .map(|d| u64::from(d.offset) + u64::from(d.count))
+            .max()
+            .unwrap_or(0);
+        let points: Vec<GpuPoint> = stats::read_buffer(
+            &self.device,
+            &self.queue,
+            &self.points.points,
+            total.min(self.points.capacity) * point_bytes(),
+        )?;
+        Ok((draws, points))
+    }
+}

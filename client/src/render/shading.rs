@@ -1,0 +1,39 @@
+//! The CPU twin of shading.wgsl (Blinn–Phong from the point normal, two-sided), used by the
+//! software rasteriser so both paths light a point the same way.
+
+use glam::{Mat4, Vec3};
+
+use super::settings::Shading;
+
+/// Lit colour of a point with `albedo` (0..1), normal and position in model space.
+pub fn shade(
+    albedo: Vec3,
+    normal_model: Vec3,
+    position_model: Vec3,
+    view_from_model: &Mat4,
+    s: &Shading,
+) -> Vec3 {
+    if !s.lit {
+        return albedo;
+    }
+    let pos_view = view_from_model.transform_point3(position_model);
+    let n = view_from_model.transform_vector3(normal_model);
+    let len = n.length();
+    if len.is_nan() || len <= 0.0 {
+        return albedo * s.ambient;
+    }
+    let mut n = n / len;
+    let v = (-pos_view).normalize_or_zero();
+    if s.two_sided && n.dot(v) < 0.0 {
+        n = -n;
+    }
+    let l = s.light_dir_view.try_normalize().unwrap_or(Vec3::Z);
+    let diffuse = n.dot(l).max(0.0);
+    let h = (l + v).normalize_or_zero();
+    let specular = if diffuse > 0.0 {
+        n.dot(h).max(0.0).powf(s.shininess)
+    } else {
+        0.0
+    };
+    albedo * (s.ambient + s.diffuse * diffuse) + Vec3::splat(s.specular * specular)
+}
