@@ -96,28 +96,28 @@ pub struct DrawState {
     pub pad: [u32; 2],
 }
 
-/// `Tables` in cull.wgsl: Sobol direction numbers and the Table 3.1 counts.
+/// `Tables` in cull.wgsl: the Table 3.1 counts.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
 pub struct Tables {
-    /// `SOBOL_DIRECTIONS[d][k]` at `d * 32 + k`.
-    pub sobol: [u32; 256],
     /// Counts for integer extents (a1, a2, a3) ∈ 1..=4 at `(a1-1)*16 + (a2-1)*4 + (a3-1)`.
     pub counts: [u32; 64],
 }
 
 impl Default for Tables {
     fn default() -> Self {
-        Self {
-            sobol: [0; 256],
-            counts: [0; 64],
-        }
+        Self { counts: [0; 64] }
     }
 }
+
+/// One entry of the uploaded quasi-random table (`UnitSample::to_array` of cas-protocol):
+/// position (3), normal (2), colour (3) unit Gaussian components, read as two vec4.
+pub type QuasiSample = [f32; 8];
 
 const _: () = assert!(std::mem::size_of::<FrameUniforms>() == 336);
 const _: () = assert!(std::mem::size_of::<GpuNode>() == 192);
 const _: () = assert!(std::mem::size_of::<GpuPoint>() == 32);
 const _: () = assert!(std::mem::size_of::<NodeDraw>() == 8);
 const _: () = assert!(std::mem::size_of::<DrawState>() == 32);
-const _: () = assert!(std::mem::size_of::<Tables>() == 1280);
+const _: () = assert!(std::mem::size_of::<Tables>() == 256);
+const _: () = assert!(std::mem::size_of::<QuasiSample>() == 32);

@@ -3,8 +3,6 @@
 // both sides ask Table 3.1 for the same count.
 
 struct Tables {
-    // SOBOL_DIRECTIONS[d][k] at index d * 32 + k, four words per vector.
-    sobol: array<vec4<u32>, 64>,
     // points_for_extents for integer extents (a1, a2, a3) in 1..=4 at (a1-1)*16 + (a2-1)*4 + (a3-1).
     counts: array<vec4<u32>, 16>,
 }

@@ -9,6 +9,8 @@
 @group(0) @binding(3) var<storage, read_write> draws: array<NodeDraw>;
 @group(0) @binding(4) var<storage, read_write> points: array<GpuPoint>;
 @group(0) @binding(5) var<storage, read_write> state: DrawState;
+// cas_protocol's quasi_unit_samples, two vec4 per point index (see sample.wgsl).
+@group(0) @binding(6) var<storage, read> quasi: array<vec4<f32>>;
 
 // The indirect draw arguments followed by this frame's counters.
 struct DrawState {

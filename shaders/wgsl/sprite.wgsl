@@ -13,7 +13,7 @@ fn square_corner(center: vec4<f32>, vertex: u32, size_px: f32) -> vec4<f32> {
 // A position outside every clip plane: a vertex of an invisible instance collapses there.
 const CLIPPED: vec4<f32> = vec4<f32>(2.0, 2.0, 2.0, 1.0);
 
-const NEUTRAL_GREY: vec3<f32> = vec3<f32>(0.7, 0.7, 0.7);
+const NEUTRAL_GREY: vec3<f32> = vec3<f32>(0.7, 0.7, 0.7); // NO_COLOR_GREY of cas_protocol::generate
 
 fn node_albedo(node: GpuNode) -> vec3<f32> {
     if (node.flags & NODE_HAS_COLOR) != 0u {
