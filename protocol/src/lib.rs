@@ -12,6 +12,7 @@ pub mod generate;
 pub mod msg;
 pub mod node_id;
 pub mod point_count;
+pub mod prng;
 pub mod quant;
 pub mod sobol;
 pub mod sp;
