@@ -1,2 +1,4 @@
 //! placeholder
+pub mod camera_path;
 pub mod render;
+pub mod session;

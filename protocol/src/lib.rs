@@ -16,6 +16,7 @@ pub mod prng;
 pub mod quant;
 pub mod sobol;
 pub mod sp;
+pub mod view;
 
 pub use codebook::Codebooks;
 pub use node_id::NodeId;

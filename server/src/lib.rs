@@ -5,6 +5,7 @@
 
 pub mod archive;
 pub mod cli;
+pub mod cut;
 pub mod eval;
 pub mod import;
 pub mod sp;

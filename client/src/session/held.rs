@@ -1,0 +1,151 @@
+//! Storage of the held set (the cut and every ancestor of it, §5.2.3): node records in one slab
+//! with a free list, an id → slot map, and the cut as a dense array with each entry's culling
+//! data decoded once, so drawing a frame scans the cut without hashing or decoding.
+
+use std::collections::HashMap;
+
+use cas_protocol::NodeId;
+use cas_protocol::msg::cut_digest_term;
+use cas_protocol::view::NodeBounds;
+
+/// Marks a held node that is an ancestor of the cut, not in it.
+const NOT_IN_CUT: u32 = u32::MAX;
+
+#[derive(Clone, Copy, Debug)]
+struct Held {
+    slot: u32,
+    cut_pos: u32,
+}
+
+/// One node of the cut.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct CutNode {
+    pub id: NodeId,
+    pub slot: u32,
+    pub bounds: NodeBounds,
+}
+
+#[derive(Debug)]
+pub(super) struct HeldSet {
+    record_len: usize,
+    held: HashMap<NodeId, Held>,
+    records: Vec<u8>,
+    free_slots: Vec<u32>,
+    pub cut: Vec<CutNode>,
+    pub digest: u64,
+}
+
+impl HeldSet {
+    pub fn new(record_len: usize) -> Self {
+        HeldSet {
+            record_len,
+            held: HashMap::new(),
+            records: Vec::new(),
+            free_slots: Vec::new(),
+            cut: Vec::new(),
+            digest: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.held.clear();
+        self.records.clear();
+        self.free_slots.clear();
+        self.cut.clear();
+        self.digest = 0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.held.len()
+    }
+
+    pub fn is_held(&self, id: NodeId) -> bool {
+        self.held.contains_key(&id)
+    }
+
+    pub fn in_cut(&self, id: NodeId) -> bool {
+        self.held.get(&id).is_some_and(|h| h.cut_pos != NOT_IN_CUT)
+    }
+
+    pub fn record(&self, id: NodeId) -> Option<&[u8]> {
+        self.held.get(&id).map(|h| self.slot_record(h.slot))
+    }
+
+    pub fn slot_record(&self, slot: u32) -> &[u8] {
+        let start = slot as usize * self.record_len;
+        self.records
+            .get(start..start + self.record_len)
+            .unwrap_or(&[])
+    }
+
+    /// Stores a record for a node not yet held (the caller checked it is not).
+    pub fn insert(&mut self, id: NodeId, record: &[u8]) {
+        let slot = match self.free_slots.pop() {
+            Some(slot) => {
+                let start = slot as usize * self.record_len;
+                self.records[start..start + self.record_len].copy_from_slice(record);
+                slot
+            }
+            None => {
+                let slot = (self.records.len() / self.record_len.max(1)) as u32;
+                self.records.extend_from_slice(record);
+                slot
+            }
+        };
+        self.held.insert(
+            id,
+            Held {
+                slot,
+                cut_pos: NOT_IN_CUT,
+            },
+        );
+    }
+
+    /// Forgets a held node that is not in the cut.
+    pub fn remove(&mut self, id: NodeId) {
+        if let Some(h) = self.held.remove(&id) {
+            self.free_slots.push(h.slot);
+        }
+    }
+
+    /// Puts a held node into the cut.
+    pub fn enter_cut(&mut self, id: NodeId, bounds: NodeBounds) {
+        if let Some(h) = self.held.get_mut(&id)
+            && h.cut_pos == NOT_IN_CUT
+        {
+            h.cut_pos = self.cut.len() as u32;
+            self.cut.push(CutNode {
+                id,
+                slot: h.slot,
+                bounds,
+            });
+            self.digest = self.digest.wrapping_add(cut_digest_term(id));
+        }
+    }
+
+    /// Takes a node out of the cut (it stays held).
+    pub fn leave_cut(&mut self, id: NodeId) {
+        let Some(h) = self.held.get_mut(&id) else {
+            return;
+        };
+        let pos = h.cut_pos as usize;
+        if h.cut_pos == NOT_IN_CUT || pos >= self.cut.len() {
+            return;
+        }
+        h.cut_pos = NOT_IN_CUT;
+        self.cut.swap_remove(pos);
+        if let Some(moved) = self.cut.get(pos).map(|c| c.id)
+            && let Some(m) = self.held.get_mut(&moved)
+        {
+            m.cut_pos = pos as u32;
+        }
+        self.digest = self.digest.wrapping_sub(cut_digest_term(id));
+    }
+
+    pub fn memory_bytes(&self) -> usize {
+        self.records.capacity()
+            + self.held.capacity() * (size_of::<NodeId>() + size_of::<Held>() + 8)
+            + self.free_slots.capacity() * 4
+            + self.cut.capacity() * size_of::<CutNode>()
+    }
+}

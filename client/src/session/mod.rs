@@ -1,0 +1,207 @@
+//! The client's side of a streaming session (thesis §5.2.1–5.2.3): it holds the model's codec
+//! (the startup phase), the held set — the cut and every ancestor of it, so a merge needs no
+//! payload — and applies each Update's splits and merges, checking the cut's length and digest
+//! against the server's mirror after every update. It answers what to draw: the cut's visible
+//! nodes, decoded, with the number of points each generates, by the same view functions the
+//! server refines with. No I/O and no runtime: it compiles for wasm32.
+//!
+//! Every op is checked before it changes anything, so whatever a hostile or buggy server sends,
+//! the local cut stays a valid cut of the tree; after an error a client may Resume with it.
+
+mod apply;
+mod held;
+
+use cas_protocol::msg::{Camera, ClientMsg, ModelInfo};
+use cas_protocol::sp::{CodecError, SpDecoder};
+use cas_protocol::view::ViewGeometry;
+use cas_protocol::{NodeId, SpNode};
+use thiserror::Error;
+
+use held::HeldSet;
+
+/// Why an Update was refused. The ops before the offending one have been applied.
+#[derive(Debug, Error, PartialEq)]
+pub enum SessionError {
+    #[error("update {seq}: op {op}: node {node:?} is not held")]
+    UnknownNode { seq: u64, op: usize, node: NodeId },
+    #[error("update {seq}: op {op}: node id {node:?} is invalid or deeper than the model")]
+    BadNodeId { seq: u64, op: usize, node: NodeId },
+    #[error("update {seq}: op {op}: split of {node:?}, which is not in the cut")]
+    SplitNotInCut { seq: u64, op: usize, node: NodeId },
+    #[error("update {seq}: op {op}: merge into {node:?}, whose children are not both in the cut")]
+    MergeChildrenNotInCut { seq: u64, op: usize, node: NodeId },
+    #[error("update {seq}: op {op}: {node:?} is already held")]
+    AlreadyHeld { seq: u64, op: usize, node: NodeId },
+    #[error("update {seq}: op {op}: {got} payload bytes, expected {expected}")]
+    WrongRecordLength {
+        seq: u64,
+        op: usize,
+        expected: usize,
+        got: usize,
+    },
+    #[error("update {seq}: op {op}: undecodable record: {source}")]
+    BadRecord {
+        seq: u64,
+        op: usize,
+        source: CodecError,
+    },
+    #[error("update {seq}: op {op}: a split or merge before the session has a root")]
+    NoRoot { seq: u64, op: usize },
+    #[error("update {seq}: the held set would exceed the model's {nodes} nodes")]
+    TooManyNodes { seq: u64, nodes: u64 },
+    #[error("update {seq}: cut has {local} nodes, the server's has {server}")]
+    CutLenMismatch { seq: u64, local: usize, server: u32 },
+    #[error("update {seq}: cut digest {local:016x} differs from the server's {server:016x}")]
+    DigestMismatch { seq: u64, local: u64, server: u64 },
+}
+
+/// What one Update did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ApplyStats {
+    pub ops: usize,
+    pub splits: usize,
+    pub merges: usize,
+    /// Node record bytes received.
+    pub payload_bytes: usize,
+    pub cut_len: usize,
+}
+
+/// A cut node to draw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VisibleNode {
+    pub id: NodeId,
+    pub node: SpNode,
+    /// Table 3.1 count for the node's screen size.
+    pub points: u32,
+}
+
+/// The drawable part of the cut for one camera.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VisibleSet {
+    pub nodes: Vec<VisibleNode>,
+    pub points_to_generate: u64,
+    /// Cut nodes culled by frustum or back face.
+    pub culled: usize,
+}
+
+/// One model's session state on the client.
+#[derive(Debug)]
+pub struct ClientSession {
+    info: ModelInfo,
+    decoder: SpDecoder,
+    record_len: usize,
+    held: HeldSet,
+    updates: u64,
+}
+
+impl ClientSession {
+    /// A session for the model the server described; empty until the first Update's Root.
+    pub fn new(info: ModelInfo) -> Self {
+        let decoder = SpDecoder::new(&info.codec);
+        let record_len = decoder.record_len();
+        ClientSession {
+            info,
+            decoder,
+            record_len,
+            held: HeldSet::new(record_len),
+            updates: 0,
+        }
+    }
+
+    pub fn info(&self) -> &ModelInfo {
+        &self.info
+    }
+
+    pub fn decoder(&self) -> &SpDecoder {
+        &self.decoder
+    }
+
+    pub fn record_len(&self) -> usize {
+        self.record_len
+    }
+
+    pub fn cut_len(&self) -> usize {
+        self.held.cut.len()
+    }
+
+    /// Cut plus ancestors.
+    pub fn held_len(&self) -> usize {
+        self.held.len()
+    }
+
+    /// Wrapping sum of `cut_digest_term` over the local cut.
+    pub fn digest(&self) -> u64 {
+        self.held.digest
+    }
+
+    /// Updates applied so far.
+    pub fn updates_applied(&self) -> u64 {
+        self.updates
+    }
+
+    pub fn is_in_cut(&self, id: NodeId) -> bool {
+        self.held.in_cut(id)
+    }
+
+    /// The record of any held node.
+    pub fn record(&self, id: NodeId) -> Option<&[u8]> {
+        self.held.record(id)
+    }
+
+    /// The cut's nodes and records (in no particular order).
+    pub fn cut(&self) -> impl Iterator<Item = (NodeId, &[u8])> + '_ {
+        self.held
+            .cut
+            .iter()
+            .map(|c| (c.id, self.held.slot_record(c.slot)))
+    }
+
+    /// The message that reconnects to this cut without any node being re-sent.
+    pub fn resume_request(&self) -> ClientMsg {
+        ClientMsg::Resume {
+            model: self.info.name.clone(),
+            cut: self.held.cut.iter().map(|c| c.id).collect(),
+        }
+    }
+
+    /// Points the visible cut generates for a camera, without decoding anything.
+    pub fn points_to_generate(&self, camera: &Camera, viewport_px: [u32; 2]) -> u64 {
+        let g = ViewGeometry::new(camera, viewport_px);
+        self.held
+            .cut
+            .iter()
+            .map(|c| u64::from(g.points_to_generate(&c.bounds)))
+            .sum()
+    }
+
+    /// The cut's nodes that survive culling, decoded, with their point counts.
+    pub fn visible_nodes(&self, camera: &Camera, viewport_px: [u32; 2]) -> VisibleSet {
+        let g = ViewGeometry::new(camera, viewport_px);
+        let mut set = VisibleSet::default();
+        for c in &self.held.cut {
+            if !g.visibility(&c.bounds).is_visible() {
+                set.culled += 1;
+                continue;
+            }
+            let points = g.points_to_generate(&c.bounds);
+            // Records were decoded on arrival, so this cannot fail; skip rather than panic.
+            if let Ok(node) = self.decoder.decode(self.held.slot_record(c.slot)) {
+                set.points_to_generate += u64::from(points);
+                set.nodes.push(VisibleNode {
+                    id: c.id,
+                    node,
+                    points,
+                });
+            }
+        }
+        set
+    }
+
+    /// Heap bytes held by the session.
+    pub fn memory_bytes(&self) -> usize {
+        self.held.memory_bytes()
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,300 @@
+use cas_protocol::codebook::Codebooks;
+use cas_protocol::msg::{Camera, ClientMsg, DeltaOp, ModelInfo, Update, cut_digest};
+use cas_protocol::quant::{ModelKind, QuantParams};
+use cas_protocol::sp::SpEncoder;
+use cas_protocol::{ModelCodec, NodeId, SpNode};
+use glam::{Vec2, Vec3};
+
+use super::*;
+
+fn info() -> ModelInfo {
+    ModelInfo {
+        name: "test".into(),
+        codec: ModelCodec {
+            kind: ModelKind::Statistical,
+            quant: QuantParams {
+                offset: [0.0; 3],
+                bbox_min: [-1.0; 3],
+                bbox_max: [1.0; 3],
+            },
+            codebooks: Codebooks {
+                sigma_p: vec![[0.1, 0.05, 0.01]],
+                sigma_n: vec![[0.05, 0.02]],
+                sigma_c: Vec::new(),
+            },
+            has_color: false,
+        },
+        nodes: 15,
+        max_depth: 3,
+        input_points: 64,
+    }
+}
+
+/// A record of a node at `x` on the z = 0 plane, facing +z.
+fn record(x: f32) -> Vec<u8> {
+    let codec = info().codec;
+    let node = SpNode {
+        mu_p: Vec3::new(x, 0.0, 0.0),
+        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
+        sigma_p: Vec3::new(0.1, 0.05, 0.01),
+        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
+        sigma_n: Vec2::new(0.05, 0.02),
+        color: None,
+    };
+    let encoder = SpEncoder::new(&codec);
+    let mut out = Vec::new();
+    encoder.encode(&node, encoder.classify(&node), &mut out);
+    out
+}
+
+fn pair() -> Vec<u8> {
+    [record(-0.5), record(0.5)].concat()
+}
+
+fn split(n: u64) -> DeltaOp {
+    DeltaOp::Split {
+        node: NodeId(n),
+        children: pair(),
+    }
+}
+
+/// An update whose length and digest are those of `cut`.
+fn update(seq: u64, ops: Vec<DeltaOp>, cut: &[u64]) -> Update {
+    Update {
+        seq,
+        view_seq: 0,
+        ops,
+        cut_len: cut.len() as u32,
+        cut_digest: cut_digest(cut.iter().map(|&n| NodeId(n))),
+        converged: true,
+    }
+}
+
+fn started() -> ClientSession {
+    let mut s = ClientSession::new(info());
+    s.apply(&update(
+        0,
+        vec![
+            DeltaOp::Root {
+                record: record(0.0),
+            },
+            split(1),
+            split(2),
+        ],
+        &[4, 5, 3],
+    ))
+    .unwrap();
+    s
+}
+
+/// No node below another, and together they cover the tree (their 2^−depth sum to 1).
+fn assert_valid_cut(cut: &[u64]) {
+    let depth = |n: u64| NodeId(n).depth().unwrap();
+    let cover: f64 = cut.iter().map(|&n| 0.5f64.powi(depth(n) as i32)).sum();
+    assert!((cover - 1.0).abs() < 1e-12, "{cut:?} covers {cover}");
+    for &a in cut {
+        for &b in cut {
+            assert!(
+                a == b || depth(b) <= depth(a) || b >> (depth(b) - depth(a)) != a,
+                "{a} above {b}"
+            );
+        }
+    }
+}
+
+fn cut_ids(s: &ClientSession) -> Vec<u64> {
+    let mut ids: Vec<u64> = s.cut().map(|(id, _)| id.0).collect();
+    ids.sort_unstable();
+    ids
+}
+
+#[test]
+fn applies_root_splits_and_merges() {
+    let mut s = started();
+    assert_eq!(cut_ids(&s), vec![3, 4, 5]);
+    assert_eq!(s.held_len(), 5, "cut plus ancestors 1 and 2");
+    assert_eq!(s.record(NodeId(5)), Some(&record(0.5)[..]));
+    let stats = s
+        .apply(&update(
+            1,
+            vec![DeltaOp::Merge { node: NodeId(2) }, split(3)],
+            &[2, 6, 7],
+        ))
+        .unwrap();
+    assert_eq!(
+        (stats.splits, stats.merges, stats.payload_bytes),
+        (1, 1, 2 * s.record_len())
+    );
+    assert_eq!(cut_ids(&s), vec![2, 6, 7]);
+    assert_eq!(s.held_len(), 5, "4 and 5 dropped, 6 and 7 held");
+    assert!(s.record(NodeId(4)).is_none());
+    let ClientMsg::Resume { model, mut cut } = s.resume_request() else {
+        panic!()
+    };
+    cut.sort_unstable();
+    assert_eq!(
+        (model.as_str(), cut),
+        ("test", vec![NodeId(2), NodeId(6), NodeId(7)])
+    );
+    // Root starts over.
+    s.apply(&update(
+        2,
+        vec![DeltaOp::Root {
+            record: record(0.0),
+        }],
+        &[1],
+    ))
+    .unwrap();
+    assert_eq!((cut_ids(&s), s.held_len()), (vec![1], 1));
+}
+
+#[test]
+fn digest_and_length_mismatches_are_reported() {
+    let mut s = started();
+    let mut u = update(1, vec![split(3)], &[4, 5, 6, 7]);
+    u.cut_digest ^= 1;
+    assert!(matches!(
+        s.apply(&u),
+        Err(SessionError::DigestMismatch { .. })
+    ));
+    let mut s = started();
+    let mut u = update(1, vec![split(3)], &[4, 5, 6, 7]);
+    u.cut_len = 3;
+    assert!(matches!(
+        s.apply(&u),
+        Err(SessionError::CutLenMismatch {
+            local: 4,
+            server: 3,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn hostile_ops_are_refused_with_typed_errors() {
+    type Case = (Vec<DeltaOp>, fn(&SessionError) -> bool);
+    let cases: Vec<Case> = vec![
+        (vec![split(6)], |e| {
+            matches!(
+                e,
+                SessionError::UnknownNode {
+                    node: NodeId(6),
+                    ..
+                }
+            )
+        }),
+        (vec![split(2)], |e| {
+            matches!(e, SessionError::SplitNotInCut { .. })
+        }),
+        (vec![split(0)], |e| {
+            matches!(e, SessionError::BadNodeId { .. })
+        }),
+        // Node 12 is on the model's deepest level: it has no children.
+        (vec![split(3), split(6), split(12)], |e| {
+            matches!(
+                e,
+                SessionError::BadNodeId {
+                    node: NodeId(12),
+                    op: 2,
+                    ..
+                }
+            )
+        }),
+        (vec![DeltaOp::Merge { node: NodeId(1) }], |e| {
+            matches!(e, SessionError::MergeChildrenNotInCut { .. })
+        }),
+        (vec![DeltaOp::Merge { node: NodeId(3) }], |e| {
+            matches!(e, SessionError::MergeChildrenNotInCut { .. })
+        }),
+        (vec![DeltaOp::Merge { node: NodeId(6) }], |e| {
+            matches!(e, SessionError::UnknownNode { .. })
+        }),
+        (
+            vec![DeltaOp::Split {
+                node: NodeId(3),
+                children: vec![0; 5],
+            }],
+            |e| matches!(e, SessionError::WrongRecordLength { got: 5, .. }),
+        ),
+        (vec![DeltaOp::Root { record: vec![1, 2] }], |e| {
+            matches!(e, SessionError::WrongRecordLength { .. })
+        }),
+        // σ_p class 0xfff is outside the one-entry codebook.
+        (
+            vec![DeltaOp::Split {
+                node: NodeId(3),
+                children: vec![0xff; 26],
+            }],
+            |e| matches!(e, SessionError::BadRecord { .. }),
+        ),
+    ];
+    for (i, (ops, expected)) in cases.into_iter().enumerate() {
+        let mut s = started();
+        let err = s.apply(&update(1, ops, &[4, 5, 3])).unwrap_err();
+        assert!(expected(&err), "case {i}: {err}");
+        // Whatever failed, the local cut is still a valid cut of the tree.
+        let cut = cut_ids(&s);
+        assert_valid_cut(&cut);
+        assert_eq!(
+            s.digest(),
+            cut_digest(cut.iter().map(|&n| NodeId(n))),
+            "case {i}"
+        );
+    }
+    let mut empty = ClientSession::new(info());
+    assert!(matches!(
+        empty.apply(&update(0, vec![split(1)], &[])),
+        Err(SessionError::NoRoot { .. })
+    ));
+}
+
+#[test]
+fn held_set_cannot_outgrow_the_model() {
+    let mut small = info();
+    small.nodes = 3;
+    let mut s = ClientSession::new(small);
+    s.apply(&update(
+        0,
+        vec![
+            DeltaOp::Root {
+                record: record(0.0),
+            },
+            split(1),
+        ],
+        &[2, 3],
+    ))
+    .unwrap();
+    let err = s.apply(&update(1, vec![split(2)], &[4, 5, 3])).unwrap_err();
+    assert!(matches!(err, SessionError::TooManyNodes { nodes: 3, .. }));
+}
+
+#[test]
+fn visible_nodes_follow_the_camera() {
+    let s = started();
+    let camera = |eye: [f32; 3]| Camera {
+        eye,
+        target: [0.0; 3],
+        up: [0.0, 1.0, 0.0],
+        fov_y_rad: 1.0,
+        near: 0.01,
+        far: 100.0,
+    };
+    let front = s.visible_nodes(&camera([0.0, 0.0, 3.0]), [256, 256]);
+    assert_eq!(front.nodes.len(), 3);
+    assert_eq!(front.culled, 0);
+    assert!(front.nodes.iter().all(|n| n.points >= 1));
+    assert_eq!(
+        front.points_to_generate,
+        front.nodes.iter().map(|n| u64::from(n.points)).sum()
+    );
+    assert_eq!(
+        front.points_to_generate,
+        s.points_to_generate(&camera([0.0, 0.0, 3.0]), [256, 256])
+    );
+    // From behind the plane every node faces away.
+    let back = s.visible_nodes(&camera([0.0, 0.0, -3.0]), [256, 256]);
+    assert_eq!(
+        (back.nodes.len(), back.culled, back.points_to_generate),
+        (0, 3, 0)
+    );
+}

@@ -1,0 +1,271 @@
+//! A model as the streaming server holds it: one per archive, built once and shared by every
+//! session through an `Arc`. Besides the encoded records it keeps the tree's O(1) lookups
+//! (breadth-first indices with adjacent siblings, parent array, heap ids) and each node's
+//! culling data decoded once into compact f32 [`NodeBounds`], so refining a cut never decodes
+//! a record.
+
+use cas_protocol::msg::{ModelInfo, ModelSummary};
+use cas_protocol::quant::ModelKind;
+use cas_protocol::sp::{CodecError, SpDecoder};
+use cas_protocol::view::NodeBounds;
+use cas_protocol::{ModelCodec, NodeId};
+use thiserror::Error;
+
+use crate::archive::{Archive, topology};
+
+/// Why a model cannot be served.
+#[derive(Debug, Error, PartialEq)]
+pub enum ModelError {
+    #[error("model {model}: only statistical point models can be streamed")]
+    NotStatistical { model: String },
+    #[error("model {model}: {message}")]
+    Topology { model: String, message: String },
+    #[error("model {model}: {got} record bytes for {nodes} nodes of {record_len} bytes")]
+    RecordBytes {
+        model: String,
+        got: usize,
+        nodes: usize,
+        record_len: usize,
+    },
+    #[error("model {model}: {count} culling entries for {nodes} nodes")]
+    BoundsCount {
+        model: String,
+        count: usize,
+        nodes: usize,
+    },
+    #[error("model {model}: node {index}: {source}")]
+    Record {
+        model: String,
+        index: usize,
+        source: CodecError,
+    },
+}
+
+/// One streamable model. Node indices are breadth-first positions (root 0).
+#[derive(Debug)]
+pub struct ServedModel {
+    name: String,
+    codec: ModelCodec,
+    record_len: usize,
+    records: Vec<u8>,
+    /// 0 for a leaf; children are `first_child[i]` and `first_child[i] + 1`.
+    first_child: Vec<u32>,
+    /// `u32::MAX` for the root.
+    parent: Vec<u32>,
+    /// Heap ids, strictly increasing with the index.
+    node_ids: Vec<NodeId>,
+    bounds: Vec<NodeBounds>,
+    max_depth: u32,
+    input_points: u64,
+}
+
+impl ServedModel {
+    /// Builds the served form of an opened (already checked) archive.
+    pub fn from_archive(name: &str, archive: &Archive) -> Result<Self, ModelError> {
+        Self::from_parts(
+            name,
+            archive.codec().clone(),
+            archive.first_child_array().to_vec(),
+            archive.records().to_vec(),
+            archive.input_points(),
+        )
+    }
+
+    /// Builds a model from its parts, decoding every record once for the culling data.
+    /// `first_child` follows the archive's rules (breadth-first, siblings adjacent).
+    pub fn from_parts(
+        name: &str,
+        codec: ModelCodec,
+        first_child: Vec<u32>,
+        records: Vec<u8>,
+        input_points: u64,
+    ) -> Result<Self, ModelError> {
+        if codec.kind != ModelKind::Statistical {
+            return Err(ModelError::NotStatistical {
+                model: name.to_owned(),
+            });
+        }
+        let decoder = SpDecoder::new(&codec);
+        let record_len = decoder.record_len();
+        check_record_bytes(name, &records, first_child.len(), record_len)?;
+        let bounds = records
+            .chunks_exact(record_len)
+            .enumerate()
+            .map(|(index, record)| {
+                decoder
+                    .decode(record)
+                    .map(|n| NodeBounds::from_node(&n))
+                    .map_err(|source| ModelError::Record {
+                        model: name.to_owned(),
+                        index,
+                        source,
+                    })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::from_decoded(name, codec, first_child, records, bounds, input_points)
+    }
+
+    /// Builds a model whose culling data is given rather than decoded from `records` (for
+    /// synthetic trees in tests and benchmarks; the records are streamed as they are).
+    pub fn from_decoded(
+        name: &str,
+        codec: ModelCodec,
+        first_child: Vec<u32>,
+        records: Vec<u8>,
+        bounds: Vec<NodeBounds>,
+        input_points: u64,
+    ) -> Result<Self, ModelError> {
+        let record_len = SpDecoder::new(&codec).record_len();
+        let nodes = first_child.len();
+        check_record_bytes(name, &records, nodes, record_len)?;
+        if bounds.len() != nodes {
+            return Err(ModelError::BoundsCount {
+                model: name.to_owned(),
+                count: bounds.len(),
+                nodes,
+            });
+        }
+        let topo = topology::derive(&first_child).map_err(|e| ModelError::Topology {
+            model: name.to_owned(),
+            message: e.message,
+        })?;
+        Ok(ServedModel {
+            name: name.to_owned(),
+            codec,
+            record_len,
+            records,
+            first_child,
+            parent: topo.parent,
+            node_ids: topo.node_ids,
+            bounds,
+            max_depth: topo.max_depth,
+            input_points,
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn codec(&self) -> &ModelCodec {
+        &self.codec
+    }
+
+    /// The startup phase sent on OpenModel (§5.2.1).
+    pub fn info(&self) -> ModelInfo {
+        ModelInfo {
+            name: self.name.clone(),
+            codec: self.codec.clone(),
+            nodes: self.node_count() as u64,
+            max_depth: self.max_depth,
+            input_points: self.input_points,
+        }
+    }
+
+    /// The Welcome list entry.
+    pub fn summary(&self) -> ModelSummary {
+        ModelSummary {
+            name: self.name.clone(),
+            kind: self.codec.kind,
+            nodes: self.node_count() as u64,
+            input_points: self.input_points,
+        }
+    }
+
+    pub fn node_count(&self) -> usize {
+        self.first_child.len()
+    }
+
+    pub fn max_depth(&self) -> u32 {
+        self.max_depth
+    }
+
+    pub fn input_points(&self) -> u64 {
+        self.input_points
+    }
+
+    /// Bytes of one node record (13, or 17 with colour).
+    pub fn record_len(&self) -> usize {
+        self.record_len
+    }
+
+    /// Record of node `index` (empty outside the tree).
+    pub fn record(&self, index: u32) -> &[u8] {
+        let start = index as usize * self.record_len;
+        self.records
+            .get(start..start + self.record_len)
+            .unwrap_or(&[])
+    }
+
+    /// The two children's records, adjacent in storage because siblings are.
+    pub(crate) fn sibling_records(&self, first_child: u32) -> &[u8] {
+        let start = first_child as usize * self.record_len;
+        self.records
+            .get(start..start + 2 * self.record_len)
+            .unwrap_or(&[])
+    }
+
+    /// Index of the first child, `None` for a leaf.
+    #[inline]
+    pub fn first_child(&self, index: u32) -> Option<u32> {
+        match self.first_child.get(index as usize) {
+            Some(&fc) if fc != 0 => Some(fc),
+            _ => None,
+        }
+    }
+
+    /// Index of the parent, `None` for the root.
+    #[inline]
+    pub fn parent(&self, index: u32) -> Option<u32> {
+        match self.parent.get(index as usize) {
+            Some(&p) if p != u32::MAX => Some(p),
+            _ => None,
+        }
+    }
+
+    #[inline]
+    pub fn node_id(&self, index: u32) -> NodeId {
+        self.node_ids
+            .get(index as usize)
+            .copied()
+            .unwrap_or(NodeId(0))
+    }
+
+    /// Index of heap id `id` (binary search: ids grow with the breadth-first index).
+    pub fn index_of(&self, id: NodeId) -> Option<u32> {
+        self.node_ids.binary_search(&id).ok().map(|i| i as u32)
+    }
+
+    /// Culling data of node `index`.
+    #[inline]
+    pub fn bounds(&self, index: u32) -> &NodeBounds {
+        // Indices come from this model's own lookups; the root stands in for a bad one.
+        self.bounds.get(index as usize).unwrap_or(&self.bounds[0])
+    }
+
+    /// Heap bytes held (shared by every session serving this model).
+    pub fn memory_bytes(&self) -> usize {
+        self.records.capacity()
+            + self.first_child.capacity() * 4
+            + self.parent.capacity() * 4
+            + self.node_ids.capacity() * size_of::<NodeId>()
+            + self.bounds.capacity() * size_of::<NodeBounds>()
+    }
+}
+
+fn check_record_bytes(
+    name: &str,
+    records: &[u8],
+    nodes: usize,
+    record_len: usize,
+) -> Result<(), ModelError> {
+    if Some(records.len()) != nodes.checked_mul(record_len) {
+        return Err(ModelError::RecordBytes {
+            model: name.to_owned(),
+            got: records.len(),
+            nodes,
+            record_len,
+        });
+    }
+    Ok(())
+}
