@@ -8,4 +8,6 @@ pub mod cli;
 pub mod cut;
 pub mod eval;
 pub mod import;
+pub mod net;
+pub mod serve;
 pub mod sp;

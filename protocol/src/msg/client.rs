@@ -103,17 +103,18 @@ impl View {
         let dir = glam::Vec3::from(c.target) - eye;
         let up = glam::Vec3::from(c.up);
         let dir_len = dir.length();
-        if !(dir_len > 0.0) || !dir_len.is_finite() {
+        if !dir_len.is_finite() || dir_len <= 0.0 {
             return Err(ViewError::EyeAtTarget);
         }
         let up_len = up.length();
-        if !(up_len > 0.0) || !up_len.is_finite() {
+        if !up_len.is_finite() || up_len <= 0.0 {
             return Err(ViewError::UpParallel);
         }
         // sin of the angle between up and the view direction; below ~1e-4 rad the basis is
         // numerically degenerate.
         let sin_angle = dir.cross(up).length() / (dir_len * up_len);
-        if !(sin_angle > 1e-4) {
+        // NaN when the products overflow: degenerate too.
+        if sin_angle.is_nan() || sin_angle <= 1e-4 {
             return Err(ViewError::UpParallel);
         }
         if !(c.fov_y_rad > 0.0 && c.fov_y_rad < std::f32::consts::PI) {

@@ -1,0 +1,191 @@
+//! The streaming server's network side (thesis §5.2.1, issue "Transports and process"): a raw
+//! TCP listener with length-prefixed frames and an HTTP listener that upgrades `/ws` to
+//! WebSocket, serves `/healthz`, `/metrics` and the web client's static files. Both run the same
+//! session logic over a small [`transport`] seam; limits, metrics and graceful shutdown live
+//! beside them. Models are loaded once and shared by every session through `Arc`s.
+
+mod http;
+mod limits;
+mod metrics;
+mod session;
+pub mod shutdown;
+pub mod tcp;
+mod transport;
+mod ws;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use cas_protocol::msg::{ModelInfo, ModelSummary};
+use thiserror::Error;
+use tokio::net::TcpListener;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore, watch};
+
+pub use limits::{Limits, TokenBucket};
+pub use metrics::{LATENCY_BUCKETS_S, Metrics};
+pub use transport::{RecvError, SendError};
+
+use crate::archive::{Archive, ArchiveError};
+use crate::cut::{ModelError, ServedModel};
+
+/// One servable model: the shared cut-mirror model plus the messages that describe it.
+#[derive(Debug)]
+pub struct ModelEntry {
+    pub served: Arc<ServedModel>,
+    pub info: ModelInfo,
+    pub summary: ModelSummary,
+}
+
+impl ModelEntry {
+    pub fn new(served: ServedModel) -> Self {
+        let info = served.info();
+        let summary = served.summary();
+        Self {
+            served: Arc::new(served),
+            info,
+            summary,
+        }
+    }
+
+    /// Opens the archive at `path` and names the model after the file stem.
+    pub fn load(path: &Path) -> Result<Self, LoadError> {
+        let name = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .filter(|s| !s.is_empty())
+            .ok_or_else(|| LoadError::BadName(path.to_path_buf()))?
+            .to_owned();
+        let archive = Archive::open(path).map_err(|source| LoadError::Archive {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let served = ServedModel::from_archive(&name, &archive)?;
+        Ok(Self::new(served))
+    }
+}
+
+/// Why the server cannot start with the given models.
+#[derive(Debug, Error)]
+pub enum LoadError {
+    #[error("{0}: cannot name a model after this file")]
+    BadName(PathBuf),
+    #[error("{path}: {source}")]
+    Archive { path: PathBuf, source: ArchiveError },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("two models are named {0:?}")]
+    DuplicateName(String),
+    #[error("no models to serve")]
+    NoModels,
+}
+
+/// Everything sessions share: models, limits, metrics, the admission counter.
+#[derive(Debug)]
+pub struct ServerState {
+    pub server_name: String,
+    pub limits: Limits,
+    pub metrics: Metrics,
+    /// Served at `/` when set; otherwise a placeholder page.
+    pub static_dir: Option<PathBuf>,
+    models: BTreeMap<String, Arc<ModelEntry>>,
+    admission: Arc<Semaphore>,
+    max_clients: u32,
+}
+
+impl ServerState {
+    pub fn new(
+        server_name: impl Into<String>,
+        models: Vec<ModelEntry>,
+        limits: Limits,
+        static_dir: Option<PathBuf>,
+    ) -> Result<Self, LoadError> {
+        if models.is_empty() {
+            return Err(LoadError::NoModels);
+        }
+        let mut by_name = BTreeMap::new();
+        for entry in models {
+            let name = entry.info.name.clone();
+            if by_name.insert(name.clone(), Arc::new(entry)).is_some() {
+                return Err(LoadError::DuplicateName(name));
+            }
+        }
+        let max_clients =
+            u32::try_from(limits.max_clients.min(Semaphore::MAX_PERMITS)).unwrap_or(u32::MAX);
+        Ok(Self {
+            server_name: server_name.into(),
+            admission: Arc::new(Semaphore::new(max_clients as usize)),
+            max_clients,
+            limits,
+            metrics: Metrics::default(),
+            static_dir,
+            models: by_name,
+        })
+    }
+
+    /// Models in name order.
+    pub fn models(&self) -> impl Iterator<Item = &Arc<ModelEntry>> {
+        self.models.values()
+    }
+
+    pub fn model(&self, name: &str) -> Option<Arc<ModelEntry>> {
+        self.models.get(name).cloned()
+    }
+
+    /// A session slot, or `None` at the client limit.
+    fn try_admit(&self) -> Option<OwnedSemaphorePermit> {
+        Arc::clone(&self.admission).try_acquire_owned().ok()
+    }
+}
+
+/// Resolves once shutdown has been signalled (or its sender is gone). Holds no guard across
+/// the await, so session futures stay `Send`.
+async fn stopped(shutdown: &mut watch::Receiver<bool>) {
+    let _ = shutdown.wait_for(|stop| *stop).await;
+}
+
+/// The sockets to serve on; either may be absent.
+#[derive(Debug, Default)]
+pub struct Listeners {
+    pub tcp: Option<TcpListener>,
+    pub http: Option<TcpListener>,
+}
+
+/// Serves until `shutdown` resolves, then stops accepting, sends every session Bye and waits
+/// up to `Limits::shutdown_grace` for them to finish.
+pub async fn run(
+    listeners: Listeners,
+    state: Arc<ServerState>,
+    shutdown: impl Future<Output = ()>,
+) {
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let tcp_task = listeners
+        .tcp
+        .map(|l| tokio::spawn(tcp::accept_loop(l, Arc::clone(&state), stop_rx.clone())));
+    let http_task = listeners
+        .http
+        .map(|l| tokio::spawn(http::serve(l, Arc::clone(&state), stop_rx.clone())));
+    shutdown.await;
+    tracing::info!("shutting down: no new clients, telling sessions to close");
+    let _ = stop_tx.send(true);
+    let grace = state.limits.shutdown_grace;
+    let deadline = tokio::time::Instant::now() + grace;
+    if let Some(task) = tcp_task {
+        let _ = tokio::time::timeout_at(deadline, task).await;
+    }
+    // Every session holds a permit until it ends, so all permits back = all sessions done.
+    let drained =
+        tokio::time::timeout_at(deadline, state.admission.acquire_many(state.max_clients));
+    if drained.await.is_err() {
+        tracing::warn!(
+            "{} sessions still open after {grace:?}",
+            state.metrics.sessions()
+        );
+    }
+    if let Some(mut task) = http_task
+        && tokio::time::timeout_at(deadline, &mut task).await.is_err()
+    {
+        tracing::debug!("http listener did not drain in time");
+        task.abort();
+    }
+}

@@ -1,0 +1,365 @@
+//! Per-connection session logic, the same over TCP and WebSocket: admission against the client
+//! limit, Hello → Welcome, OpenModel/Resume → ModelInfo + Update, rate-limited View →
+//! `CutMirror::apply_view` → Update, Ping → Pong, Bye. Every bad input ends in an Error message
+//! and/or a close of this session only; nothing here can panic on what a client sends.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use cas_protocol::msg::{ClientMsg, ErrorCode, PROTOCOL_VERSION, ServerMsg, Update, View};
+use tokio::sync::watch;
+use tokio::time::{Instant, sleep_until, timeout_at};
+
+use super::limits::TokenBucket;
+use super::transport::{RecvError, SendError, Transport};
+use super::{ModelEntry, ServerState};
+use crate::cut::{CutError, CutMirror};
+
+/// Whether the session goes on after handling a message.
+enum Flow {
+    Continue,
+    Close,
+}
+
+/// The model a session has open and its mirror of the client's cut.
+struct OpenModel {
+    entry: Arc<ModelEntry>,
+    mirror: CutMirror,
+}
+
+struct Session<T> {
+    transport: T,
+    state: Arc<ServerState>,
+    peer: SocketAddr,
+    greeted: bool,
+    open: Option<OpenModel>,
+    view_bucket: TokenBucket,
+    message_bucket: TokenBucket,
+    /// The newest View not yet refined (rate limit); older ones are dropped on arrival.
+    pending_view: Option<View>,
+}
+
+/// Runs one client connection to its end. `transport_name` only labels logs.
+pub(crate) async fn serve_connection<T: Transport>(
+    mut transport: T,
+    state: Arc<ServerState>,
+    shutdown: watch::Receiver<bool>,
+    peer: SocketAddr,
+    transport_name: &'static str,
+) {
+    let Some(permit) = state.try_admit() else {
+        tracing::info!(%peer, transport_name, "refused: too many clients");
+        state.metrics.error(ErrorCode::TooManyClients);
+        let refusal = error_msg(ErrorCode::TooManyClients, "server is at its client limit");
+        if let Ok(bytes) = transport.send(&refusal).await {
+            state.metrics.add_sent(bytes);
+        }
+        transport.close().await;
+        return;
+    };
+    let _gauge = state.metrics.session_started();
+    tracing::debug!(%peer, transport_name, "session started");
+    let limits = &state.limits;
+    let mut session = Session {
+        view_bucket: TokenBucket::new(limits.views_per_sec, limits.view_burst),
+        message_bucket: TokenBucket::new(limits.messages_per_sec, limits.message_burst),
+        transport,
+        state: Arc::clone(&state),
+        peer,
+        greeted: false,
+        open: None,
+        pending_view: None,
+    };
+    session.run(shutdown).await;
+    session.transport.close().await;
+    drop(permit);
+    tracing::debug!(%peer, transport_name, "session ended");
+}
+
+fn error_msg(code: ErrorCode, message: impl Into<String>) -> ServerMsg {
+    ServerMsg::Error {
+        code,
+        message: message.into(),
+    }
+}
+
+impl<T: Transport> Session<T> {
+    async fn run(&mut self, mut shutdown: watch::Receiver<bool>) {
+        let idle_timeout = self.state.limits.idle_timeout;
+        let mut idle_deadline = Instant::now() + idle_timeout;
+        loop {
+            let now = Instant::now();
+            let view_due = match self.pending_view {
+                Some(_) => self.view_bucket.next_token_at(now),
+                None => now + idle_timeout,
+            };
+            let flow = tokio::select! {
+                biased;
+                () = super::stopped(&mut shutdown) => {
+                    let _ = self.send(&ServerMsg::Bye).await;
+                    Flow::Close
+                }
+                () = sleep_until(view_due), if self.pending_view.is_some() => {
+                    match self.pending_view.take() {
+                        Some(view) if self.view_bucket.try_take(Instant::now()) => {
+                            self.refine(&view).await
+                        }
+                        other => {
+                            self.pending_view = other;
+                            Flow::Continue
+                        }
+                    }
+                }
+                received = timeout_at(idle_deadline, self.transport.recv()) => match received {
+                    Err(_) => {
+                        tracing::debug!(peer = %self.peer, "idle timeout");
+                        let _ = self.send(&ServerMsg::Bye).await;
+                        Flow::Close
+                    }
+                    Ok(Ok(None)) => Flow::Close,
+                    Ok(Ok(Some((msg, wire_bytes)))) => {
+                        idle_deadline = Instant::now() + idle_timeout;
+                        self.state.metrics.add_received(wire_bytes);
+                        self.handle(msg).await
+                    }
+                    Ok(Err(e)) => self.recv_failed(e).await,
+                }
+            };
+            if matches!(flow, Flow::Close) {
+                return;
+            }
+        }
+    }
+
+    /// Sends one message; a failed send means the peer is gone.
+    async fn send(&mut self, msg: &ServerMsg) -> Result<(), SendError> {
+        match self.transport.send(msg).await {
+            Ok(bytes) => {
+                self.state.metrics.add_sent(bytes);
+                Ok(())
+            }
+            Err(e) => {
+                tracing::debug!(peer = %self.peer, "send failed: {e}");
+                Err(e)
+            }
+        }
+    }
+
+    /// Sends an Error; `Flow::Close` if the peer is gone or `close` asks for it.
+    async fn fail(&mut self, code: ErrorCode, message: impl Into<String>, close: bool) -> Flow {
+        let message = message.into();
+        tracing::debug!(peer = %self.peer, ?code, "{message}");
+        self.state.metrics.error(code);
+        match self.send(&error_msg(code, message)).await {
+            Ok(()) if !close => Flow::Continue,
+            _ => Flow::Close,
+        }
+    }
+
+    async fn recv_failed(&mut self, e: RecvError) -> Flow {
+        let message = e.to_string();
+        match e {
+            RecvError::TooLarge { .. } => self.fail(ErrorCode::FrameTooLarge, message, true).await,
+            RecvError::EmptyFrame | RecvError::Malformed(_) | RecvError::TextMessage => {
+                self.fail(ErrorCode::Malformed, message, true).await
+            }
+            // Nothing useful can be said to a peer that stalls or vanished mid-frame.
+            RecvError::FrameTimeout
+            | RecvError::TruncatedFrame
+            | RecvError::Io(_)
+            | RecvError::WebSocket(_) => {
+                tracing::debug!(peer = %self.peer, "closing: {message}");
+                Flow::Close
+            }
+        }
+    }
+
+    async fn handle(&mut self, msg: ClientMsg) -> Flow {
+        if !self.message_bucket.try_take(Instant::now()) {
+            return self
+                .fail(ErrorCode::RateLimited, "too many messages per second", true)
+                .await;
+        }
+        if !self.greeted {
+            return self.greet(msg).await;
+        }
+        match msg {
+            ClientMsg::Hello { .. } => {
+                self.fail(ErrorCode::Malformed, "duplicate Hello", false)
+                    .await
+            }
+            ClientMsg::OpenModel { name } => self.open_model(&name).await,
+            ClientMsg::Resume { model, cut } => self.resume(&model, &cut).await,
+            ClientMsg::View(view) => self.view(view).await,
+            ClientMsg::Ping { nonce } => self.reply(&ServerMsg::Pong { nonce }).await,
+            ClientMsg::Bye => {
+                let _ = self.send(&ServerMsg::Bye).await;
+                Flow::Close
+            }
+        }
+    }
+
+    async fn reply(&mut self, msg: &ServerMsg) -> Flow {
+        match self.send(msg).await {
+            Ok(()) => Flow::Continue,
+            Err(_) => Flow::Close,
+        }
+    }
+
+    async fn greet(&mut self, msg: ClientMsg) -> Flow {
+        match msg {
+            ClientMsg::Hello {
+                version,
+                client_name,
+            } => {
+                if version != PROTOCOL_VERSION {
+                    let text =
+                        format!("server speaks version {PROTOCOL_VERSION}, client {version}");
+                    return self.fail(ErrorCode::BadVersion, text, true).await;
+                }
+                tracing::debug!(peer = %self.peer, client_name, "hello");
+                self.greeted = true;
+                let welcome = ServerMsg::Welcome {
+                    version: PROTOCOL_VERSION,
+                    server_name: self.state.server_name.clone(),
+                    models: self.state.models().map(|m| m.summary.clone()).collect(),
+                };
+                self.reply(&welcome).await
+            }
+            ClientMsg::Bye => Flow::Close,
+            _ => {
+                self.fail(
+                    ErrorCode::Malformed,
+                    "the first message must be Hello",
+                    true,
+                )
+                .await
+            }
+        }
+    }
+
+    fn find_model(&self, name: &str) -> Option<Arc<ModelEntry>> {
+        self.state.model(name)
+    }
+
+    async fn open_model(&mut self, name: &str) -> Flow {
+        let Some(entry) = self.find_model(name) else {
+            return self
+                .fail(
+                    ErrorCode::UnknownModel,
+                    format!("no model named {name:?}"),
+                    false,
+                )
+                .await;
+        };
+        let started = Instant::now();
+        let (mirror, update) = CutMirror::new(Arc::clone(&entry.served));
+        self.start_model(entry, mirror, update, started).await
+    }
+
+    async fn resume(&mut self, name: &str, cut: &[cas_protocol::NodeId]) -> Flow {
+        let Some(entry) = self.find_model(name) else {
+            return self
+                .fail(
+                    ErrorCode::UnknownModel,
+                    format!("no model named {name:?}"),
+                    false,
+                )
+                .await;
+        };
+        let started = Instant::now();
+        match CutMirror::resume(Arc::clone(&entry.served), cut) {
+            Ok((mirror, update)) => self.start_model(entry, mirror, update, started).await,
+            Err(e) => self.fail(ErrorCode::BadResume, e.to_string(), false).await,
+        }
+    }
+
+    /// ModelInfo (the startup phase), then the first Update of the new mirror.
+    async fn start_model(
+        &mut self,
+        entry: Arc<ModelEntry>,
+        mirror: CutMirror,
+        update: Update,
+        started: Instant,
+    ) -> Flow {
+        self.pending_view = None;
+        self.open = None;
+        if let Flow::Close = self.check_memory(mirror.memory_bytes()).await {
+            return Flow::Close;
+        }
+        if self
+            .send(&ServerMsg::ModelInfo(entry.info.clone()))
+            .await
+            .is_err()
+        {
+            return Flow::Close;
+        }
+        self.open = Some(OpenModel { entry, mirror });
+        self.send_update(update, started).await
+    }
+
+    async fn check_memory(&mut self, used: usize) -> Flow {
+        let cap = self.state.limits.session_memory_bytes;
+        if used > cap {
+            let text = format!("session needs {used} bytes, cap is {cap}");
+            return self.fail(ErrorCode::MemoryLimit, text, true).await;
+        }
+        Flow::Continue
+    }
+
+    async fn view(&mut self, view: View) -> Flow {
+        if self.open.is_none() {
+            return self
+                .fail(ErrorCode::NoModelOpen, "View before OpenModel", false)
+                .await;
+        }
+        if let Err(e) = view.validate() {
+            return self.fail(ErrorCode::BadView, e.to_string(), false).await;
+        }
+        let now = Instant::now();
+        if self.pending_view.is_none() && self.view_bucket.try_take(now) {
+            return self.refine(&view).await;
+        }
+        if self.pending_view.replace(view).is_some() {
+            self.state.metrics.view_coalesced();
+        }
+        Flow::Continue
+    }
+
+    async fn refine(&mut self, view: &View) -> Flow {
+        let started = Instant::now();
+        let Some(open) = self.open.as_mut() else {
+            return Flow::Continue;
+        };
+        match open.mirror.apply_view(view) {
+            Ok(update) => {
+                let used = open.mirror.memory_bytes();
+                if let Flow::Close = self.check_memory(used).await {
+                    return Flow::Close;
+                }
+                self.send_update(update, started).await
+            }
+            Err(CutError::BadView(e)) => self.fail(ErrorCode::BadView, e.to_string(), false).await,
+            Err(e) => self.fail(ErrorCode::Internal, e.to_string(), false).await,
+        }
+    }
+
+    async fn send_update(&mut self, update: Update, started: Instant) -> Flow {
+        if let Some(open) = &self.open {
+            tracing::trace!(
+                peer = %self.peer,
+                model = %open.entry.info.name,
+                seq = update.seq,
+                ops = update.ops.len(),
+                "update"
+            );
+        }
+        match self.send(&ServerMsg::Update(update)).await {
+            Ok(()) => {
+                self.state.metrics.update_sent(started.elapsed());
+                Flow::Continue
+            }
+            Err(_) => Flow::Close,
+        }
+    }
+}

@@ -1,0 +1,55 @@
+//! The one seam between the session logic and the wire: a transport yields decoded client
+//! messages and sends server messages, whether it is a framed TCP stream or a WebSocket.
+//! Errors are classified here so the session can answer each with the right code.
+
+use cas_protocol::msg::{ClientMsg, DecodeError, EncodeError, ServerMsg};
+use thiserror::Error;
+
+/// Why no message could be read. Each ends the session.
+#[derive(Debug, Error)]
+pub enum RecvError {
+    #[error("frame of {len} bytes exceeds the limit of {max}")]
+    TooLarge { len: u64, max: usize },
+    #[error("zero-length frame")]
+    EmptyFrame,
+    #[error("undecodable message: {0}")]
+    Malformed(#[from] DecodeError),
+    #[error("text WebSocket message; only binary messages carry the protocol")]
+    TextMessage,
+    #[error("frame left half-sent past the frame timeout")]
+    FrameTimeout,
+    #[error("connection closed in the middle of a frame")]
+    TruncatedFrame,
+    #[error("i/o: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("websocket: {0}")]
+    WebSocket(String),
+}
+
+/// Why a message could not be sent. Each ends the session.
+#[derive(Debug, Error)]
+pub enum SendError {
+    #[error(transparent)]
+    Encode(#[from] EncodeError),
+    #[error("i/o: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("websocket: {0}")]
+    WebSocket(String),
+    #[error("peer did not take the message within the write timeout")]
+    Timeout,
+}
+
+/// A bidirectional message channel to one client.
+pub(crate) trait Transport: Send {
+    /// The next message and the bytes it took on the wire; `Ok(None)` on a clean close.
+    /// Must be cancel-safe: the session polls it inside `select!`.
+    fn recv(
+        &mut self,
+    ) -> impl Future<Output = Result<Option<(ClientMsg, usize)>, RecvError>> + Send;
+
+    /// Writes one message; returns the bytes put on the wire (framing included).
+    fn send(&mut self, msg: &ServerMsg) -> impl Future<Output = Result<usize, SendError>> + Send;
+
+    /// Best-effort orderly close.
+    fn close(&mut self) -> impl Future<Output = ()> + Send;
+}

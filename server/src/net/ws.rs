@@ -1,0 +1,92 @@
+//! WebSocket transport: one binary message per protocol payload, no length prefix. The
+//! message size limit is enforced by the WebSocket layer (configured at upgrade) and again here.
+
+use std::time::Duration;
+
+use axum::extract::ws::{Message, WebSocket};
+use cas_protocol::msg::{ClientMsg, ServerMsg, decode_client, encode_server};
+use tokio::time::timeout;
+
+use super::transport::{RecvError, SendError, Transport};
+
+pub(crate) struct WsTransport {
+    socket: WebSocket,
+    max_frame_bytes: usize,
+    write_timeout: Duration,
+}
+
+impl WsTransport {
+    pub(crate) fn new(socket: WebSocket, limits: &super::Limits) -> Self {
+        Self {
+            socket,
+            max_frame_bytes: limits.max_frame_bytes,
+            write_timeout: limits.write_timeout,
+        }
+    }
+}
+
+/// Header bytes of an unmasked (server → client) binary frame carrying `len` bytes.
+fn server_frame_header_bytes(len: usize) -> usize {
+    match len {
+        0..=125 => 2,
+        126..=65_535 => 4,
+        _ => 10,
+    }
+}
+
+impl Transport for WsTransport {
+    async fn recv(&mut self) -> Result<Option<(ClientMsg, usize)>, RecvError> {
+        loop {
+            let Some(message) = self.socket.recv().await else {
+                return Ok(None);
+            };
+            match message.map_err(|e| RecvError::WebSocket(e.to_string()))? {
+                Message::Binary(bytes) => {
+                    if bytes.len() > self.max_frame_bytes {
+                        return Err(RecvError::TooLarge {
+                            len: bytes.len() as u64,
+                            max: self.max_frame_bytes,
+                        });
+                    }
+                    if bytes.is_empty() {
+                        return Err(RecvError::EmptyFrame);
+                    }
+                    // Client frames are masked: 4 mask bytes on top of the header.
+                    let wire = bytes.len() + server_frame_header_bytes(bytes.len()) + 4;
+                    return Ok(Some((decode_client(&bytes)?, wire)));
+                }
+                Message::Text(_) => return Err(RecvError::TextMessage),
+                Message::Close(_) => return Ok(None),
+                // The WebSocket layer answers pings itself.
+                Message::Ping(_) | Message::Pong(_) => {}
+            }
+        }
+    }
+
+    async fn send(&mut self, msg: &ServerMsg) -> Result<usize, SendError> {
+        let payload = encode_server(msg)?;
+        let wire = payload.len() + server_frame_header_bytes(payload.len());
+        timeout(
+            self.write_timeout,
+            self.socket.send(Message::Binary(payload.into())),
+        )
+        .await
+        .map_err(|_| SendError::Timeout)?
+        .map_err(|e| SendError::WebSocket(e.to_string()))?;
+        Ok(wire)
+    }
+
+    async fn close(&mut self) {
+        let _ = timeout(self.write_timeout, self.socket.send(Message::Close(None))).await;
+        // Wait (briefly) for the client's Close so queued client data does not turn the
+        // close into a reset that could swallow the last messages sent.
+        let _ = timeout(super::tcp::LINGER, async {
+            while let Some(Ok(message)) = self.socket.recv().await {
+                if matches!(message, Message::Close(_)) {
+                    break;
+                }
+            }
+        })
+        .await;
+    }
+}

@@ -1,0 +1,128 @@
+//! The `serve` subcommand: load every archive once, bind the TCP and HTTP listeners and stream
+//! until SIGINT/SIGTERM. Model names are the archives' file stems.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Args;
+use tokio::net::TcpListener;
+
+use crate::net::{self, Limits, Listeners, ModelEntry, ServerState};
+
+/// Stream archives to TCP and WebSocket clients; serve the web client over HTTP.
+#[derive(Args, Debug, Clone)]
+pub struct ServeArgs {
+    /// Archives to serve (`.cas`); each is named after its file stem.
+    #[arg(required = true, value_name = "MODEL.cas")]
+    pub models: Vec<PathBuf>,
+    /// Raw TCP listener (length-prefixed frames).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:7878")]
+    pub tcp: SocketAddr,
+    /// Do not open the TCP listener.
+    #[arg(long)]
+    pub no_tcp: bool,
+    /// HTTP listener: web client, `/ws`, `/healthz`, `/metrics`.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
+    pub http: SocketAddr,
+    /// Do not open the HTTP listener.
+    #[arg(long)]
+    pub no_http: bool,
+    /// Directory with the web client's files (placeholder page when absent).
+    #[arg(long = "static", value_name = "DIR")]
+    pub static_dir: Option<PathBuf>,
+    /// Concurrent clients; one more is refused with TooManyClients.
+    #[arg(long, default_value_t = Limits::default().max_clients)]
+    pub max_clients: usize,
+    /// Largest message a client may send, bytes.
+    #[arg(long, default_value_t = Limits::default().max_frame_bytes)]
+    pub max_frame_bytes: usize,
+    /// Seconds without a message before a session is closed.
+    #[arg(long, default_value_t = Limits::default().idle_timeout.as_secs())]
+    pub idle_timeout_s: u64,
+    /// Seconds a TCP frame may stay half-sent.
+    #[arg(long, default_value_t = Limits::default().frame_timeout.as_secs())]
+    pub frame_timeout_s: u64,
+    /// Memory cap of one session's cut mirror, MiB.
+    #[arg(long, default_value_t = Limits::default().session_memory_bytes >> 20)]
+    pub session_memory_mib: usize,
+    /// Views refined per second per session; more are coalesced to the newest.
+    #[arg(long, default_value_t = Limits::default().views_per_sec)]
+    pub views_per_sec: f64,
+    /// Name sent in Welcome.
+    #[arg(long, default_value = "cas-server")]
+    pub name: String,
+}
+
+impl ServeArgs {
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_clients: self.max_clients,
+            max_frame_bytes: self.max_frame_bytes.max(1),
+            idle_timeout: Duration::from_secs(self.idle_timeout_s.max(1)),
+            frame_timeout: Duration::from_secs(self.frame_timeout_s.max(1)),
+            session_memory_bytes: self.session_memory_mib.saturating_mul(1 << 20),
+            views_per_sec: self.views_per_sec,
+            ..Limits::default()
+        }
+    }
+}
+
+/// Runs the server to completion (a signal), on its own multi-threaded runtime.
+pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
+    if args.no_tcp && args.no_http {
+        anyhow::bail!("--no-tcp and --no-http together leave nothing to serve");
+    }
+    let mut models = Vec::with_capacity(args.models.len());
+    for path in &args.models {
+        let entry =
+            ModelEntry::load(path).with_context(|| format!("loading {}", path.display()))?;
+        tracing::info!(
+            model = %entry.info.name,
+            nodes = entry.info.nodes,
+            input_points = entry.info.input_points,
+            "model loaded"
+        );
+        models.push(entry);
+    }
+    let state = ServerState::new(
+        args.name.clone(),
+        models,
+        args.limits(),
+        args.static_dir.clone(),
+    )?;
+    let state = Arc::new(state);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let tcp = match args.no_tcp {
+            true => None,
+            false => Some(bind(args.tcp, "TCP").await?),
+        };
+        let http = match args.no_http {
+            true => None,
+            false => Some(bind(args.http, "HTTP").await?),
+        };
+        let names: Vec<&str> = state.models().map(|m| m.info.name.as_str()).collect();
+        println!("serving {} model(s): {}", names.len(), names.join(", "));
+        if let Some(l) = &http {
+            let addr = l.local_addr()?;
+            println!("browser: http://{addr}/   WebSocket: ws://{addr}/ws");
+        }
+        if let Some(l) = &tcp {
+            println!("TCP clients: tcp://{}", l.local_addr()?);
+        }
+        net::run(Listeners { tcp, http }, state, net::shutdown::signal()).await;
+        anyhow::Ok(())
+    })
+}
+
+async fn bind(addr: SocketAddr, what: &str) -> anyhow::Result<TcpListener> {
+    TcpListener::bind(addr)
+        .await
+        .with_context(|| format!("binding the {what} listener on {addr}"))
+}
