@@ -31,9 +31,11 @@ use crate::sobol::{SobolSequence, unit_f32};
 /// Scale that turns the thesis' 3-D radial form into unit variance per axis.
 pub const RADIAL_STD_CORRECTION: f64 = 1.224_744_871_391_589;
 
-/// Sobol index of point 0. Index 0 would give u = 0 in every dimension; the sequence starts at
-/// 1 as in the thesis-era generators (its first point is u = ½ everywhere).
-pub const FIRST_SOBOL_INDEX: u32 = 1;
+/// Sobol index of point 0. Index 0 gives u = 0 in every dimension, so r₀ = 1 − u₀ = 1, τ = 0
+/// and the first point of every node lies exactly at its means (position, normal, colour).
+/// That matters because most nodes of a converged view-dependent cut are drawn with one point
+/// (Table 3.1, α = 1 1 1): starting at index 1 would put that point ≈ 1.44 σ_p¹ off the mean.
+pub const FIRST_SOBOL_INDEX: u32 = 0;
 
 /// Points per node covered by the shared quasi-random table; later points are computed on
 /// the fly with the same arithmetic.
@@ -166,11 +168,14 @@ mod tests {
 
     #[test]
     fn first_sample_and_table_agree_with_direct_evaluation() {
-        // Sobol index 1 is u = ½ everywhere: τ = √(2 ln 2), direction (−1, 0, 0).
+        // Point 0 is Sobol index 0 (u = 0 everywhere): τ = 0, so it sits at the means.
         let first = quasi_table()[0];
+        assert_eq!(first.to_array(), [0.0; 8]);
+        // Point 1 is Sobol index 1, u = ½ everywhere: τ = √(2 ln 2), direction (−1, 0, 0).
+        let second = quasi_table()[1];
         let tau = (2.0 * 2f64.ln()).sqrt();
-        assert!((f64::from(first.position[0]) + RADIAL_STD_CORRECTION * tau).abs() < 1e-6);
-        assert!(first.position[1].abs() < 1e-6 && first.position[2] == 0.0);
+        assert!((f64::from(second.position[0]) + RADIAL_STD_CORRECTION * tau).abs() < 1e-6);
+        assert!(second.position[1].abs() < 1e-6 && second.position[2] == 0.0);
         assert_eq!(quasi_table()[700], quasi_unit_samples(700, 1)[0]);
         assert!(
             quasi_table()
