@@ -2,7 +2,7 @@
 //! the GPU shader mirrors.
 //!
 //! Point i of a node, from its [`UnitSample`] `g` (see [`unit_sample`]; in `Quasi` mode the
-//! Sobol point of index `i + 1`, shared by all nodes):
+//! Sobol point of index `i + FIRST_SOBOL_INDEX` = `i`, shared by all nodes):
 //!
 //! 1. position `= μ_p + (σ_p¹ g.p₀) f_p¹ + (σ_p² g.p₁) f_p² + (σ_p³ g.p₂) f_p³`
 //! 2. normal: `α = σ_n¹ g.n₀`, `β = σ_n² g.n₁`, then [`exp_map::wrap_normal`]:
