@@ -214,4 +214,29 @@ fn build_inspect_eval_on_bunny() {
     let csv = String::from_utf8_lossy(&sweep.stdout).into_owned();
     assert_eq!(csv.lines().count(), 4, "{csv}");
     assert!(csv.starts_with("level,nodes_in_cut,"), "{csv}");
+
+    // Without the point map the file is smaller and eval says it fell back to the whole model.
+    let small_path = dir.path().join("small.cas");
+    let small = small_path.to_str().unwrap();
+    let out = run(&[
+        "-q",
+        "build",
+        input,
+        "-o",
+        small,
+        "--no-point-map",
+        "--leaf-size",
+        "30",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let info_small = json(&run(&["inspect", small, "--json"]));
+    assert_eq!(info_small.get("has_point_map"), Some(&Value::Bool(false)));
+    assert!(num(&info_small, "leaves") < leaves && num(&info_small, "archive_bytes") < bytes);
+    let eval = json(&run(&["-q", "eval", small, "--against", input, "--json"]));
+    assert_eq!(
+        eval.get("matching").and_then(Value::as_str),
+        Some("whole_model")
+    );
+    let text = run(&["-q", "eval", small, "--against", input]);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("no point map"));
 }
