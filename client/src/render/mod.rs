@@ -11,6 +11,7 @@ pub mod gpu_node;
 pub mod headless;
 pub mod image;
 pub mod node_store;
+pub mod orbit;
 pub mod settings;
 pub mod shading;
 pub mod software;

@@ -1,0 +1,226 @@
+//! `cas-desktop render`: an offscreen render with no window. Connects to the server, opens a
+//! model, reports one camera until the cut has converged (an Update with `converged` and no
+//! ops), then renders the cut with the chosen backend (GPU generation, CPU generation, or the
+//! software rasteriser — also the fallback when no adapter exists) and writes a PNG and,
+//! with `--json`, the stats on stdout.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use cas_client::app::stream::{StreamClient, sync_store};
+use cas_client::render::headless::{Backend, HeadlessRenderer};
+use cas_client::render::orbit::{OrbitCamera, UpAxis};
+use cas_client::render::{RenderMode, RenderSettings, Sampling};
+use cas_protocol::msg::Camera;
+use clap::{Args, ValueEnum};
+use glam::Vec3;
+use serde::Serialize;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    Gpu,
+    Cpu,
+    Software,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    Points,
+    Means,
+    Squares,
+    Ellipses,
+    Ellipsoids,
+}
+
+/// Render a model offscreen once its cut has converged, and write a PNG.
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    /// Server address: tcp://HOST:PORT or HOST:PORT.
+    #[arg(long)]
+    pub server: String,
+    /// Model name (as listed in Welcome).
+    #[arg(long)]
+    pub model: String,
+    /// EYE,TARGET,UP as nine comma-separated numbers, model-local; default: fitted in view.
+    #[arg(long, value_name = "EX,EY,EZ,TX,TY,TZ,UX,UY,UZ")]
+    pub camera: Option<String>,
+    /// Image size, WxH pixels.
+    #[arg(long, default_value = "1024x1024")]
+    pub size: String,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print the stats as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[arg(long, value_enum, default_value = "gpu")]
+    pub backend: BackendArg,
+    #[arg(long, value_enum, default_value = "points")]
+    pub mode: ModeArg,
+    /// Pseudo-random instead of quasi-random sampling.
+    #[arg(long)]
+    pub pseudo: bool,
+    /// Unlit: raw colours.
+    #[arg(long)]
+    pub unlit: bool,
+    /// Up axis of the fitted camera (default: guessed from the bounding box).
+    #[arg(long)]
+    pub up: Option<char>,
+    /// Give up waiting for convergence after this many seconds.
+    #[arg(long, default_value_t = 120)]
+    pub timeout_s: u64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct RenderReport {
+    pub model: String,
+    pub server: String,
+    pub size: [u32; 2],
+    pub camera: Camera,
+    pub backend: String,
+    pub device: String,
+    pub views_sent: u32,
+    pub updates: u64,
+    pub splits: u64,
+    pub merges: u64,
+    pub payload_bytes: u64,
+    pub bytes_received: u64,
+    pub bytes_sent: u64,
+    pub converge_s: f64,
+    pub cut_len: usize,
+    pub nodes_drawn: u64,
+    pub visible_nodes: Option<u64>,
+    pub generated_points: Option<u64>,
+    pub uploaded_node_bytes: u64,
+    pub uploaded_point_bytes: u64,
+    pub render_s: f64,
+    pub covered_pixels: usize,
+    pub out: PathBuf,
+}
+
+pub fn parse_size(s: &str) -> anyhow::Result<[u32; 2]> {
+    let (w, h) = s.split_once(['x', 'X']).context("size must be WxH")?;
+    let size = [w.trim().parse()?, h.trim().parse()?];
+    if size.iter().any(|&v: &u32| v == 0 || v > 16_384) {
+        bail!("size {s} outside 1..=16384");
+    }
+    Ok(size)
+}
+
+/// Nine numbers → a camera with the fitted camera's field of view and clip planes scaled to
+/// the model.
+pub fn parse_camera(s: &str, scene_radius: f32) -> anyhow::Result<Camera> {
+    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>()).collect::<Result<_, _>>()?;
+    let [ex, ey, ez, tx, ty, tz, ux, uy, uz] = v[..] else {
+        bail!("--camera takes nine numbers, got {}", v.len());
+    };
+    let (eye, target) = (Vec3::new(ex, ey, ez), Vec3::new(tx, ty, tz));
+    let distance = (eye - target).length();
+    Ok(Camera {
+        eye: eye.into(),
+        target: target.into(),
+        up: [ux, uy, uz],
+        fov_y_rad: std::f32::consts::FRAC_PI_4,
+        near: (1e-3 * distance).max(1e-5 * scene_radius),
+        far: distance + 2.0 * scene_radius,
+    })
+}
+
+pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
+    let size = parse_size(&args.size)?;
+    let mut client = StreamClient::connect(&args.server, "cas-desktop render")?;
+    let info = client.open(&args.model)?.clone();
+    let (lo, hi) = (Vec3::from(info.codec.quant.bbox_min), Vec3::from(info.codec.quant.bbox_max));
+    let up = match args.up {
+        Some('y' | 'Y') => UpAxis::Y,
+        Some('z' | 'Z') => UpAxis::Z,
+        Some(c) => bail!("--up takes y or z, not {c}"),
+        None => UpAxis::guess(lo, hi),
+    };
+    let fitted = OrbitCamera::fit(lo, hi, up);
+    let camera = match &args.camera {
+        Some(s) => parse_camera(s, fitted.scene_radius)?,
+        None => fitted.camera(),
+    };
+    let started = Instant::now();
+    let views_sent = client.converge(&camera, size, None, Duration::from_secs(args.timeout_s))?;
+    let converge_s = started.elapsed().as_secs_f64();
+    let backend = match args.backend {
+        BackendArg::Gpu => Backend::Gpu,
+        BackendArg::Cpu => Backend::Cpu,
+        BackendArg::Software => Backend::Software,
+    };
+    let mut renderer = match HeadlessRenderer::new(backend) {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!("{e}; falling back to the software rasteriser");
+            HeadlessRenderer::new(Backend::Software)?
+        }
+    };
+    let session = client.session().context("no session")?;
+    let synced = sync_store(renderer.nodes(), session);
+    if let Some((id, why)) = synced.failed.first() {
+        tracing::warn!("{} nodes not drawn (first: {id:?}: {why})", synced.failed.len());
+    }
+    let settings = RenderSettings {
+        mode: match args.mode {
+            ModeArg::Points => RenderMode::Points,
+            ModeArg::Means => RenderMode::NodeMeans,
+            ModeArg::Squares => RenderMode::SquareSplats,
+            ModeArg::Ellipses => RenderMode::EllipticalSplats,
+            ModeArg::Ellipsoids => RenderMode::Ellipsoids,
+        },
+        sampling: if args.pseudo { Sampling::Pseudo } else { Sampling::Quasi },
+        shading: cas_client::render::Shading { lit: !args.unlit, ..Default::default() },
+        ..RenderSettings::default()
+    };
+    let t = Instant::now();
+    let (image, stats) = renderer.render_image(&camera, size, &settings)?;
+    let render_s = t.elapsed().as_secs_f64();
+    image.save_png(&args.out)?;
+    Ok(RenderReport {
+        model: info.name.clone(),
+        server: args.server.clone(),
+        size,
+        camera,
+        backend: format!("{:?}", args.backend).to_lowercase(),
+        device: renderer.describe(),
+        views_sent,
+        updates: client.stats.updates,
+        splits: client.stats.splits,
+        merges: client.stats.merges,
+        payload_bytes: client.stats.payload_bytes,
+        bytes_received: client.link().bytes_in(),
+        bytes_sent: client.link().bytes_out(),
+        converge_s,
+        cut_len: session.cut_len(),
+        nodes_drawn: stats.nodes,
+        visible_nodes: stats.visible_nodes,
+        generated_points: stats.generated_points,
+        uploaded_node_bytes: stats.uploaded_node_bytes,
+        uploaded_point_bytes: stats.uploaded_point_bytes,
+        render_s,
+        covered_pixels: image.covered_pixels(),
+        out: args.out.clone(),
+    })
+}
+
+/// Runs the subcommand and prints its report.
+pub fn main(args: &RenderArgs) -> anyhow::Result<()> {
+    let report = run(args)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        eprintln!(
+            "{}: {} nodes, {} points, {:.2} s to converge, {:.3} s to render on {} -> {}",
+            report.model,
+            report.cut_len,
+            report.generated_points.unwrap_or(0),
+            report.converge_s,
+            report.render_s,
+            report.device,
+            report.out.display()
+        );
+    }
+    Ok(())
+}

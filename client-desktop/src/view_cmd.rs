@@ -1,0 +1,36 @@
+//! `cas-desktop view`: the native viewer window (eframe with the wgpu renderer). Optional
+//! `--server`/`--model` connect at start; `--exit-after-s` and `--screenshot` make scripted
+//! runs (e.g. under Xvfb) possible.
+
+use std::path::PathBuf;
+
+use anyhow::anyhow;
+use cas_client::app::viewer::{ViewerOptions, run};
+use clap::Args;
+
+/// Open the viewer window.
+#[derive(Args, Debug, Clone)]
+pub struct ViewArgs {
+    /// Server to connect to at start: tcp://HOST:PORT.
+    #[arg(long)]
+    pub server: Option<String>,
+    /// Model to open at start.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Close the window after this many seconds.
+    #[arg(long)]
+    pub exit_after_s: Option<f64>,
+    /// Save the view as PNG when closing after --exit-after-s.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+}
+
+pub fn main(args: &ViewArgs) -> anyhow::Result<()> {
+    run(ViewerOptions {
+        server: args.server.clone(),
+        model: args.model.clone(),
+        exit_after_s: args.exit_after_s,
+        screenshot_on_exit: args.screenshot.clone(),
+    })
+    .map_err(|e| anyhow!("viewer: {e}"))
+}
