@@ -1,6 +1,12 @@
-//! placeholder
+//! `cas-client` is everything a viewer of streamed context-aware samples shares, native or web:
+//! the connection to the server, the session that mirrors the client's cut from the server's
+//! Updates, the renderer that turns nodes into points, and camera paths. Desktop and browser
+//! front ends are thin shells around it.
+
 #[cfg(not(target_arch = "wasm32"))]
 pub mod app;
 pub mod camera_path;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod connection;
 pub mod render;
 pub mod session;

@@ -188,4 +188,5 @@ pub async fn run(
         tracing::debug!("http listener did not drain in time");
         task.abort();
     }
+    tracing::info!("server stopped");
 }

@@ -1,0 +1,190 @@
+//! Native client transport (TCP and WebSocket) to the streaming server, used by the headless
+//! probe, the desktop app and tests. Both speak the same payloads (`cas_protocol::msg`): TCP with
+//! the u32 length prefix of `cas_protocol::frame`, WebSocket one binary message per payload.
+//! Every byte read from or written to the socket is counted, framing and handshake included,
+//! so bandwidth figures are what the link really carried. On wasm32, `web.rs` (the page's
+//! WebSocket) is compiled as this module instead (see the crate root).
+
+mod counting;
+mod endpoint;
+
+#[cfg(test)]
+mod tests;
+
+use std::sync::Arc;
+
+use cas_protocol::frame::{self, FrameError};
+use cas_protocol::msg::{
+    ClientMsg, DecodeError, EncodeError, ServerMsg, decode_server, encode_client,
+};
+use futures_util::{SinkExt, StreamExt};
+use thiserror::Error;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+use tokio_tungstenite::WebSocketStream;
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
+
+pub use counting::ByteCounters;
+pub use endpoint::{Endpoint, TransportKind};
+
+use counting::CountingStream;
+
+/// Why a connection failed or a message could not be exchanged.
+#[derive(Debug, Error)]
+pub enum ConnError {
+    #[error("bad server address {0:?}: expected tcp://HOST:PORT or ws://HOST:PORT/PATH")]
+    BadUrl(String),
+    #[error("i/o: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("websocket: {0}")]
+    WebSocket(String),
+    #[error("server sent an invalid frame: {0}")]
+    Frame(FrameError),
+    #[error("server sent an undecodable message: {0}")]
+    Decode(#[from] DecodeError),
+    #[error(transparent)]
+    Encode(#[from] EncodeError),
+    #[error("server sent a text WebSocket message")]
+    TextMessage,
+    #[error("connection closed by the server")]
+    Closed,
+}
+
+impl From<tokio_tungstenite::tungstenite::Error> for ConnError {
+    fn from(e: tokio_tungstenite::tungstenite::Error) -> Self {
+        use tokio_tungstenite::tungstenite::Error as E;
+        match e {
+            E::ConnectionClosed | E::AlreadyClosed => ConnError::Closed,
+            E::Io(io) => ConnError::Io(io),
+            other => ConnError::WebSocket(other.to_string()),
+        }
+    }
+}
+
+enum Inner {
+    Tcp { stream: CountingStream<TcpStream>, buf: Vec<u8> },
+    Ws(Box<WebSocketStream<CountingStream<TcpStream>>>),
+}
+
+/// One connection to a server.
+pub struct Connection {
+    inner: Inner,
+    endpoint: Endpoint,
+    counters: Arc<ByteCounters>,
+}
+
+impl std::fmt::Debug for Connection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Connection")
+            .field("endpoint", &self.endpoint)
+            .field("bytes_in", &self.bytes_in())
+            .field("bytes_out", &self.bytes_out())
+            .finish()
+    }
+}
+
+impl Connection {
+    /// Connects to `tcp://HOST:PORT` or `ws://HOST:PORT/PATH`.
+    pub async fn connect(url: &str) -> Result<Self, ConnError> {
+        let endpoint = Endpoint::parse(url)?;
+        let tcp = TcpStream::connect(endpoint.authority()).await?;
+        // Updates are latency-bound and written whole; do not let Nagle hold small Views.
+        tcp.set_nodelay(true)?;
+        let counters = Arc::new(ByteCounters::default());
+        let stream = CountingStream::new(tcp, Arc::clone(&counters));
+        let inner = match endpoint.kind {
+            TransportKind::Tcp => Inner::Tcp { stream, buf: Vec::new() },
+            TransportKind::WebSocket => {
+                let config = WebSocketConfig::default()
+                    .max_message_size(Some(frame::MAX_FRAME_BYTES))
+                    .max_frame_size(Some(frame::MAX_FRAME_BYTES));
+                let (ws, _response) = tokio_tungstenite::client_async_with_config(
+                    endpoint.url.as_str(),
+                    stream,
+                    Some(config),
+                )
+                .await?;
+                Inner::Ws(Box::new(ws))
+            }
+        };
+        Ok(Self { inner, endpoint, counters })
+    }
+
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    /// Bytes received on the socket so far (payloads, framing, handshake).
+    pub fn bytes_in(&self) -> u64 {
+        self.counters.bytes_in()
+    }
+
+    /// Bytes sent on the socket so far (payloads, framing, handshake).
+    pub fn bytes_out(&self) -> u64 {
+        self.counters.bytes_out()
+    }
+
+    /// Shared counters, readable while the connection is borrowed elsewhere.
+    pub fn counters(&self) -> Arc<ByteCounters> {
+        Arc::clone(&self.counters)
+    }
+
+    pub async fn send(&mut self, msg: &ClientMsg) -> Result<(), ConnError> {
+        let payload = encode_client(msg)?;
+        match &mut self.inner {
+            Inner::Tcp { stream, .. } => {
+                let mut framed = Vec::with_capacity(frame::PREFIX_BYTES + payload.len());
+                frame::write_frame(&payload, &mut framed).map_err(ConnError::Frame)?;
+                stream.write_all(&framed).await?;
+            }
+            Inner::Ws(ws) => ws.send(Message::Binary(payload.into())).await?,
+        }
+        Ok(())
+    }
+
+    /// The next server message; `ConnError::Closed` once the server has closed.
+    /// Cancel-safe: partial TCP frames stay buffered in `self`.
+    pub async fn recv(&mut self) -> Result<ServerMsg, ConnError> {
+        match &mut self.inner {
+            Inner::Tcp { stream, buf } => loop {
+                match frame::parse(buf) {
+                    Ok((payload, used)) => {
+                        let msg = decode_server(payload);
+                        buf.drain(..used);
+                        return Ok(msg?);
+                    }
+                    Err(FrameError::Incomplete) => {}
+                    Err(e) => return Err(ConnError::Frame(e)),
+                }
+                buf.reserve(16 * 1024);
+                if stream.read_buf(buf).await? == 0 {
+                    return Err(ConnError::Closed);
+                }
+            },
+            Inner::Ws(ws) => loop {
+                match ws.next().await {
+                    None => return Err(ConnError::Closed),
+                    Some(message) => match message? {
+                        Message::Binary(bytes) => return Ok(decode_server(&bytes)?),
+                        Message::Text(_) => return Err(ConnError::TextMessage),
+                        Message::Close(_) => return Err(ConnError::Closed),
+                        Message::Ping(_) | Message::Pong(_) | Message::Frame(_) => {}
+                    },
+                }
+            },
+        }
+    }
+
+    /// Orderly close (best effort): Bye is the caller's to send; this ends the transport.
+    pub async fn close(&mut self) {
+        match &mut self.inner {
+            Inner::Tcp { stream, .. } => {
+                let _ = stream.shutdown().await;
+            }
+            Inner::Ws(ws) => {
+                let _ = ws.close(None).await;
+            }
+        }
+    }
+}

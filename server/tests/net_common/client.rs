@@ -1,0 +1,180 @@
+//! Raw TCP and WebSocket test clients: typed messages for the happy path, raw bytes for
+//! fault injection, every wait bounded by [`super::STEP`].
+
+use std::net::SocketAddr;
+
+use cas_protocol::frame;
+use cas_protocol::msg::{
+    ClientMsg, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, ServerMsg, Update,
+    decode_server, encode_client,
+};
+use futures_util::{SinkExt, StreamExt};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+use tokio::time::timeout;
+use tokio_tungstenite::tungstenite::Message;
+
+use super::{CutTracker, MODEL, STEP, TestServer};
+
+/// A test client over either transport; raw access for fault injection.
+pub enum Client {
+    Tcp { stream: TcpStream, buf: Vec<u8> },
+    Ws(Box<tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<TcpStream>>>),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Tcp,
+    Ws,
+}
+
+impl Client {
+    pub async fn connect(server: &TestServer, kind: Kind) -> Self {
+        match kind {
+            Kind::Tcp => Self::tcp(server.tcp).await,
+            Kind::Ws => Self::ws(server.http).await,
+        }
+    }
+
+    pub async fn tcp(addr: SocketAddr) -> Self {
+        let stream = timeout(STEP, TcpStream::connect(addr))
+            .await
+            .expect("connect")
+            .expect("tcp");
+        Client::Tcp {
+            stream,
+            buf: Vec::new(),
+        }
+    }
+
+    pub async fn ws(addr: SocketAddr) -> Self {
+        let url = format!("ws://{addr}/ws");
+        let (socket, _) = timeout(STEP, tokio_tungstenite::connect_async(url))
+            .await
+            .expect("ws connect in time")
+            .expect("ws connect");
+        Client::Ws(Box::new(socket))
+    }
+
+    pub async fn send(&mut self, msg: &ClientMsg) {
+        let payload = encode_client(msg).expect("encode");
+        match self {
+            Client::Tcp { .. } => {
+                let mut framed = Vec::new();
+                frame::write_frame(&payload, &mut framed).expect("frame");
+                self.send_raw(&framed).await;
+            }
+            Client::Ws(_) => self.send_raw(&payload).await,
+        }
+    }
+
+    /// Bytes as they are: TCP bytes on the stream, or one binary WebSocket message.
+    pub async fn send_raw(&mut self, bytes: &[u8]) {
+        let sent = match self {
+            Client::Tcp { stream, .. } => stream.write_all(bytes).await.is_ok(),
+            Client::Ws(ws) => ws
+                .send(Message::Binary(bytes.to_vec().into()))
+                .await
+                .is_ok(),
+        };
+        // A server that already closed is fine here; the caller checks what it answered.
+        let _ = sent;
+    }
+
+    /// The next message; `None` once the server closed (or reset) the connection.
+    pub async fn recv(&mut self) -> Option<ServerMsg> {
+        timeout(STEP, self.recv_inner())
+            .await
+            .expect("server answered in time")
+    }
+
+    async fn recv_inner(&mut self) -> Option<ServerMsg> {
+        match self {
+            Client::Tcp { stream, buf } => loop {
+                match frame::parse(buf) {
+                    Ok((payload, used)) => {
+                        let msg = decode_server(payload).expect("server sent a valid message");
+                        buf.drain(..used);
+                        return Some(msg);
+                    }
+                    Err(frame::FrameError::Incomplete) => {}
+                    Err(e) => panic!("server sent an invalid frame: {e}"),
+                }
+                match stream.read_buf(buf).await {
+                    Ok(0) | Err(_) => return None,
+                    Ok(_) => {}
+                }
+            },
+            Client::Ws(ws) => loop {
+                match ws.next().await {
+                    Some(Ok(Message::Binary(bytes))) => {
+                        return Some(decode_server(&bytes).expect("server sent a valid message"));
+                    }
+                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return None,
+                    Some(Ok(_)) => {}
+                }
+            },
+        }
+    }
+
+    /// Asserts the server closes the connection, skipping anything sent before.
+    pub async fn expect_closed(&mut self) {
+        while let Some(msg) = self.recv().await {
+            assert!(
+                matches!(msg, ServerMsg::Error { .. } | ServerMsg::Bye),
+                "unexpected {msg:?}"
+            );
+        }
+    }
+
+    pub async fn hello(&mut self) -> Vec<ModelSummary> {
+        self.send(&ClientMsg::Hello {
+            version: PROTOCOL_VERSION,
+            client_name: "test".into(),
+        })
+        .await;
+        match self.recv().await {
+            Some(ServerMsg::Welcome {
+                version, models, ..
+            }) => {
+                assert_eq!(version, PROTOCOL_VERSION);
+                models
+            }
+            other => panic!("expected Welcome, got {other:?}"),
+        }
+    }
+
+    /// Hello + OpenModel; returns the model info and the tracked initial cut.
+    pub async fn open(&mut self) -> (ModelInfo, CutTracker) {
+        self.hello().await;
+        self.send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        let info = match self.recv().await {
+            Some(ServerMsg::ModelInfo(info)) => info,
+            other => panic!("expected ModelInfo, got {other:?}"),
+        };
+        let mut tracker = CutTracker::default();
+        tracker.apply(&self.expect_update().await);
+        (info, tracker)
+    }
+
+    pub async fn expect_update(&mut self) -> Update {
+        match self.recv().await {
+            Some(ServerMsg::Update(update)) => update,
+            other => panic!("expected Update, got {other:?}"),
+        }
+    }
+
+    pub async fn expect_error(&mut self, code: ErrorCode) {
+        match self.recv().await {
+            Some(ServerMsg::Error { code: got, .. }) => assert_eq!(got, code),
+            other => panic!("expected Error {code:?}, got {other:?}"),
+        }
+    }
+
+    /// Ping/Pong round trip: the session is alive and in sync.
+    pub async fn ping(&mut self, nonce: u64) {
+        self.send(&ClientMsg::Ping { nonce }).await;
+        assert_eq!(self.recv().await, Some(ServerMsg::Pong { nonce }));
+    }
+}

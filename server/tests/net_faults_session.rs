@@ -1,0 +1,223 @@
+//! Faults at the message level (wrong version, no Hello, unknown model, bad cameras and
+//! viewports, bad Resumes), each over TCP and WebSocket where the transport allows it, with two
+//! healthy clients, one per transport, refining at the same time and checking the digest of
+//! every Update they receive (issue "Bad input and faults").
+
+mod net_common;
+
+use cas_protocol::NodeId;
+use cas_protocol::msg::{ClientMsg, ErrorCode, ServerMsg, ViewMode};
+use net_common::{
+    Client, CutTracker, HealthyPair, Kind, MODEL, TestServer, orbit_view, test_limits,
+};
+
+const BOTH: [Kind; 2] = [Kind::Tcp, Kind::Ws];
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn wrong_protocol_version_and_missing_hello_are_refused() {
+    let server = TestServer::start(test_limits()).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        client
+            .send(&ClientMsg::Hello {
+                version: 99,
+                client_name: "future".into(),
+            })
+            .await;
+        client.expect_error(ErrorCode::BadVersion).await;
+        client.expect_closed().await;
+        let mut client = Client::connect(&server, kind).await;
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        client.expect_error(ErrorCode::Malformed).await;
+        client.expect_closed().await;
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unknown_model_is_an_error_and_the_session_goes_on() {
+    let server = TestServer::start(test_limits()).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        let models = client.hello().await;
+        assert_eq!(
+            models.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(),
+            [MODEL]
+        );
+        client
+            .send(&ClientMsg::OpenModel {
+                name: "no-such-model".into(),
+            })
+            .await;
+        client.expect_error(ErrorCode::UnknownModel).await;
+        client.ping(1).await;
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        assert!(matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))));
+        let mut tracker = CutTracker::default();
+        tracker.apply(&client.expect_update().await);
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn nan_inf_and_zero_size_cameras_and_viewports_are_bad_views() {
+    let server = TestServer::start(test_limits()).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        client.hello().await;
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        let Some(ServerMsg::ModelInfo(info)) = client.recv().await else {
+            panic!("no ModelInfo")
+        };
+        let mut tracker = CutTracker::default();
+        tracker.apply(&client.expect_update().await);
+        let good = orbit_view(&info, 1, 1, 2.0);
+        let bad_views: Vec<cas_protocol::msg::View> = vec![
+            {
+                let mut v = good;
+                v.camera.eye[1] = f32::NAN;
+                v
+            },
+            {
+                let mut v = good;
+                v.camera.fov_y_rad = f32::INFINITY;
+                v
+            },
+            {
+                let mut v = good;
+                v.camera.far = f32::NEG_INFINITY;
+                v
+            },
+            {
+                let mut v = good;
+                v.camera.fov_y_rad = 0.0;
+                v
+            },
+            {
+                let mut v = good;
+                v.camera.eye = v.camera.target;
+                v
+            },
+            {
+                let mut v = good;
+                v.camera.near = 0.0;
+                v
+            },
+            {
+                let mut v = good;
+                v.viewport_px = [0, 0];
+                v
+            },
+            {
+                let mut v = good;
+                v.viewport_px = [u32::MAX, 10];
+                v
+            },
+            {
+                let mut v = good;
+                v.mode = ViewMode::OnDemand {
+                    window_px: [10, 10, 0, 5],
+                };
+                v
+            },
+            {
+                let mut v = good;
+                v.mode = ViewMode::OnDemand {
+                    window_px: [250, 0, 10, 5],
+                };
+                v
+            },
+        ];
+        for view in bad_views {
+            client.send(&ClientMsg::View(view)).await;
+            client.expect_error(ErrorCode::BadView).await;
+        }
+        // The session is intact: a good view still refines correctly.
+        client.send(&ClientMsg::View(good)).await;
+        tracker.apply(&client.expect_update().await);
+    }
+    // A View before OpenModel.
+    let mut client = Client::tcp(server.tcp).await;
+    let _ = client.hello().await;
+    let mut probe = Client::tcp(server.tcp).await;
+    let (info, _) = probe.open().await;
+    client
+        .send(&ClientMsg::View(orbit_view(&info, 1, 1, 2.0)))
+        .await;
+    client.expect_error(ErrorCode::NoModelOpen).await;
+    client.ping(3).await;
+    healthy.finish().await;
+    assert!(server.state.metrics.errors(ErrorCode::BadView) >= 20);
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn resume_naming_missing_nodes_is_refused_and_a_valid_resume_sends_no_payload() {
+    let server = TestServer::start(test_limits()).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        // A first connection refines, remembers its cut and drops.
+        let mut first = Client::connect(&server, kind).await;
+        let (info, mut tracker) = first.open().await;
+        first
+            .send(&ClientMsg::View(orbit_view(&info, 1, 2, 1.5)))
+            .await;
+        tracker.apply(&first.expect_update().await);
+        drop(first);
+
+        let mut client = Client::connect(&server, kind).await;
+        client.hello().await;
+        let bad_cuts: [Vec<NodeId>; 4] = [
+            vec![],
+            vec![NodeId(1 << 40)],
+            vec![NodeId(0)],
+            vec![NodeId(1), NodeId(2)],
+        ];
+        for cut in bad_cuts {
+            client
+                .send(&ClientMsg::Resume {
+                    model: MODEL.into(),
+                    cut,
+                })
+                .await;
+            client.expect_error(ErrorCode::BadResume).await;
+        }
+        client
+            .send(&ClientMsg::Resume {
+                model: "nope".into(),
+                cut: vec![NodeId(1)],
+            })
+            .await;
+        client.expect_error(ErrorCode::UnknownModel).await;
+
+        let cut: Vec<NodeId> = tracker.cut.iter().copied().collect();
+        client
+            .send(&ClientMsg::Resume {
+                model: MODEL.into(),
+                cut: cut.clone(),
+            })
+            .await;
+        assert!(matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))));
+        let mut resumed = CutTracker::resumed(&cut);
+        let update = client.expect_update().await;
+        assert_eq!(update.payload_bytes(), 0, "resume re-sent node payloads");
+        resumed.apply(&update);
+        client
+            .send(&ClientMsg::View(orbit_view(&info, 2, 3, 4.0)))
+            .await;
+        resumed.apply(&client.expect_update().await);
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+}

@@ -1,0 +1,154 @@
+//! The limits (View coalescing, message rate, client count, session memory, idle time), each over TCP and WebSocket where the transport allows it, with two
+//! healthy clients, one per transport, refining at the same time and checking the digest of
+//! every Update they receive (issue "Bad input and faults").
+
+mod net_common;
+
+use std::time::Duration;
+
+use cas_protocol::msg::{ClientMsg, ErrorCode, ServerMsg};
+use net_common::{Client, HealthyPair, Kind, MODEL, STEP, TestServer, orbit_view, test_limits};
+use tokio::time::{Instant, timeout};
+
+const BOTH: [Kind; 2] = [Kind::Tcp, Kind::Ws];
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn view_flood_is_coalesced_to_the_newest_view() {
+    let limits = cas_server::net::Limits {
+        views_per_sec: 20.0,
+        view_burst: 1.0,
+        // Healthy clients wait for each Update, so 20/s still lets them progress.
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        let (info, mut tracker) = client.open().await;
+        const FLOOD: u32 = 1_000;
+        for seq in 1..=FLOOD {
+            client
+                .send(&ClientMsg::View(orbit_view(&info, seq, seq, 2.0)))
+                .await;
+        }
+        // Updates arrive for a few of the Views, the last one for the newest.
+        let mut answered = Vec::new();
+        while answered.last() != Some(&FLOOD) {
+            let update = client.expect_update().await;
+            tracker.apply(&update);
+            answered.push(update.view_seq);
+            assert!(
+                answered.len() < 100,
+                "flood was not coalesced: {} updates",
+                answered.len()
+            );
+        }
+        assert!(answered.windows(2).all(|w| w[0] < w[1]), "{answered:?}");
+        client.ping(9).await;
+    }
+    let coalesced = server.state.metrics.views_coalesced();
+    assert!(coalesced >= 1_500, "only {coalesced} views coalesced");
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn message_flood_beyond_the_burst_is_rate_limited_and_closed() {
+    let limits = cas_server::net::Limits {
+        messages_per_sec: 50.0,
+        message_burst: 200.0,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        client.hello().await;
+        let flooding = async {
+            for nonce in 0..5_000u64 {
+                client.send(&ClientMsg::Ping { nonce }).await;
+            }
+        };
+        let _ = timeout(STEP, flooding).await;
+        let mut rate_limited = false;
+        while let Some(msg) = client.recv().await {
+            match msg {
+                ServerMsg::Pong { .. } => {}
+                ServerMsg::Error {
+                    code: ErrorCode::RateLimited,
+                    ..
+                } => rate_limited = true,
+                other => panic!("unexpected {other:?}"),
+            }
+        }
+        assert!(rate_limited, "{kind:?}: flood was not rate limited");
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_over_the_limit_get_too_many_clients() {
+    let limits = cas_server::net::Limits {
+        max_clients: 3,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    let mut third = Client::tcp(server.tcp).await;
+    third.hello().await;
+    for kind in BOTH {
+        let mut refused = Client::connect(&server, kind).await;
+        refused.expect_error(ErrorCode::TooManyClients).await;
+        refused.expect_closed().await;
+    }
+    drop(third);
+    server.wait_sessions(2).await;
+    let mut again = Client::ws(server.http).await;
+    again.hello().await;
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn session_memory_cap_closes_the_session() {
+    // A cap below any mirror: the session is told and closed, the server goes on.
+    let limits = cas_server::net::Limits {
+        session_memory_bytes: 1,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        client.hello().await;
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        client.expect_error(ErrorCode::MemoryLimit).await;
+        client.expect_closed().await;
+    }
+    let mut client = Client::tcp(server.tcp).await;
+    client.hello().await;
+    client.ping(4).await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_sessions_are_closed_with_bye() {
+    let limits = cas_server::net::Limits {
+        idle_timeout: Duration::from_millis(300),
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        client.hello().await;
+        let started = Instant::now();
+        assert_eq!(client.recv().await, Some(ServerMsg::Bye));
+        client.expect_closed().await;
+        assert!(started.elapsed() >= Duration::from_millis(250));
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+}
