@@ -1,6 +1,30 @@
-//! INTERFACE (owned by the builder helper; keep `SpTree` and `BuildParams`).
+//! The statistical point builder (thesis §3.2.1, §3.2.2, §4.2.1): a binary tree of PCA nodes
+//! built top-down by 2-means splits, the per-node Gaussians of position, normal and colour,
+//! and the σ codebooks the 13/17-byte codes index. The tree is stored breadth-first so that a
+//! node's children are adjacent and every lookup the streaming server does is O(1).
+
+mod build;
+mod codebook;
+mod eigen;
+mod kdtree;
+mod kmeans2;
+mod moments;
+mod node_stats;
+mod quant;
+mod split;
 
 use cas_protocol::SpNode;
+use cas_protocol::codebook::{MAX_SIGMA_C_CLASSES, MAX_SIGMA_N_CLASSES, MAX_SIGMA_P_CLASSES};
+use cas_protocol::node_id::MAX_DEPTH;
+use thiserror::Error;
+
+pub use build::build_tree;
+pub use codebook::build_codebooks;
+pub use node_stats::{ETA0, ETA1, SIGMA_C_FLOOR, SIGMA_N_FLOOR_RAD, SIGMA_P_FLOOR_REL, beta};
+pub use quant::quant_params;
+
+/// Smallest and largest accepted `leaf_size` (thesis §3.2.1: "between 6 and 30").
+pub const LEAF_SIZE_RANGE: std::ops::RangeInclusive<usize> = 6..=30;
 
 /// Builder settings (CLI `build`).
 #[derive(Clone, Debug)]
@@ -11,12 +35,83 @@ pub struct BuildParams {
     pub codebook_sizes: [usize; 3],
     /// Build colour Gaussians when the input has colour.
     pub color: bool,
+    /// Apply the β curvature shrink of §2.3 to σ_p (off only to measure what it buys).
+    pub beta: bool,
 }
 
 impl Default for BuildParams {
     fn default() -> Self {
-        Self { leaf_size: 16, codebook_sizes: [4096, 4096, 64], color: true }
+        Self {
+            leaf_size: 16,
+            codebook_sizes: [4096, 4096, 64],
+            color: true,
+            beta: true,
+        }
     }
+}
+
+impl BuildParams {
+    /// Rejects settings outside the ranges the thesis and the code format allow.
+    pub fn validate(&self) -> Result<(), BuildError> {
+        if !LEAF_SIZE_RANGE.contains(&self.leaf_size) {
+            return Err(BuildError::LeafSize(self.leaf_size));
+        }
+        let max = [
+            MAX_SIGMA_P_CLASSES,
+            MAX_SIGMA_N_CLASSES,
+            MAX_SIGMA_C_CLASSES,
+        ];
+        if self
+            .codebook_sizes
+            .iter()
+            .zip(max)
+            .any(|(&size, max)| size == 0 || size > max)
+        {
+            return Err(BuildError::CodebookSizes(self.codebook_sizes));
+        }
+        Ok(())
+    }
+}
+
+/// Why a tree could not be built.
+#[derive(Debug, Error, PartialEq, Eq)]
+pub enum BuildError {
+    #[error("the point cloud has no points")]
+    Empty,
+    #[error("leaf size {0} is outside {min}..={max}", min = LEAF_SIZE_RANGE.start(), max = LEAF_SIZE_RANGE.end())]
+    LeafSize(usize),
+    #[error("codebook sizes {0:?} must be 1..=4096, 1..=4096, 1..=64")]
+    CodebookSizes([usize; 3]),
+    #[error("{0} points exceed the 32-bit point index")]
+    TooManyPoints(usize),
+    #[error("point {index} has a non-finite position")]
+    NonFinitePosition { index: usize },
+    #[error("{what} has {found} entries for {expected} points")]
+    LengthMismatch {
+        what: &'static str,
+        found: usize,
+        expected: usize,
+    },
+    #[error("tree depth {depth} exceeds the node-id limit of {MAX_DEPTH}")]
+    TooDeep { depth: u32 },
+}
+
+/// What a build is doing, for progress bars: the CLI maps this onto indicatif without the
+/// library depending on it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BuildPhase {
+    /// Top-down 2-means partitioning; `done` counts input points that reached a leaf.
+    Split,
+    /// Per-node PCA of position, normal and colour; `done` counts nodes.
+    Statistics,
+}
+
+/// One progress report: `done` of `total` units of `phase`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BuildProgress {
+    pub phase: BuildPhase,
+    pub done: u64,
+    pub total: u64,
 }
 
 /// The statistical point hierarchy in breadth-first order (index 0 = root), so siblings are
@@ -36,4 +131,34 @@ pub struct SpTree {
     pub point_start: Vec<u32>,
     /// Input point indices, permuted so every node's points are contiguous.
     pub point_order: Vec<u32>,
+}
+
+impl SpTree {
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    pub fn is_leaf(&self, node: usize) -> bool {
+        self.first_child.get(node).is_none_or(|&c| c == 0)
+    }
+
+    /// Input point indices represented by `node`.
+    pub fn points_of(&self, node: usize) -> &[u32] {
+        let start = self.point_start.get(node).map_or(0, |&s| s as usize);
+        let count = self.point_count.get(node).map_or(0, |&c| c as usize);
+        self.point_order.get(start..start + count).unwrap_or(&[])
+    }
+
+    /// Level of every node (root = 0); BFS order makes one forward pass enough.
+    pub fn depths(&self) -> Vec<u32> {
+        let mut depth = vec![0u32; self.len()];
+        for i in 1..self.len() {
+            depth[i] = depth[self.parent[i] as usize] + 1;
+        }
+        depth
+    }
 }

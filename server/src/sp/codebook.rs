@@ -1,0 +1,210 @@
+//! Classification (§4.2.1): k-means over the σ_p, σ_n and σ_c vectors of all nodes gives the
+//! codebooks whose indices the 12/12/6-bit class fields of a node store.
+//!
+//! Clustering runs on ln σ: σ_p spans orders of magnitude between the root and the leaves, and
+//! what matters when a node is drawn is the relative error of its widths, so a class should
+//! cover a range of constant ratio, not of constant difference. Class centres are therefore
+//! geometric means. Seeding takes evenly spaced samples along a Morton curve (deterministic and
+//! O(n log n)), followed by a few Lloyd passes whose assignment uses a k-d tree over the centres. Above
+//! `64·k` nodes, a regular stride subsample trains the centres (plenty per class, and it keeps
+//! ~1.5 M nodes to about a second).
+
+use cas_protocol::SpNode;
+use cas_protocol::codebook::{
+    Codebooks, MAX_SIGMA_C_CLASSES, MAX_SIGMA_N_CLASSES, MAX_SIGMA_P_CLASSES,
+};
+use rayon::prelude::*;
+
+use super::kdtree::KdTree;
+
+const SAMPLES_PER_CLASS: usize = 64;
+const LLOYD_ITERATIONS: usize = 8;
+/// Lloyd stops early once no centre moves more than this (in ln σ, i.e. relative).
+const CONVERGED_SHIFT: f32 = 1e-5;
+const ASSIGN_CHUNK: usize = 4096;
+
+/// Codebooks of at most `sizes` (clamped to 1..=4096, 4096, 64) entries, each entry sorted
+/// descending. Fewer distinct σ values than classes give a smaller, exact codebook; without
+/// colour on any node `sigma_c` is empty.
+pub fn build_codebooks(nodes: &[SpNode], sizes: [usize; 3]) -> Codebooks {
+    let max = [
+        MAX_SIGMA_P_CLASSES,
+        MAX_SIGMA_N_CLASSES,
+        MAX_SIGMA_C_CLASSES,
+    ];
+    let [kp, kn, kc] = [0, 1, 2].map(|i| sizes[i].clamp(1, max[i]));
+    let sigma_p = classes(nodes.iter().map(|n| n.sigma_p.to_array()).collect(), kp);
+    let sigma_n = classes(nodes.iter().map(|n| n.sigma_n.to_array()).collect(), kn);
+    let colors: Vec<[f32; 3]> = nodes
+        .iter()
+        .filter_map(|n| n.color.map(|c| c.sigma_c.to_array()))
+        .collect();
+    let sigma_c = if colors.is_empty() {
+        Vec::new()
+    } else {
+        classes(colors, kc)
+    };
+    Codebooks {
+        sigma_p,
+        sigma_n,
+        sigma_c,
+    }
+}
+
+fn classes<const D: usize>(sigmas: Vec<[f32; D]>, k: usize) -> Vec<[f32; D]> {
+    let logs: Vec<[f32; D]> = sigmas
+        .into_iter()
+        .filter(|s| s.iter().all(|x| x.is_finite() && *x > 0.0))
+        .map(|s| s.map(f32::ln))
+        .collect();
+    let mut distinct = logs.clone();
+    distinct.par_sort_unstable_by(lexicographic);
+    distinct.dedup();
+    let centres = if distinct.len() <= k {
+        distinct
+    } else {
+        drop(distinct);
+        let stride = logs.len().div_ceil(SAMPLES_PER_CLASS * k).max(1);
+        let sample: Vec<[f32; D]> = logs.iter().step_by(stride).copied().collect();
+        drop(logs);
+        lloyd(&sample, seed_morton(&sample, k))
+    };
+    centres
+        .into_iter()
+        .map(|c| {
+            let mut s = c.map(f32::exp);
+            s.sort_unstable_by(|a, b| b.total_cmp(a));
+            s
+        })
+        .collect()
+}
+
+fn lexicographic<const D: usize>(a: &[f32; D], b: &[f32; D]) -> std::cmp::Ordering {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| x.total_cmp(y))
+        .find(|o| o.is_ne())
+        .unwrap_or(std::cmp::Ordering::Equal)
+}
+
+fn distance2<const D: usize>(a: &[f32; D], b: &[f32; D]) -> f32 {
+    (0..D).map(|i| (a[i] - b[i]) * (a[i] - b[i])).sum()
+}
+
+/// Deterministic seeding: the samples in Morton (Z-curve) order, duplicates removed, and `k`
+/// of them taken at even steps along that order. The curve keeps nearby values together, so
+/// the seeds are spread over the occupied region and (most samples being distinct) follow its
+/// density; Lloyd passes refine them. O(n log n), unlike k-means++'s O(n·k).
+fn seed_morton<const D: usize>(sample: &[[f32; D]], k: usize) -> Vec<[f32; D]> {
+    let mut lo = [f32::INFINITY; D];
+    let mut hi = [f32::NEG_INFINITY; D];
+    for s in sample {
+        for d in 0..D {
+            lo[d] = lo[d].min(s[d]);
+            hi[d] = hi[d].max(s[d]);
+        }
+    }
+    let bits = 63 / D as u32;
+    let cells = ((1u64 << bits) - 1) as f32;
+    let key = |s: &[f32; D]| {
+        let mut code = 0u64;
+        let q: [u64; D] = std::array::from_fn(|d| {
+            let span = (hi[d] - lo[d]).max(f32::MIN_POSITIVE);
+            (((s[d] - lo[d]) / span).clamp(0.0, 1.0) * cells) as u64
+        });
+        for bit in (0..bits).rev() {
+            for value in q {
+                code = (code << 1) | ((value >> bit) & 1);
+            }
+        }
+        code
+    };
+    let mut keyed: Vec<(u64, [f32; D])> = sample.par_iter().map(|s| (key(s), *s)).collect();
+    keyed.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then_with(|| lexicographic(&a.1, &b.1)));
+    keyed.dedup_by(|a, b| a.1 == b.1);
+    let n = keyed.len();
+    let take = k.min(n);
+    (0..take)
+        .map(|i| keyed[(2 * i + 1) * n / (2 * take)].1)
+        .collect()
+}
+
+/// Lloyd iterations; centres no sample chose in the last assignment are dropped.
+fn lloyd<const D: usize>(sample: &[[f32; D]], mut centres: Vec<[f32; D]>) -> Vec<[f32; D]> {
+    let mut counts = vec![0u64; centres.len()];
+    for _ in 0..LLOYD_ITERATIONS {
+        let tree = KdTree::new(&centres);
+        let k = centres.len();
+        let (sums, new_counts) = sample
+            .par_chunks(ASSIGN_CHUNK)
+            .fold(
+                || (vec![[0f64; D]; k], vec![0u64; k]),
+                |(mut sums, mut counts), chunk| {
+                    for s in chunk {
+                        if let Some((id, _)) = tree.nearest(s) {
+                            let id = id as usize;
+                            counts[id] += 1;
+                            for d in 0..D {
+                                sums[id][d] += f64::from(s[d]);
+                            }
+                        }
+                    }
+                    (sums, counts)
+                },
+            )
+            .reduce(
+                || (vec![[0f64; D]; k], vec![0u64; k]),
+                |(mut sa, mut ca), (sb, cb)| {
+                    for i in 0..k {
+                        ca[i] += cb[i];
+                        for d in 0..D {
+                            sa[i][d] += sb[i][d];
+                        }
+                    }
+                    (sa, ca)
+                },
+            );
+        let mut max_shift = 0f32;
+        for (i, centre) in centres.iter_mut().enumerate() {
+            if new_counts[i] > 0 {
+                let moved = sums[i].map(|s| (s / new_counts[i] as f64) as f32);
+                max_shift = max_shift.max(distance2(&moved, centre).sqrt());
+                *centre = moved;
+            }
+        }
+        counts = new_counts;
+        if max_shift <= CONVERGED_SHIFT {
+            break;
+        }
+    }
+    centres
+        .into_iter()
+        .zip(counts)
+        .filter(|&(_, c)| c > 0)
+        .map(|(centre, _)| centre)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn few_distinct_values_give_an_exact_codebook() {
+        let values = vec![[3.0, 2.0, 1.0], [3.0, 2.0, 1.0], [0.5, 0.25, 0.125]];
+        let c = classes(values, 16);
+        assert_eq!(c.len(), 2);
+        assert!(
+            c.iter()
+                .any(|v| (v[0] - 3.0).abs() < 1e-5 && (v[2] - 1.0).abs() < 1e-5)
+        );
+    }
+
+    #[test]
+    fn many_values_fill_k_classes_sorted() {
+        let values: Vec<[f32; 2]> = (1..5000).map(|i| [i as f32, 1.0 / i as f32]).collect();
+        let c = classes(values, 64);
+        assert!(c.len() <= 64 && c.len() > 32, "{}", c.len());
+        assert!(c.iter().all(|v| v[0] >= v[1]));
+    }
+}
