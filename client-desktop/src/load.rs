@@ -1,0 +1,194 @@
+//! `cas-desktop load`: many probe sessions at once from one process (one tokio task each), all
+//! flying the same camera path, each starting at a different frame, at a fixed View rate.
+//! Reports update latency percentiles, bytes per second and, given the server's pid, the CPU
+//! the server used (from `/proc`). Loopback only and bounded in clients and time: it is a
+//! measurement tool, not a traffic generator.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use cas_client::connection::Endpoint;
+use clap::Args;
+use serde::Serialize;
+
+use crate::stream::{Stream, StreamArgs};
+
+pub const MAX_CLIENTS: usize = 1000;
+pub const MAX_SECONDS: f64 = 600.0;
+
+/// Load a local server with concurrent probe sessions and report latency and CPU.
+#[derive(Args, Debug, Clone)]
+pub struct LoadArgs {
+    #[command(flatten)]
+    pub stream: StreamArgs,
+    /// Concurrent sessions (at most 1000).
+    #[arg(long, default_value_t = 200)]
+    pub clients: usize,
+    /// How long to run, seconds (at most 600).
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Process id of the server, to report its CPU time and memory.
+    #[arg(long)]
+    pub server_pid: Option<u32>,
+}
+
+#[derive(Default)]
+struct ClientResult {
+    latencies_ms: Vec<f64>,
+    bytes_in: u64,
+    not_converged: u64,
+}
+
+#[derive(Serialize)]
+struct LoadReport {
+    clients: usize,
+    seconds: f64,
+    fps_per_client: f64,
+    updates: usize,
+    updates_per_sec: f64,
+    p50_update_ms: f64,
+    p99_update_ms: f64,
+    max_update_ms: f64,
+    bytes_in_per_sec: f64,
+    updates_not_converged: u64,
+    failed_clients: usize,
+    server_cpu_cores: Option<f64>,
+    server_rss_mib: Option<f64>,
+    load_tool_cpu_cores: Option<f64>,
+}
+
+fn ensure_loopback(url: &str) -> anyhow::Result<()> {
+    let endpoint = Endpoint::parse(url)?;
+    let host = endpoint.authority().rsplit_once(':').map_or("", |(h, _)| h);
+    if !matches!(host, "127.0.0.1" | "localhost" | "[::1]") {
+        bail!("load runs against a loopback server only (got host {host:?})");
+    }
+    Ok(())
+}
+
+/// utime + stime of a process, seconds (Linux USER_HZ is 100).
+fn cpu_seconds(pid: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+fn rss_mib(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+async fn one_client(
+    args: StreamArgs,
+    index: usize,
+    deadline: Instant,
+) -> anyhow::Result<ClientResult> {
+    let mut stream = Stream::open(&args.server, &args.model, "cas-desktop load").await?;
+    let mut result = ClientResult::default();
+    let pace = Duration::from_secs_f64(1.0 / args.fps.max(0.1));
+    // Spread the sessions over the path and over one frame interval, as real users would be.
+    let mut frame = (index as u32).wrapping_mul(7) % args.path.frames;
+    let mut next_at = Instant::now() + pace.mul_f64((index % 97) as f64 / 97.0);
+    let start_bytes = stream.bytes_in();
+    while next_at < deadline {
+        tokio::time::sleep_until(next_at.into()).await;
+        next_at += pace;
+        let camera = args.path.camera(frame, &stream.frame);
+        let stats = stream
+            .step(camera, args.size, args.mode, args.budget)
+            .await?;
+        result.latencies_ms.push(stats.update_ms);
+        result.not_converged += u64::from(!stats.converged);
+        frame = (frame + 1) % args.path.frames;
+    }
+    result.bytes_in = stream.bytes_in() - start_bytes;
+    stream.close().await;
+    Ok(result)
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
+    sorted[rank.min(sorted.len() - 1)]
+}
+
+pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
+    ensure_loopback(&args.stream.server)?;
+    if args.clients == 0 || args.clients > MAX_CLIENTS {
+        bail!("--clients must be 1..={MAX_CLIENTS}");
+    }
+    if !(args.seconds > 0.0 && args.seconds <= MAX_SECONDS) {
+        bail!("--seconds must be in (0, {MAX_SECONDS}]");
+    }
+    let pid = args.server_pid.map(|p| p.to_string());
+    let server_cpu_before = pid.as_deref().and_then(cpu_seconds);
+    let self_cpu_before = cpu_seconds("self");
+    let started = Instant::now();
+    let deadline = started + Duration::from_secs_f64(args.seconds);
+    let tasks: Vec<_> = (0..args.clients)
+        .map(|i| tokio::spawn(one_client(args.stream.clone(), i, deadline)))
+        .collect();
+    let mut latencies = Vec::new();
+    let mut bytes_in = 0u64;
+    let mut not_converged = 0u64;
+    let mut failed = 0usize;
+    for task in tasks {
+        match task.await.context("client task")? {
+            Ok(r) => {
+                latencies.extend(r.latencies_ms);
+                bytes_in += r.bytes_in;
+                not_converged += r.not_converged;
+            }
+            Err(e) => {
+                failed += 1;
+                eprintln!("client failed: {e:#}");
+            }
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    latencies.sort_by(f64::total_cmp);
+    let cores = |before: Option<f64>, after: Option<f64>| Some((after? - before?) / elapsed);
+    let report = LoadReport {
+        clients: args.clients,
+        seconds: elapsed,
+        fps_per_client: args.stream.fps,
+        updates: latencies.len(),
+        updates_per_sec: latencies.len() as f64 / elapsed,
+        p50_update_ms: percentile(&latencies, 50.0),
+        p99_update_ms: percentile(&latencies, 99.0),
+        max_update_ms: latencies.last().copied().unwrap_or(0.0),
+        bytes_in_per_sec: bytes_in as f64 / elapsed,
+        updates_not_converged: not_converged,
+        failed_clients: failed,
+        server_cpu_cores: cores(server_cpu_before, pid.as_deref().and_then(cpu_seconds)),
+        server_rss_mib: args.server_pid.and_then(rss_mib),
+        load_tool_cpu_cores: cores(self_cpu_before, cpu_seconds("self")),
+    };
+    println!("{}", serde_json::to_string(&report)?);
+    if failed > 0 {
+        bail!("{failed} of {} clients failed", args.clients);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refuses_remote_servers_and_reads_percentiles() {
+        assert!(ensure_loopback("tcp://127.0.0.1:7878").is_ok());
+        assert!(ensure_loopback("ws://localhost:8080/ws").is_ok());
+        assert!(ensure_loopback("tcp://10.0.0.1:7878").is_err());
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!((percentile(&v, 50.0), percentile(&v, 100.0)), (3.0, 5.0));
+        assert!(cpu_seconds("self").is_some_and(|s| s >= 0.0));
+    }
+}

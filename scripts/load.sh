@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Loopback load test of the streaming server (issue "streaming server", Benchmarks): serves
+# lion-takanawa with the release binary and runs `cas-desktop load`: CLIENTS concurrent probe
+# sessions (default 200), each orbiting the model at FPS Views per second, for DURATION seconds. Prints
+# one JSON line: p50/p99 update latency, updates/s, bytes/s, server CPU cores (from /proc) and
+# RSS. Loopback only; clients and duration are bounded by the tool.
+#
+# Usage: scripts/load.sh [OUT_DIR]                       (default OUT_DIR: out/bandwidth, shared
+#                                                        with scripts/bandwidth.sh for the archive)
+# Env:   DATA, CLIENTS (200), DURATION (seconds, 20), FPS (10), SIZE (1024x1024), PATH_SPEC
+#        (orbit:2.5,120,axis=z), PORT (7980), MODEL (lion-takanawa; autzen-full if built),
+#        NO_BUILD=1 to skip `cargo build --release`.
+set -euo pipefail
+
+root="$(cd "$(dirname "$0")/.." && pwd)"
+out="${1:-$root/out/bandwidth}"
+data="${DATA:-$root/../shared/data}"
+model="${MODEL:-lion-takanawa}"
+port="${PORT:-7980}"
+server="$root/target/release/cas-server"
+tool="$root/target/release/cas-desktop"
+mkdir -p "$out"
+
+if [ "${NO_BUILD:-0}" != 1 ]; then
+  cargo build --release -p cas-server -p cas-desktop
+fi
+archive="$out/$model.cas"
+if [ ! -f "$archive" ]; then
+  case "$model" in
+    lion-takanawa) input="$data/lidar/lion-takanawa.copc.laz" ;;
+    autzen-full) input="$data/lidar/autzen-full.laz" ;;
+    *) echo "unknown model $model" >&2; exit 1 ;;
+  esac
+  "$server" -q build "$input" -o "$archive" --no-point-map
+fi
+
+"$server" -q serve "$archive" --tcp "127.0.0.1:$port" --no-http --max-clients 1000 &
+server_pid=$!
+trap 'kill "$server_pid" 2>/dev/null || true' EXIT
+for _ in $(seq 100); do
+  (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && break
+  sleep 0.1
+done
+
+"$tool" load --server "tcp://127.0.0.1:$port" --model "$model" \
+  --path "${PATH_SPEC:-orbit:2.5,120,axis=z}" --size "${SIZE:-1024x1024}" \
+  --clients "${CLIENTS:-200}" --seconds "${DURATION:-20}" --fps "${FPS:-10}" \
+  --server-pid "$server_pid" | tee "$out/load-$model.json"

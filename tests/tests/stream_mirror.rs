@@ -1,0 +1,154 @@
+//! The streaming session end to end without sockets: a server cut mirror and a client session
+//! exchange Updates in memory over real archives (bunny, lion-takanawa), along approach, orbit
+//! and retreat paths, view-dependent, budgeted and on-demand, and across a Resume.
+
+// Test helpers outside #[test] functions fail loudly too.
+#![allow(clippy::unwrap_used)]
+
+#[path = "stream/common.rs"]
+mod common;
+
+use std::collections::HashSet;
+use std::sync::Arc;
+
+use cas_client::session::ClientSession;
+use cas_protocol::NodeId;
+use cas_protocol::msg::{ClientMsg, DeltaOp, ViewMode};
+use cas_protocol::view::ViewGeometry;
+use cas_server::cut::{CutMirror, ServedModel};
+use common::{BUNNY, LION, Model, check_update, sequence, served, view};
+
+/// Streams `model` along approach/orbit/retreat; returns the largest cut seen.
+fn stream(model: &Model, served: &Arc<ServedModel>, mode: ViewMode, budget: Option<u32>) -> usize {
+    let (mut mirror, first) = CutMirror::new(Arc::clone(served));
+    let mut session = ClientSession::new(served.info());
+    session.apply(&first).unwrap();
+    let mut largest = 0;
+    let mut not_converged = 0;
+    let mut payload = 0;
+    for (i, camera) in sequence(model, served, 12).into_iter().enumerate() {
+        let v = view(i as u32 + 1, camera, mode, budget);
+        let update = mirror.apply_view(&v).unwrap();
+        session.apply(&update).unwrap();
+        check_update(&mirror, &session, &update, &v);
+        largest = largest.max(mirror.cut_len());
+        not_converged += usize::from(!update.converged);
+        payload += update.payload_bytes();
+    }
+    println!(
+        "{} {mode:?} budget {budget:?}: {} nodes, largest cut {largest}, {payload} payload bytes, \
+         {not_converged} updates stopped by the budget",
+        model.name,
+        served.node_count()
+    );
+    if budget.is_none() {
+        assert_eq!(not_converged, 0);
+    }
+    largest
+}
+
+#[test]
+fn bunny_view_dependent_in_memory() {
+    let Some(served) = served(&BUNNY) else { return };
+    let largest = stream(&BUNNY, &served, ViewMode::ViewDependent, None);
+    assert!(
+        largest > 1000,
+        "close views should refine deep, largest cut {largest}"
+    );
+}
+
+#[test]
+fn lion_view_dependent_in_memory() {
+    let Some(served) = served(&LION) else { return };
+    let largest = stream(&LION, &served, ViewMode::ViewDependent, None);
+    assert!(largest > 1000, "largest cut {largest}");
+}
+
+#[test]
+fn lion_budgeted_updates_keep_the_budget() {
+    let Some(served) = served(&LION) else { return };
+    stream(&LION, &served, ViewMode::ViewDependent, Some(8 * 1024));
+}
+
+#[test]
+fn bunny_on_demand_touches_only_the_window() {
+    let Some(served) = served(&BUNNY) else { return };
+    let window_px = [300, 200, 256, 256];
+    let mode = ViewMode::OnDemand { window_px };
+    let (mut mirror, first) = CutMirror::new(Arc::clone(&served));
+    let mut session = ClientSession::new(served.info());
+    session.apply(&first).unwrap();
+    for (i, camera) in sequence(&BUNNY, &served, 6).into_iter().enumerate() {
+        let v = view(i as u32 + 1, camera, mode, None);
+        let g = ViewGeometry::new(&v.camera, v.viewport_px);
+        let touches = |id: NodeId| {
+            g.sphere_touches_window(served.bounds(served.index_of(id).unwrap()), window_px)
+        };
+        let before: Vec<NodeId> = mirror.cut_ids().collect();
+        let update = mirror.apply_view(&v).unwrap();
+        for op in &update.ops {
+            match op {
+                DeltaOp::Split { node, .. } => {
+                    assert!(touches(*node), "split {node:?} outside the window")
+                }
+                DeltaOp::Merge { node } => {
+                    let [a, b] = node.children().unwrap();
+                    assert!(
+                        touches(a) && touches(b),
+                        "merge into {node:?} outside the window"
+                    );
+                }
+                DeltaOp::Root { .. } => panic!("root in a view update"),
+            }
+        }
+        let after: HashSet<NodeId> = mirror.cut_ids().collect();
+        assert!(
+            before
+                .iter()
+                .filter(|id| !touches(**id))
+                .all(|id| after.contains(id))
+        );
+        session.apply(&update).unwrap();
+        check_update(&mirror, &session, &update, &v);
+    }
+}
+
+#[test]
+fn resume_rebuilds_the_mirror_with_no_payload() {
+    let Some(served) = served(&BUNNY) else { return };
+    let (mut mirror, first) = CutMirror::new(Arc::clone(&served));
+    let mut session = ClientSession::new(served.info());
+    session.apply(&first).unwrap();
+    let cameras = sequence(&BUNNY, &served, 6);
+    for (i, camera) in cameras.iter().take(6).enumerate() {
+        let update = mirror
+            .apply_view(&view(i as u32 + 1, *camera, ViewMode::ViewDependent, None))
+            .unwrap();
+        session.apply(&update).unwrap();
+    }
+    // The connection drops; a new mirror is built from what the client names.
+    drop(mirror);
+    let ClientMsg::Resume { model, cut } = session.resume_request() else {
+        panic!("not a resume")
+    };
+    assert_eq!(model, "bunny");
+    let held_before = session.held_len();
+    let (mut resumed, update) = CutMirror::resume(Arc::clone(&served), &cut).unwrap();
+    assert_eq!(update.payload_bytes(), 0);
+    let stats = session.apply(&update).unwrap();
+    assert_eq!((stats.payload_bytes, session.held_len()), (0, held_before));
+    // And streaming goes on from there, never re-sending a held node.
+    for (i, camera) in cameras.iter().skip(6).enumerate() {
+        let v = view(100 + i as u32, *camera, ViewMode::ViewDependent, None);
+        let update = resumed.apply_view(&v).unwrap();
+        for op in &update.ops {
+            if let DeltaOp::Split { node, .. } = op {
+                for c in node.children().unwrap() {
+                    assert!(session.record(c).is_none(), "{c:?} re-sent while held");
+                }
+            }
+        }
+        session.apply(&update).unwrap();
+        check_update(&resumed, &session, &update, &v);
+    }
+}
