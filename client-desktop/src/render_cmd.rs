@@ -66,6 +66,9 @@ pub struct RenderArgs {
     /// Up axis of the fitted camera (default: guessed from the bounding box).
     #[arg(long)]
     pub up: Option<char>,
+    /// Render this many more frames of the converged cut and report the mean frame time.
+    #[arg(long, default_value_t = 0)]
+    pub frames: u32,
     /// Give up waiting for convergence after this many seconds.
     #[arg(long, default_value_t = 120)]
     pub timeout_s: u64,
@@ -94,6 +97,8 @@ pub struct RenderReport {
     pub uploaded_node_bytes: u64,
     pub uploaded_point_bytes: u64,
     pub render_s: f64,
+    /// Mean over `--frames` repeated frames (render + read-back), when asked for.
+    pub frame_ms: Option<f64>,
     pub covered_pixels: usize,
     pub out: PathBuf,
 }
@@ -110,7 +115,10 @@ pub fn parse_size(s: &str) -> anyhow::Result<[u32; 2]> {
 /// Nine numbers → a camera with the fitted camera's field of view and clip planes scaled to
 /// the model.
 pub fn parse_camera(s: &str, scene_radius: f32) -> anyhow::Result<Camera> {
-    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>()).collect::<Result<_, _>>()?;
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()?;
     let [ex, ey, ez, tx, ty, tz, ux, uy, uz] = v[..] else {
         bail!("--camera takes nine numbers, got {}", v.len());
     };
@@ -130,7 +138,10 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     let size = parse_size(&args.size)?;
     let mut client = StreamClient::connect(&args.server, "cas-desktop render")?;
     let info = client.open(&args.model)?.clone();
-    let (lo, hi) = (Vec3::from(info.codec.quant.bbox_min), Vec3::from(info.codec.quant.bbox_max));
+    let (lo, hi) = (
+        Vec3::from(info.codec.quant.bbox_min),
+        Vec3::from(info.codec.quant.bbox_max),
+    );
     let up = match args.up {
         Some('y' | 'Y') => UpAxis::Y,
         Some('z' | 'Z') => UpAxis::Z,
@@ -160,7 +171,10 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     let session = client.session().context("no session")?;
     let synced = sync_store(renderer.nodes(), session);
     if let Some((id, why)) = synced.failed.first() {
-        tracing::warn!("{} nodes not drawn (first: {id:?}: {why})", synced.failed.len());
+        tracing::warn!(
+            "{} nodes not drawn (first: {id:?}: {why})",
+            synced.failed.len()
+        );
     }
     let settings = RenderSettings {
         mode: match args.mode {
@@ -170,14 +184,30 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
             ModeArg::Ellipses => RenderMode::EllipticalSplats,
             ModeArg::Ellipsoids => RenderMode::Ellipsoids,
         },
-        sampling: if args.pseudo { Sampling::Pseudo } else { Sampling::Quasi },
-        shading: cas_client::render::Shading { lit: !args.unlit, ..Default::default() },
+        sampling: if args.pseudo {
+            Sampling::Pseudo
+        } else {
+            Sampling::Quasi
+        },
+        shading: cas_client::render::Shading {
+            lit: !args.unlit,
+            ..Default::default()
+        },
         ..RenderSettings::default()
     };
     let t = Instant::now();
     let (image, stats) = renderer.render_image(&camera, size, &settings)?;
     let render_s = t.elapsed().as_secs_f64();
     image.save_png(&args.out)?;
+    let frame_ms = if args.frames > 0 {
+        let t = Instant::now();
+        for _ in 0..args.frames {
+            renderer.render_image(&camera, size, &settings)?;
+        }
+        Some(t.elapsed().as_secs_f64() * 1e3 / f64::from(args.frames))
+    } else {
+        None
+    };
     Ok(RenderReport {
         model: info.name.clone(),
         server: args.server.clone(),
@@ -200,6 +230,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         uploaded_node_bytes: stats.uploaded_node_bytes,
         uploaded_point_bytes: stats.uploaded_point_bytes,
         render_s,
+        frame_ms,
         covered_pixels: image.covered_pixels(),
         out: args.out.clone(),
     })

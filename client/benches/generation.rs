@@ -50,7 +50,14 @@ fn sheet() -> Vec<(NodeId, SpNode)> {
 }
 
 fn camera() -> Camera {
-    Camera { eye: [0.0, 0.0, 2.6], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov_y_rad: 0.8, near: 0.01, far: 10.0 }
+    Camera {
+        eye: [0.0, 0.0, 2.6],
+        target: [0.0; 3],
+        up: [0.0, 1.0, 0.0],
+        fov_y_rad: 0.8,
+        near: 0.01,
+        far: 10.0,
+    }
 }
 
 fn cpu_generation(nodes: &[(NodeId, SpNode)], count: u32) {
@@ -84,7 +91,11 @@ fn cpu_generation(nodes: &[(NodeId, SpNode)], count: u32) {
 
 fn main() {
     let nodes = sheet();
-    println!("machine: {} rayon threads; cut: {} nodes", rayon::current_num_threads(), nodes.len());
+    println!(
+        "machine: {} rayon threads; cut: {} nodes",
+        rayon::current_num_threads(),
+        nodes.len()
+    );
     for count in [4, 26, 54] {
         cpu_generation(&nodes, count);
     }
@@ -107,13 +118,57 @@ fn main() {
             return;
         }
     };
-    println!("adapter: {}, MSAA {}x", gpu.context.describe(), gpu.renderer.msaa());
+    println!(
+        "adapter: {}, MSAA {}x",
+        gpu.context.describe(),
+        gpu.renderer.msaa()
+    );
     for (id, n) in &nodes {
         let _ = gpu.renderer.nodes().insert(*id, n);
     }
     const FRAMES: u32 = 8;
+    // Generation alone (no drawing): the compute pass against CPU generation + upload.
     for generation in [Generation::Gpu, Generation::Cpu] {
-        let s = RenderSettings { generation, ..settings };
+        let s = RenderSettings {
+            generation,
+            ..settings
+        };
+        let device = gpu.context.device.clone();
+        let queue = gpu.context.queue.clone();
+        let frame = |renderer: &mut cas_client::render::Renderer| {
+            let mut encoder = device.create_command_encoder(&Default::default());
+            renderer.generate(&mut encoder, &camera(), VIEWPORT, &s);
+            queue.submit([encoder.finish()]);
+            renderer.after_submit();
+            renderer
+                .poll_stats(true)
+                .expect("stats")
+                .unwrap_or_default()
+        };
+        // Warm-up: node upload and point-buffer growth.
+        for _ in 0..2 {
+            frame(&mut gpu.renderer);
+        }
+        let (mut upload, mut points) = (0, 0);
+        let t = Instant::now();
+        for _ in 0..FRAMES {
+            let st = frame(&mut gpu.renderer);
+            upload += st.uploaded_node_bytes + st.uploaded_point_bytes;
+            points = st.generated_points.unwrap_or(0);
+        }
+        let dt = t.elapsed().as_secs_f64() / f64::from(FRAMES);
+        println!(
+            "{generation:?} generation only: {:.1} ms/frame, {:.1} M points/s, {points} points, upload {} B/frame",
+            dt * 1e3,
+            points as f64 / dt / 1e6,
+            upload / u64::from(FRAMES)
+        );
+    }
+    for generation in [Generation::Gpu, Generation::Cpu] {
+        let s = RenderSettings {
+            generation,
+            ..settings
+        };
         // Warm-up: first upload of the node records, pipeline creation, buffer growth.
         let (_, first) = gpu.render_image(&camera(), VIEWPORT, &s).expect("render");
         let mut upload = 0;

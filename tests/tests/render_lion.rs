@@ -32,7 +32,10 @@ fn block_color_difference(a: &RenderedImage, b: &RenderedImage, block: u32) -> (
                 }
             }
             if n * 2 >= (block * block) as usize {
-                sum += (0..3).map(|c| (acc[0][c] - acc[1][c]).abs() / n as f64).sum::<f64>() / 3.0;
+                sum += (0..3)
+                    .map(|c| (acc[0][c] - acc[1][c]).abs() / n as f64)
+                    .sum::<f64>()
+                    / 3.0;
                 tiles += 1;
             }
         }
@@ -42,19 +45,34 @@ fn block_color_difference(a: &RenderedImage, b: &RenderedImage, block: u32) -> (
 
 #[test]
 fn lion_silhouette_and_colours_match_the_input() {
-    let Some(source) = shared_data("lidar/lion-takanawa.copc.laz") else { return };
+    let Some(source) = shared_data("lidar/lion-takanawa.copc.laz") else {
+        return;
+    };
     let server = RenderServer::start("lion", &source);
     let size = [256, 256];
     let (client, camera) = converged_client(&server, "lion", None, size, UpAxis::Z);
     let reference = reference_render(&source, &camera, size, 1.8);
     keep(&reference, "lion-reference.png");
-    let unlit = RenderSettings { shading: Shading { lit: false, ..Default::default() }, ..Default::default() };
-    let Some((gpu, stats)) = gpu_render(&client, &camera, size, &unlit) else { return };
+    let unlit = RenderSettings {
+        shading: Shading {
+            lit: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let Some((gpu, stats)) = gpu_render(&client, &camera, size, &unlit) else {
+        return;
+    };
     keep(&gpu, "lion-gpu-unlit.png");
     let iou = gpu.silhouette_iou(&reference).expect("size");
     let (color_diff, tiles) = block_color_difference(&gpu, &reference, 8);
-    let (mg, mr) = (gpu.mean_rgb(&gpu.silhouette()), reference.mean_rgb(&reference.silhouette()));
-    println!("{stats:?}\nIoU {iou:.3}; block colour difference {color_diff:.4} over {tiles} tiles; mean {mg:?} vs {mr:?}");
+    let (mg, mr) = (
+        gpu.mean_rgb(&gpu.silhouette()),
+        reference.mean_rgb(&reference.silhouette()),
+    );
+    println!(
+        "{stats:?}\nIoU {iou:.3}; block colour difference {color_diff:.4} over {tiles} tiles; mean {mg:?} vs {mr:?}"
+    );
     assert!(iou >= 0.9, "silhouette IoU {iou}");
     assert!(tiles > 50, "only {tiles} comparable tiles");
     assert!(color_diff < 0.06, "block colour difference {color_diff}");

@@ -15,7 +15,12 @@ pub struct ViewInput {
     pub window_px: Option<[u32; 4]>,
 }
 
-pub fn apply(ui: &Ui, response: &Response, orbit: &mut OrbitCamera, drag_start: &mut Option<egui::Pos2>) -> ViewInput {
+pub fn apply(
+    ui: &Ui,
+    response: &Response,
+    orbit: &mut OrbitCamera,
+    drag_start: &mut Option<egui::Pos2>,
+) -> ViewInput {
     let mut out = ViewInput::default();
     let rect = response.rect;
     let ctrl = ui.input(|i| i.modifiers.ctrl);
@@ -56,8 +61,17 @@ pub fn apply(ui: &Ui, response: &Response, orbit: &mut OrbitCamera, drag_start: 
     }
     let (dt, keys, shift, fit) = ui.input(|i| {
         let k = |key| if i.key_down(key) { 1.0f32 } else { 0.0 };
-        let keys = [k(Key::W) - k(Key::S), k(Key::D) - k(Key::A), k(Key::E) - k(Key::Q)];
-        (i.stable_dt.min(0.1), keys, i.modifiers.shift, i.key_pressed(Key::F))
+        let keys = [
+            k(Key::W) - k(Key::S),
+            k(Key::D) - k(Key::A),
+            k(Key::E) - k(Key::Q),
+        ];
+        (
+            i.stable_dt.min(0.1),
+            keys,
+            i.modifiers.shift,
+            i.key_pressed(Key::F),
+        )
     });
     if keys.iter().any(|&k| k != 0.0) && !ui.ctx().egui_wants_keyboard_input() {
         let speed = orbit.distance * if shift { 2.0 } else { 0.5 } * dt;

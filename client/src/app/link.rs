@@ -19,7 +19,10 @@ pub enum LinkError {
     #[error("bad server address {0:?} (expected host:port or tcp://host:port)")]
     BadUrl(String),
     #[error("connecting to {addr}: {source}")]
-    Connect { addr: String, source: std::io::Error },
+    Connect {
+        addr: String,
+        source: std::io::Error,
+    },
     #[error("socket: {0}")]
     Io(#[from] std::io::Error),
     #[error("encoding a message: {0}")]
@@ -55,7 +58,11 @@ pub fn parse_tcp_url(url: &str) -> Result<String, LinkError> {
     Ok(rest.to_owned())
 }
 
-fn read_loop(mut stream: TcpStream, tx: std::sync::mpsc::Sender<Result<ServerMsg, LinkError>>, counters: Arc<LinkCounters>) {
+fn read_loop(
+    mut stream: TcpStream,
+    tx: std::sync::mpsc::Sender<Result<ServerMsg, LinkError>>,
+    counters: Arc<LinkCounters>,
+) {
     let mut buf = Vec::new();
     let mut chunk = vec![0u8; 64 * 1024];
     loop {
@@ -99,11 +106,17 @@ impl Link {
         let addr = parse_tcp_url(url)?;
         let sock = addr
             .to_socket_addrs()
-            .map_err(|source| LinkError::Connect { addr: addr.clone(), source })?
+            .map_err(|source| LinkError::Connect {
+                addr: addr.clone(),
+                source,
+            })?
             .next()
             .ok_or_else(|| LinkError::BadUrl(url.to_owned()))?;
-        let stream = TcpStream::connect_timeout(&sock, timeout)
-            .map_err(|source| LinkError::Connect { addr: addr.clone(), source })?;
+        let stream =
+            TcpStream::connect_timeout(&sock, timeout).map_err(|source| LinkError::Connect {
+                addr: addr.clone(),
+                source,
+            })?;
         stream.set_nodelay(true)?;
         let reader = stream.try_clone()?;
         let counters = Arc::new(LinkCounters::default());
@@ -112,7 +125,12 @@ impl Link {
         std::thread::Builder::new()
             .name("cas-link".into())
             .spawn(move || read_loop(reader, tx, c))?;
-        Ok(Link { stream, inbox, counters, addr })
+        Ok(Link {
+            stream,
+            inbox,
+            counters,
+            addr,
+        })
     }
 
     pub fn send(&mut self, msg: &ClientMsg) -> Result<(), LinkError> {
@@ -120,7 +138,9 @@ impl Link {
         let mut out = Vec::with_capacity(payload.len() + frame::PREFIX_BYTES);
         frame::write_frame(&payload, &mut out).map_err(|e| LinkError::Encode(e.to_string()))?;
         self.stream.write_all(&out)?;
-        self.counters.bytes_out.fetch_add(out.len() as u64, Ordering::Relaxed);
+        self.counters
+            .bytes_out
+            .fetch_add(out.len() as u64, Ordering::Relaxed);
         Ok(())
     }
 

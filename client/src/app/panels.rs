@@ -5,6 +5,7 @@
 use egui::{Color32, RichText, Slider};
 
 use super::viewer::Viewer;
+use crate::render::orbit::UpAxis;
 use crate::render::{Generation, RenderMode, Sampling};
 
 pub fn top_bar(v: &mut Viewer, ui: &mut egui::Ui) {
@@ -16,14 +17,16 @@ pub fn top_bar(v: &mut Viewer, ui: &mut egui::Ui) {
                 v.connect();
             }
             let mut open = None;
-            egui::ComboBox::from_id_salt("model").selected_text(v.model.clone()).show_ui(ui, |ui| {
-                for m in &v.models {
-                    let label = format!("{} ({} nodes)", m.name, m.nodes);
-                    if ui.selectable_label(v.model == m.name, label).clicked() {
-                        open = Some(m.name.clone());
+            egui::ComboBox::from_id_salt("model")
+                .selected_text(v.model.clone())
+                .show_ui(ui, |ui| {
+                    for m in &v.models {
+                        let label = format!("{} ({} nodes)", m.name, m.nodes);
+                        if ui.selectable_label(v.model == m.name, label).clicked() {
+                            open = Some(m.name.clone());
+                        }
                     }
-                }
-            });
+                });
             if ui.button("open").clicked() && !v.model.is_empty() {
                 open = Some(v.model.clone());
             }
@@ -45,14 +48,24 @@ pub fn top_bar(v: &mut Viewer, ui: &mut egui::Ui) {
 pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
     egui::Panel::left("settings").show(ui, |ui| {
         ui.heading("view");
-        egui::ComboBox::from_label("render").selected_text(v.settings.mode.label()).show_ui(ui, |ui| {
-            for m in RenderMode::ALL {
-                ui.selectable_value(&mut v.settings.mode, m, m.label());
-            }
-        });
+        egui::ComboBox::from_label("render")
+            .selected_text(v.settings.mode.label())
+            .show_ui(ui, |ui| {
+                for m in RenderMode::ALL {
+                    ui.selectable_value(&mut v.settings.mode, m, m.label());
+                }
+            });
         ui.horizontal(|ui| {
-            ui.selectable_value(&mut v.settings.generation, Generation::Gpu, "GPU generation");
-            ui.selectable_value(&mut v.settings.generation, Generation::Cpu, "CPU generation");
+            ui.selectable_value(
+                &mut v.settings.generation,
+                Generation::Gpu,
+                "GPU generation",
+            );
+            ui.selectable_value(
+                &mut v.settings.generation,
+                Generation::Cpu,
+                "CPU generation",
+            );
         });
         ui.horizontal(|ui| {
             ui.selectable_value(&mut v.settings.sampling, Sampling::Quasi, "quasi");
@@ -61,6 +74,15 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
         ui.add(Slider::new(&mut v.settings.point_size_px, 0.5..=6.0).text("point px"));
         ui.add(Slider::new(&mut v.settings.splat_scale, 0.5..=3.5).text("splat σ"));
         ui.checkbox(&mut v.settings.backface_cull, "back-face culling");
+        ui.horizontal(|ui| {
+            ui.label("up axis");
+            let before = v.orbit.up;
+            ui.selectable_value(&mut v.orbit.up, UpAxis::Y, "y");
+            ui.selectable_value(&mut v.orbit.up, UpAxis::Z, "z");
+            if v.orbit.up != before {
+                v.fit();
+            }
+        });
         ui.label(&v.msaa_note);
         ui.separator();
         ui.heading("shading");
@@ -70,18 +92,28 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
         ui.add(Slider::new(&mut s.diffuse, 0.0..=1.0).text("diffuse"));
         ui.add(Slider::new(&mut s.specular, 0.0..=1.0).text("specular"));
         ui.add(Slider::new(&mut s.shininess, 1.0..=128.0).text("shininess"));
-        let (mut az, mut el) = (s.light_dir_view.x.atan2(s.light_dir_view.z), s.light_dir_view.y.asin());
-        let moved = ui.add(Slider::new(&mut az, -3.1..=3.1).text("light azimuth")).changed()
-            | ui.add(Slider::new(&mut el, -1.5..=1.5).text("light elevation")).changed();
+        let (mut az, mut el) = (
+            s.light_dir_view.x.atan2(s.light_dir_view.z),
+            s.light_dir_view.y.asin(),
+        );
+        let moved = ui
+            .add(Slider::new(&mut az, -3.1..=3.1).text("light azimuth"))
+            .changed()
+            | ui.add(Slider::new(&mut el, -1.5..=1.5).text("light elevation"))
+                .changed();
         if moved {
             s.light_dir_view = glam::Vec3::new(az.sin() * el.cos(), el.sin(), az.cos() * el.cos());
         }
         ui.separator();
         ui.heading("streaming");
-        let mut changed = ui.checkbox(&mut v.on_demand, "on-demand (ctrl-drag a window)").changed();
+        let mut changed = ui
+            .checkbox(&mut v.on_demand, "on-demand (ctrl-drag a window)")
+            .changed();
         changed |= ui.checkbox(&mut v.budget_on, "byte budget").changed();
         if v.budget_on {
-            changed |= ui.add(Slider::new(&mut v.budget_kib, 1..=4096).text("KiB / update")).changed();
+            changed |= ui
+                .add(Slider::new(&mut v.budget_kib, 1..=4096).text("KiB / update"))
+                .changed();
         }
         if changed {
             // The next View carries the new mode or budget.
@@ -90,15 +122,36 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
         ui.separator();
         ui.heading("stats");
         let f = v.stats.frame;
-        ui.label(format!("{:.1} fps ({:.1} ms)", 1e3 / v.stats.frame_ms.max(1e-3), v.stats.frame_ms));
-        ui.label(format!("nodes drawn {} (visible {})", f.nodes, f.visible_nodes.unwrap_or(0)));
-        ui.label(format!("generated points {}", f.generated_points.unwrap_or(0)));
-        ui.label(format!("upload {} B/frame", f.uploaded_node_bytes + f.uploaded_point_bytes));
+        ui.label(format!(
+            "{:.1} fps ({:.1} ms)",
+            1e3 / v.stats.frame_ms.max(1e-3),
+            v.stats.frame_ms
+        ));
+        ui.label(format!(
+            "nodes drawn {} (visible {})",
+            f.nodes,
+            f.visible_nodes.unwrap_or(0)
+        ));
+        ui.label(format!(
+            "generated points {}",
+            f.generated_points.unwrap_or(0)
+        ));
+        ui.label(format!(
+            "upload {} B/frame",
+            f.uploaded_node_bytes + f.uploaded_point_bytes
+        ));
         if let Some(c) = &v.client {
             let s = c.stats;
             ui.label(format!("cut {}", c.session().map_or(0, |s| s.cut_len())));
-            ui.label(format!("{:.1} KiB/s, {} KiB total", v.stats.bytes_per_s / 1024.0, c.link().bytes_in() / 1024));
-            ui.label(format!("updates {} (splits {}, merges {})", s.updates, s.splits, s.merges));
+            ui.label(format!(
+                "{:.1} KiB/s, {} KiB total",
+                v.stats.bytes_per_s / 1024.0,
+                c.link().bytes_in() / 1024
+            ));
+            ui.label(format!(
+                "updates {} (splits {}, merges {})",
+                s.updates, s.splits, s.merges
+            ));
             ui.label(format!("update latency {:.1} ms", s.last_latency_s * 1e3));
         }
     });

@@ -65,9 +65,16 @@ impl StreamClient {
     /// Connects and completes the handshake.
     pub fn connect(url: &str, client_name: &str) -> Result<Self, StreamError> {
         let mut link = Link::connect(url, Duration::from_secs(10))?;
-        link.send(&ClientMsg::Hello { version: PROTOCOL_VERSION, client_name: client_name.into() })?;
+        link.send(&ClientMsg::Hello {
+            version: PROTOCOL_VERSION,
+            client_name: client_name.into(),
+        })?;
         match link.recv_timeout(STEP)? {
-            Some(ServerMsg::Welcome { server_name, models, .. }) => Ok(StreamClient {
+            Some(ServerMsg::Welcome {
+                server_name,
+                models,
+                ..
+            }) => Ok(StreamClient {
                 link,
                 server_name,
                 models,
@@ -97,7 +104,8 @@ impl StreamClient {
 
     /// Opens `name`: ModelInfo, then the first Update (applied).
     pub fn open(&mut self, name: &str) -> Result<&ModelInfo, StreamError> {
-        self.link.send(&ClientMsg::OpenModel { name: name.into() })?;
+        self.link
+            .send(&ClientMsg::OpenModel { name: name.into() })?;
         self.session = None;
         let deadline = Instant::now() + STEP;
         while self.session.is_none() || self.stats.updates == 0 {
@@ -113,7 +121,10 @@ impl StreamClient {
                 None => return Err(StreamError::Timeout("ModelInfo and the first Update")),
             }
         }
-        self.session.as_ref().map(ClientSession::info).ok_or(StreamError::NoModel)
+        self.session
+            .as_ref()
+            .map(ClientSession::info)
+            .ok_or(StreamError::NoModel)
     }
 
     /// Reports the camera; the answer arrives through [`StreamClient::poll`].
@@ -126,7 +137,13 @@ impl StreamClient {
     ) -> Result<u32, StreamError> {
         let seq = self.next_view_seq;
         self.next_view_seq = self.next_view_seq.wrapping_add(1);
-        let view = View { seq, camera: *camera, viewport_px, mode, budget_bytes };
+        let view = View {
+            seq,
+            camera: *camera,
+            viewport_px,
+            mode,
+            budget_bytes,
+        };
         self.link.send(&ClientMsg::View(view))?;
         self.pending.push((seq, Instant::now()));
         Ok(seq)
@@ -225,7 +242,11 @@ pub struct StoreSync {
 /// hold yet, frees the slots of nodes that left the cut.
 pub fn sync_store(store: &mut NodeStore, session: &ClientSession) -> StoreSync {
     let mut report = StoreSync::default();
-    let stale: Vec<NodeId> = store.iter().map(|(_, s)| s.id).filter(|id| !session.is_in_cut(*id)).collect();
+    let stale: Vec<NodeId> = store
+        .iter()
+        .map(|(_, s)| s.id)
+        .filter(|id| !session.is_in_cut(*id))
+        .collect();
     for id in stale {
         store.remove(id);
         report.removed += 1;
@@ -248,3 +269,6 @@ pub fn sync_store(store: &mut NodeStore, session: &ClientSession) -> StoreSync {
     }
     report
 }
+
+#[cfg(test)]
+mod tests;

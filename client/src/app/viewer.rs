@@ -81,7 +81,11 @@ impl Viewer {
         let mut error = None;
         let gpu = cc.wgpu_render_state.as_ref().and_then(|rs| {
             let f = rs.adapter.get_texture_format_features(FORMAT);
-            let msaa = if f.flags.sample_count_supported(4) { 4 } else { 1 };
+            let msaa = if f.flags.sample_count_supported(4) {
+                4
+            } else {
+                1
+            };
             match Renderer::new(&rs.device, &rs.queue, FORMAT, msaa) {
                 Ok(renderer) => Some(GpuView {
                     device: rs.device.clone(),
@@ -97,9 +101,14 @@ impl Viewer {
                 }
             }
         });
-        let msaa_note = gpu.as_ref().map_or("no GPU".into(), |g| format!("MSAA {}x", g.renderer.msaa()));
+        let msaa_note = gpu
+            .as_ref()
+            .map_or("no GPU".into(), |g| format!("MSAA {}x", g.renderer.msaa()));
         let mut v = Viewer {
-            address: options.server.clone().unwrap_or_else(|| "tcp://127.0.0.1:7878".into()),
+            address: options
+                .server
+                .clone()
+                .unwrap_or_else(|| "tcp://127.0.0.1:7878".into()),
             model: options.model.clone().unwrap_or_default(),
             options,
             models: Vec::new(),
@@ -152,13 +161,18 @@ impl Viewer {
     }
 
     pub fn open(&mut self, name: &str) {
-        let Some(client) = self.client.as_mut() else { return };
+        let Some(client) = self.client.as_mut() else {
+            return;
+        };
         match client.open(name) {
             Ok(info) => {
                 let q = &info.codec.quant;
                 let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
                 self.orbit = OrbitCamera::fit(lo, hi, UpAxis::guess(lo, hi));
-                self.status = format!("{}: {} nodes, {} input points", info.name, info.nodes, info.input_points);
+                self.status = format!(
+                    "{}: {} nodes, {} input points",
+                    info.name, info.nodes, info.input_points
+                );
                 self.camera_dirty = true;
                 self.error = None;
                 if let Some(g) = self.gpu.as_mut() {
@@ -187,23 +201,32 @@ impl Viewer {
     }
 
     fn sync_nodes(&mut self) {
-        let (Some(client), Some(g)) = (self.client.as_ref(), self.gpu.as_mut()) else { return };
+        let (Some(client), Some(g)) = (self.client.as_ref(), self.gpu.as_mut()) else {
+            return;
+        };
         if let Some(session) = client.session() {
             let r = sync_store(g.renderer.nodes(), session);
             if let Some((id, why)) = r.failed.first() {
-                self.error = Some(format!("{} nodes not drawn (first {id:?}: {why})", r.failed.len()));
+                self.error = Some(format!(
+                    "{} nodes not drawn (first {id:?}: {why})",
+                    r.failed.len()
+                ));
             }
         }
     }
 
     fn pump_stream(&mut self, viewport_px: [u32; 2]) {
-        let Some(client) = self.client.as_mut() else { return };
+        let Some(client) = self.client.as_mut() else {
+            return;
+        };
         match client.poll(None) {
             Ok(0) => {}
             Ok(_) => self.sync_nodes(),
             Err(e) => return self.fail(e),
         }
-        let Some(client) = self.client.as_mut() else { return };
+        let Some(client) = self.client.as_mut() else {
+            return;
+        };
         let due = self.last_view.elapsed().as_secs_f64() >= 1.0 / VIEWS_PER_SECOND;
         if client.session().is_some() && self.camera_dirty && due && client.views_in_flight() < 2 {
             let mode = match (self.on_demand, self.window_px) {
@@ -223,7 +246,11 @@ impl Viewer {
         w.retain(|(t, _)| now.duration_since(*t) < Duration::from_secs(2));
         if let (Some(a), Some(b)) = (w.first(), w.last()) {
             let dt = b.0.duration_since(a.0).as_secs_f64();
-            self.stats.bytes_per_s = if dt > 0.0 { (b.1 - a.1) as f64 / dt } else { 0.0 };
+            self.stats.bytes_per_s = if dt > 0.0 {
+                (b.1 - a.1) as f64 / dt
+            } else {
+                0.0
+            };
         }
     }
 
@@ -234,14 +261,31 @@ impl Viewer {
             let target = OffscreenTarget::new(&g.device, viewport_px, FORMAT);
             let mut egui = g.egui.write();
             match g.texture {
-                Some(id) => egui.update_egui_texture_from_wgpu_texture(&g.device, &target.view, wgpu::FilterMode::Nearest, id),
-                None => g.texture = Some(egui.register_native_texture(&g.device, &target.view, wgpu::FilterMode::Nearest)),
+                Some(id) => egui.update_egui_texture_from_wgpu_texture(
+                    &g.device,
+                    &target.view,
+                    wgpu::FilterMode::Nearest,
+                    id,
+                ),
+                None => {
+                    g.texture = Some(egui.register_native_texture(
+                        &g.device,
+                        &target.view,
+                        wgpu::FilterMode::Nearest,
+                    ))
+                }
             }
             g.target = Some(target);
         }
         let target = g.target.as_ref()?;
         let mut encoder = g.device.create_command_encoder(&Default::default());
-        g.renderer.render(&mut encoder, &self.orbit.camera(), viewport_px, &self.settings, &target.view);
+        g.renderer.render(
+            &mut encoder,
+            &self.orbit.camera(),
+            viewport_px,
+            &self.settings,
+            &target.view,
+        );
         g.queue.submit([encoder.finish()]);
         g.renderer.after_submit();
         match g.renderer.poll_stats(false) {
@@ -258,12 +302,17 @@ impl Viewer {
     /// Saves the current view next to the working directory (or to `path`).
     pub fn save_screenshot(&mut self, path: Option<PathBuf>) {
         let Some(g) = self.gpu.as_ref() else { return };
-        let Some(target) = g.target.as_ref() else { return };
+        let Some(target) = g.target.as_ref() else {
+            return;
+        };
         let path = path.unwrap_or_else(|| {
             self.screenshots += 1;
             PathBuf::from(format!("cas-screenshot-{}.png", self.screenshots))
         });
-        match target.read(&g.device, &g.queue).and_then(|img| img.save_png(&path)) {
+        match target
+            .read(&g.device, &g.queue)
+            .and_then(|img| img.save_png(&path))
+        {
             Ok(()) => self.status = format!("saved {}", path.display()),
             Err(e) => self.error = Some(format!("screenshot: {e}")),
         }
@@ -273,15 +322,26 @@ impl Viewer {
         let size = ui.available_size();
         let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
         let ppp = ui.ctx().pixels_per_point();
-        let viewport_px = [(rect.width() * ppp).max(1.0) as u32, (rect.height() * ppp).max(1.0) as u32];
-        let ViewInput { camera_moved, fit_requested, window_px } =
-            input::apply(ui, &response, &mut self.orbit, &mut self.drag_start);
+        let viewport_px = [
+            (rect.width() * ppp).max(1.0) as u32,
+            (rect.height() * ppp).max(1.0) as u32,
+        ];
+        let ViewInput {
+            camera_moved,
+            fit_requested,
+            window_px,
+        } = input::apply(ui, &response, &mut self.orbit, &mut self.drag_start);
         if fit_requested {
             self.fit();
         }
         if let Some(w) = window_px {
             let s = ppp;
-            self.window_px = Some([(w[0] as f32 * s) as u32, (w[1] as f32 * s) as u32, (w[2] as f32 * s) as u32, (w[3] as f32 * s) as u32]);
+            self.window_px = Some([
+                (w[0] as f32 * s) as u32,
+                (w[1] as f32 * s) as u32,
+                (w[2] as f32 * s) as u32,
+                (w[3] as f32 * s) as u32,
+            ]);
             self.on_demand = true;
             self.camera_dirty = true;
         }
@@ -295,7 +355,8 @@ impl Viewer {
         }
         if let (Some(start), Some(now)) = (self.drag_start, response.interact_pointer_pos()) {
             let r = Rect::from_two_pos(start, now);
-            ui.painter().rect_stroke(r, 0.0, (1.0, Color32::YELLOW), egui::StrokeKind::Inside);
+            ui.painter()
+                .rect_stroke(r, 0.0, (1.0, Color32::YELLOW), egui::StrokeKind::Inside);
         }
     }
 }
@@ -304,7 +365,11 @@ impl eframe::App for Viewer {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let now = Instant::now();
         let dt = now.duration_since(self.last_frame).as_secs_f64() * 1e3;
-        self.stats.frame_ms = if self.stats.frame_ms == 0.0 { dt } else { 0.9 * self.stats.frame_ms + 0.1 * dt };
+        self.stats.frame_ms = if self.stats.frame_ms == 0.0 {
+            dt
+        } else {
+            0.9 * self.stats.frame_ms + 0.1 * dt
+        };
         self.last_frame = now;
         panels::top_bar(self, ui);
         panels::side_panel(self, ui);
@@ -328,8 +393,14 @@ impl eframe::App for Viewer {
 pub fn run(options: ViewerOptions) -> eframe::Result {
     let native = eframe::NativeOptions {
         renderer: eframe::Renderer::Wgpu,
-        viewport: egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_title("cas viewer"),
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 800.0])
+            .with_title("cas viewer"),
         ..Default::default()
     };
-    eframe::run_native("cas viewer", native, Box::new(move |cc| Ok(Box::new(Viewer::new(cc, options)))))
+    eframe::run_native(
+        "cas viewer",
+        native,
+        Box::new(move |cc| Ok(Box::new(Viewer::new(cc, options)))),
+    )
 }

@@ -115,6 +115,7 @@ impl HeadlessGpu {
             return Err(RenderError::Gpu("no target".into()));
         };
         let mut stats = FrameStats::default();
+        let mut node_bytes = 0;
         for _ in 0..3 {
             let mut encoder = self
                 .context
@@ -128,6 +129,9 @@ impl HeadlessGpu {
                 .renderer
                 .poll_stats(true)?
                 .unwrap_or_else(|| self.renderer.last_stats());
+            // A retry after growing the point buffer uploads no nodes; report the frame's total.
+            node_bytes += stats.uploaded_node_bytes;
+            stats.uploaded_node_bytes = node_bytes;
             if !stats.overflowed {
                 break;
             }

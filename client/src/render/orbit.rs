@@ -27,7 +27,11 @@ impl UpAxis {
     /// Z when the box is much flatter in z than across (terrain), else Y.
     pub fn guess(bbox_min: Vec3, bbox_max: Vec3) -> Self {
         let e = bbox_max - bbox_min;
-        if e.z < 0.5 * e.x.min(e.y) { UpAxis::Z } else { UpAxis::Y }
+        if e.z < 0.5 * e.x.min(e.y) {
+            UpAxis::Z
+        } else {
+            UpAxis::Y
+        }
     }
 }
 
@@ -75,9 +79,21 @@ impl OrbitCamera {
         let distance = offset.length().max(1e-6);
         let d = offset / distance;
         let (h, front, side) = Self::basis(up);
-        let pitch = d.dot(h).clamp(-1.0, 1.0).asin().clamp(-MAX_PITCH, MAX_PITCH);
+        let pitch = d
+            .dot(h)
+            .clamp(-1.0, 1.0)
+            .asin()
+            .clamp(-MAX_PITCH, MAX_PITCH);
         let yaw = d.dot(side).atan2(d.dot(front));
-        OrbitCamera { target, distance, yaw, pitch, up, fov_y_rad: camera.fov_y_rad, scene_radius }
+        OrbitCamera {
+            target,
+            distance,
+            yaw,
+            pitch,
+            up,
+            fov_y_rad: camera.fov_y_rad,
+            scene_radius,
+        }
     }
 
     /// (up, front, side): front is where the eye sits at yaw 0.
@@ -118,7 +134,8 @@ impl OrbitCamera {
 
     /// Moves the target in the image plane by a drag of `dx_px`, `dy_px`.
     pub fn pan(&mut self, dx_px: f32, dy_px: f32, viewport_h_px: f32) {
-        let world_per_px = 2.0 * self.distance * (0.5 * self.fov_y_rad).tan() / viewport_h_px.max(1.0);
+        let world_per_px =
+            2.0 * self.distance * (0.5 * self.fov_y_rad).tan() / viewport_h_px.max(1.0);
         let forward = -self.direction();
         let right = forward.cross(self.up.vector()).normalize_or_zero();
         let up = right.cross(forward);
@@ -160,7 +177,10 @@ mod tests {
         }
         let back = OrbitCamera::from_camera(&cam, orbit.scene_radius);
         assert!((back.eye() - orbit.eye()).length() < 1e-4);
-        assert_eq!(UpAxis::guess(Vec3::ZERO, Vec3::new(100.0, 80.0, 10.0)), UpAxis::Z);
+        assert_eq!(
+            UpAxis::guess(Vec3::ZERO, Vec3::new(100.0, 80.0, 10.0)),
+            UpAxis::Z
+        );
         assert_eq!(UpAxis::guess(lo, hi), UpAxis::Y);
     }
 }

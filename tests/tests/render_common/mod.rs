@@ -24,7 +24,9 @@ use glam::Vec3;
 
 /// `../shared/data/REL` from the workspace root, or `None` (with a note) when absent.
 pub fn shared_data(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(rel);
     if p.exists() {
         Some(p)
     } else {
@@ -35,8 +37,14 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
 
 /// The project's small copy in data/ when present, else the shared file.
 pub fn data_or_shared(local: &str, shared: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data").join(local);
-    if p.exists() { Some(p) } else { shared_data(shared) }
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../data")
+        .join(local);
+    if p.exists() {
+        Some(p)
+    } else {
+        shared_data(shared)
+    }
 }
 
 /// A server streaming one archive built from `source`.
@@ -56,10 +64,16 @@ impl RenderServer {
             import: ImportOptions::default(),
             point_map: false,
         };
-        build_archive(&[source.to_path_buf()], &opts, &archive, &NoProgress).expect("build archive");
+        build_archive(&[source.to_path_buf()], &opts, &archive, &NoProgress)
+            .expect("build archive");
         let entry = ModelEntry::load(&archive).expect("load archive");
-        let limits = Limits { views_per_sec: 10_000.0, view_burst: 100.0, ..Limits::default() };
-        let state = Arc::new(ServerState::new("render-test", vec![entry], limits, None).expect("state"));
+        let limits = Limits {
+            views_per_sec: 10_000.0,
+            view_burst: 100.0,
+            ..Limits::default()
+        };
+        let state =
+            Arc::new(ServerState::new("render-test", vec![entry], limits, None).expect("state"));
         let (addr_tx, addr_rx) = std::sync::mpsc::channel();
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         let thread = std::thread::spawn(move || {
@@ -69,17 +83,31 @@ impl RenderServer {
                 .build()
                 .expect("runtime");
             rt.block_on(async move {
-                let tcp = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
-                addr_tx.send(tcp.local_addr().expect("addr")).expect("send addr");
-                let listeners = Listeners { tcp: Some(tcp), http: None };
+                let tcp = tokio::net::TcpListener::bind("127.0.0.1:0")
+                    .await
+                    .expect("bind");
+                addr_tx
+                    .send(tcp.local_addr().expect("addr"))
+                    .expect("send addr");
+                let listeners = Listeners {
+                    tcp: Some(tcp),
+                    http: None,
+                };
                 net::run(listeners, state, async move {
                     let _ = stopped.await;
                 })
                 .await;
             });
         });
-        let addr = addr_rx.recv_timeout(Duration::from_secs(30)).expect("server address");
-        RenderServer { addr, _dir: dir, stop: Some(stop), thread: Some(thread) }
+        let addr = addr_rx
+            .recv_timeout(Duration::from_secs(30))
+            .expect("server address");
+        RenderServer {
+            addr,
+            _dir: dir,
+            stop: Some(stop),
+            thread: Some(thread),
+        }
     }
 
     pub fn url(&self) -> String {
@@ -105,16 +133,29 @@ pub fn fitted_camera(info: &ModelInfo, up: UpAxis) -> Camera {
 }
 
 /// A client whose cut has converged for `camera`.
-pub fn converged_client(server: &RenderServer, model: &str, camera: Option<Camera>, size: [u32; 2], up: UpAxis) -> (StreamClient, Camera) {
+pub fn converged_client(
+    server: &RenderServer,
+    model: &str,
+    camera: Option<Camera>,
+    size: [u32; 2],
+    up: UpAxis,
+) -> (StreamClient, Camera) {
     let mut client = StreamClient::connect(&server.url(), "render-test").expect("connect");
     let info = client.open(model).expect("open").clone();
     let camera = camera.unwrap_or_else(|| fitted_camera(&info, up));
-    client.converge(&camera, size, None, Duration::from_secs(300)).expect("converge");
+    client
+        .converge(&camera, size, None, Duration::from_secs(300))
+        .expect("converge");
     (client, camera)
 }
 
 /// The converged cut rendered on the GPU, or `None` without an adapter.
-pub fn gpu_render(client: &StreamClient, camera: &Camera, size: [u32; 2], settings: &RenderSettings) -> Option<(RenderedImage, FrameStats)> {
+pub fn gpu_render(
+    client: &StreamClient,
+    camera: &Camera,
+    size: [u32; 2],
+    settings: &RenderSettings,
+) -> Option<(RenderedImage, FrameStats)> {
     let mut gpu = match HeadlessGpu::new() {
         Ok(g) => g,
         Err(e) => {
@@ -129,16 +170,30 @@ pub fn gpu_render(client: &StreamClient, camera: &Camera, size: [u32; 2], settin
 
 /// The input points of `source` splatted with `camera`: `size_px` squares, colours from the
 /// file (grey without).
-pub fn reference_render(source: &Path, camera: &Camera, size: [u32; 2], size_px: f32) -> RenderedImage {
-    let cloud = import_paths(&[source.to_path_buf()], &ImportOptions { compute_normals: false, ..Default::default() })
-        .expect("import");
+pub fn reference_render(
+    source: &Path,
+    camera: &Camera,
+    size: [u32; 2],
+    size_px: f32,
+) -> RenderedImage {
+    let cloud = import_paths(
+        &[source.to_path_buf()],
+        &ImportOptions {
+            compute_normals: false,
+            ..Default::default()
+        },
+    )
+    .expect("import");
     let splats: Vec<Splat> = cloud
         .positions
         .iter()
         .enumerate()
         .map(|(i, p)| {
             let c = cloud.colors.as_ref().map_or([178, 178, 178], |c| c[i]);
-            Splat { position: Vec3::from(*p), rgba: [c[0], c[1], c[2], 255] }
+            Splat {
+                position: Vec3::from(*p),
+                rgba: [c[0], c[1], c[2], 255],
+            }
         })
         .collect();
     splat_points(&splats, camera, size, size_px, [0, 0, 0, 0], 4)

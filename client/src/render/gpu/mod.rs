@@ -30,6 +30,14 @@ struct BindGroups {
     nodes: BindGroup,
 }
 
+/// What the draw needs from the generation step.
+struct Generated {
+    cpu_count: Option<u32>,
+    points_group: BindGroup,
+    nodes_group: BindGroup,
+    slots: u32,
+}
+
 struct Attachments {
     size: [u32; 2],
     msaa_color: Option<TextureView>,
@@ -238,6 +246,20 @@ impl Renderer {
         views
     }
 
+    /// Encodes only the point generation of a frame (node upload, then the compute pass or
+    /// the CPU points' upload), without drawing: what the generation benchmark times.
+    pub fn generate(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        camera: &Camera,
+        viewport_px: [u32; 2],
+        settings: &RenderSettings,
+    ) {
+        let viewport_px = viewport_px.map(|v| v.max(1));
+        self.encode_generation(encoder, camera, viewport_px, settings);
+        self.stats.encode_copy(encoder, &self.state);
+    }
+
     /// Encodes one frame into `target` (a `viewport_px`-sized view of the renderer's format).
     /// Call [`Renderer::after_submit`] once the encoder is submitted.
     pub fn render(
@@ -249,6 +271,32 @@ impl Renderer {
         target: &TextureView,
     ) {
         let viewport_px = viewport_px.map(|v| v.max(1));
+        let Generated {
+            cpu_count,
+            points_group,
+            nodes_group,
+            slots,
+        } = self.encode_generation(encoder, camera, viewport_px, settings);
+        self.encode_draw(
+            encoder,
+            viewport_px,
+            settings,
+            target,
+            cpu_count,
+            &points_group,
+            &nodes_group,
+            slots,
+        );
+        self.stats.encode_copy(encoder, &self.state);
+    }
+
+    fn encode_generation(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        camera: &Camera,
+        viewport_px: [u32; 2],
+        settings: &RenderSettings,
+    ) -> Generated {
         let (node_bytes, grown) = self.nodes.sync(&self.device, &self.queue, &mut self.store);
         if grown {
             self.bind_groups = None;
@@ -318,6 +366,27 @@ impl Renderer {
             pass.set_pipeline(&self.pipelines.finalize);
             pass.dispatch_workgroups(1, 1, 1);
         }
+        self.last = stats;
+        Generated {
+            cpu_count,
+            points_group,
+            nodes_group,
+            slots,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn encode_draw(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        viewport_px: [u32; 2],
+        settings: &RenderSettings,
+        target: &TextureView,
+        cpu_count: Option<u32>,
+        points_group: &BindGroup,
+        nodes_group: &BindGroup,
+        slots: u32,
+    ) {
         let (msaa_color, depth) = self.attachments(viewport_px);
         let [r, g, b, a] = settings.background.map(f64::from);
         {
@@ -347,7 +416,7 @@ impl Renderer {
             match self.pipelines.node_view(settings.mode) {
                 None => {
                     pass.set_pipeline(&self.pipelines.points);
-                    pass.set_bind_group(0, &points_group, &[]);
+                    pass.set_bind_group(0, points_group, &[]);
                     match cpu_count {
                         Some(n) => pass.draw(0..4, 0..n),
                         None => pass.draw_indirect(&self.state, 0),
@@ -355,13 +424,11 @@ impl Renderer {
                 }
                 Some((pipeline, vertices)) => {
                     pass.set_pipeline(pipeline);
-                    pass.set_bind_group(0, &nodes_group, &[]);
+                    pass.set_bind_group(0, nodes_group, &[]);
                     pass.draw(0..vertices, 0..slots);
                 }
             }
         }
-        self.stats.encode_copy(encoder, &self.state);
-        self.last = stats;
     }
 
     /// Starts reading back the frame's GPU counters; call after submitting `render`'s encoder.

@@ -1,0 +1,186 @@
+//! Against a scripted fake server: a good root, then bad data (a split of a node the client
+//! does not hold; a differential model) surfaces as typed errors, and the node store keeps the
+//! last good cut.
+
+use std::io::{Read, Write};
+use std::net::TcpListener;
+use std::time::Duration;
+
+use cas_protocol::codebook::Codebooks;
+use cas_protocol::frame;
+use cas_protocol::msg::{
+    ClientMsg, DeltaOp, ModelInfo, ServerMsg, Update, cut_digest, decode_client, encode_server,
+};
+use cas_protocol::quant::{ModelKind, QuantParams};
+use cas_protocol::sp::SpEncoder;
+use cas_protocol::{ModelCodec, NodeId, SpNode};
+use glam::{Vec2, Vec3};
+
+use super::*;
+use crate::session::SessionError;
+
+fn info(kind: ModelKind) -> ModelInfo {
+    ModelInfo {
+        name: "fake".into(),
+        codec: ModelCodec {
+            kind,
+            quant: QuantParams {
+                offset: [0.0; 3],
+                bbox_min: [-1.0; 3],
+                bbox_max: [1.0; 3],
+            },
+            codebooks: Codebooks {
+                sigma_p: vec![[0.1, 0.05, 0.01]],
+                sigma_n: vec![[0.05, 0.02]],
+                sigma_c: Vec::new(),
+            },
+            has_color: false,
+        },
+        nodes: 7,
+        max_depth: 2,
+        input_points: 10,
+    }
+}
+
+fn record(x: f32) -> Vec<u8> {
+    let node = SpNode {
+        mu_p: Vec3::new(x, 0.0, 0.0),
+        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
+        sigma_p: Vec3::new(0.1, 0.05, 0.01),
+        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
+        sigma_n: Vec2::new(0.05, 0.02),
+        color: None,
+    };
+    let encoder = SpEncoder::new(&info(ModelKind::Statistical).codec);
+    let mut out = Vec::new();
+    encoder.encode(&node, encoder.classify(&node), &mut out);
+    out
+}
+
+fn send(stream: &mut std::net::TcpStream, msg: &ServerMsg) {
+    let mut out = Vec::new();
+    frame::write_frame(&encode_server(msg).expect("encode"), &mut out).expect("frame");
+    stream.write_all(&out).expect("write");
+}
+
+fn recv(stream: &mut std::net::TcpStream, buf: &mut Vec<u8>) -> ClientMsg {
+    loop {
+        if let Ok((payload, used)) = frame::parse(buf) {
+            let msg = decode_client(payload).expect("decode");
+            buf.drain(..used);
+            return msg;
+        }
+        let mut chunk = [0u8; 4096];
+        let n = stream.read(&mut chunk).expect("read");
+        assert!(n > 0, "client closed");
+        buf.extend_from_slice(&chunk[..n]);
+    }
+}
+
+/// Serves one client: handshake, ModelInfo of `kind`, a root Update, then answers the first
+/// View with `bad_ops`.
+fn fake_server(kind: ModelKind, bad_ops: Vec<DeltaOp>) -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    std::thread::spawn(move || {
+        let (mut s, _) = listener.accept().expect("accept");
+        let mut buf = Vec::new();
+        assert!(matches!(recv(&mut s, &mut buf), ClientMsg::Hello { .. }));
+        send(
+            &mut s,
+            &ServerMsg::Welcome {
+                version: 1,
+                server_name: "fake".into(),
+                models: Vec::new(),
+            },
+        );
+        assert!(matches!(
+            recv(&mut s, &mut buf),
+            ClientMsg::OpenModel { .. }
+        ));
+        send(&mut s, &ServerMsg::ModelInfo(info(kind)));
+        let root = Update {
+            seq: 1,
+            view_seq: 0,
+            ops: vec![DeltaOp::Root {
+                record: record(0.0),
+            }],
+            cut_len: 1,
+            cut_digest: cut_digest([NodeId::ROOT]),
+            converged: true,
+        };
+        send(&mut s, &ServerMsg::Update(root));
+        if let ClientMsg::View(v) = recv(&mut s, &mut buf) {
+            let bad = Update {
+                seq: 2,
+                view_seq: v.seq,
+                ops: bad_ops,
+                cut_len: 2,
+                cut_digest: 0,
+                converged: true,
+            };
+            send(&mut s, &ServerMsg::Update(bad));
+        }
+        // Keep the socket open until the client is done.
+        let _ = recv(&mut s, &mut buf);
+    });
+    format!("tcp://{addr}")
+}
+
+fn camera() -> cas_protocol::msg::Camera {
+    cas_protocol::msg::Camera {
+        eye: [0.0, 0.0, 3.0],
+        target: [0.0; 3],
+        up: [0.0, 1.0, 0.0],
+        fov_y_rad: 0.8,
+        near: 0.01,
+        far: 10.0,
+    }
+}
+
+#[test]
+fn unknown_node_is_a_typed_error_and_the_store_keeps_the_last_cut() {
+    let children = [record(-0.5), record(0.5)].concat();
+    let url = fake_server(
+        ModelKind::Statistical,
+        vec![DeltaOp::Split {
+            node: NodeId(3),
+            children,
+        }],
+    );
+    let mut client = StreamClient::connect(&url, "test").expect("connect");
+    client.open("fake").expect("open");
+    let mut store = NodeStore::new();
+    let synced = sync_store(&mut store, client.session().expect("session"));
+    assert_eq!((synced.inserted, store.len()), (1, 1));
+    client
+        .send_view(&camera(), [64, 64], ViewMode::ViewDependent, None)
+        .expect("view");
+    let err = loop {
+        match client.poll(Some(Duration::from_secs(5))) {
+            Ok(_) => continue,
+            Err(e) => break e,
+        }
+    };
+    assert!(
+        matches!(
+            err,
+            StreamError::Session(
+                SessionError::SplitNotInCut { .. } | SessionError::UnknownNode { .. }
+            )
+        ),
+        "{err}"
+    );
+    // The session refused the op before changing anything: the drawn cut is still the root.
+    let synced = sync_store(&mut store, client.session().expect("session"));
+    assert_eq!((synced.inserted, synced.removed, store.len()), (0, 0, 1));
+    assert!(store.slot_of(NodeId::ROOT).is_some());
+}
+
+#[test]
+fn a_differential_model_is_refused_with_a_clear_error() {
+    let url = fake_server(ModelKind::Differential, Vec::new());
+    let mut client = StreamClient::connect(&url, "test").expect("connect");
+    let err = client.open("fake").map(|_| ()).expect_err("must refuse");
+    assert!(matches!(err, StreamError::WrongKind(_)), "{err}");
+}

@@ -1,0 +1,116 @@
+//! The viewer window under Xvfb: `cas-desktop view` opens, connects to an in-process server,
+//! streams the bunny, and both its own screenshot and an X screenshot of the root window show
+//! the model (not a blank view). Needs Xvfb, ImageMagick's `import` and the built
+//! `cas-desktop` binary next to this test's target directory (`cargo build -p cas-desktop`);
+//! without them it says so and returns.
+
+mod render_common;
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use render_common::*;
+
+fn desktop_binary() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let dir = exe.parent()?.parent()?;
+    let bin = dir.join("cas-desktop");
+    bin.exists().then_some(bin)
+}
+
+fn have(tool: &str) -> bool {
+    Command::new("sh")
+        .arg("-c")
+        .arg(format!("command -v {tool}"))
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Pixels that differ from the most common colour (the background).
+fn non_background_pixels(path: &std::path::Path) -> usize {
+    let img = image::open(path).expect("open screenshot").to_rgba8();
+    let mut counts = std::collections::HashMap::new();
+    for p in img.pixels() {
+        *counts.entry(p.0).or_insert(0usize) += 1;
+    }
+    let background = counts
+        .iter()
+        .max_by_key(|(_, n)| **n)
+        .map(|(c, _)| *c)
+        .unwrap_or([0; 4]);
+    img.pixels().filter(|p| p.0 != background).count()
+}
+
+#[test]
+fn viewer_window_connects_and_shows_the_model() {
+    let Some(bin) = desktop_binary() else {
+        println!("cas-desktop binary not built; skipping the window test");
+        return;
+    };
+    if !have("Xvfb") || !have("import") {
+        println!("Xvfb or ImageMagick import missing; skipping the window test");
+        return;
+    }
+    let Some(source) = data_or_shared("bunny.obj", "meshes/bunny.obj") else {
+        return;
+    };
+    let server = RenderServer::start("bunny", &source);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let display = format!(":{}", 90 + std::process::id() % 9);
+    let mut xvfb = Command::new("Xvfb")
+        .args([
+            display.as_str(),
+            "-screen",
+            "0",
+            "1024x768x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start Xvfb");
+    std::thread::sleep(Duration::from_secs(2));
+    let own = dir.path().join("own.png");
+    let mut viewer = Command::new(&bin)
+        .args([
+            "view",
+            "--server",
+            &server.url(),
+            "--model",
+            "bunny",
+            "--exit-after-s",
+            "15",
+            "--screenshot",
+        ])
+        .arg(&own)
+        .env("DISPLAY", &display)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start viewer");
+    std::thread::sleep(Duration::from_secs(10));
+    let root = dir.path().join("root.png");
+    let grabbed = Command::new("import")
+        .args(["-display", &display, "-window", "root"])
+        .arg(&root)
+        .status();
+    let status = viewer.wait().expect("viewer exit");
+    let _ = xvfb.kill();
+    let _ = xvfb.wait();
+    assert!(status.success(), "viewer exited with {status}");
+    assert!(grabbed.is_ok_and(|s| s.success()), "import failed");
+    let own_px = non_background_pixels(&own);
+    let root_px = non_background_pixels(&root);
+    println!(
+        "viewer screenshot: {own_px} model pixels; X root screenshot: {root_px} non-background pixels"
+    );
+    // The bunny fills a good part of the view, and the panels add text on top.
+    assert!(
+        own_px > 5_000,
+        "viewer's own screenshot is blank ({own_px} px)"
+    );
+    assert!(root_px > 20_000, "X screenshot is blank ({root_px} px)");
+}
