@@ -134,6 +134,32 @@ async fn slowloris_half_sent_frame_is_dropped_after_the_frame_timeout() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn slowloris_half_sent_http_request_is_dropped_on_the_http_port() {
+    let frame_timeout = Duration::from_millis(300);
+    let limits = cas_server::net::Limits {
+        frame_timeout,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    let mut stream = tokio::net::TcpStream::connect(server.http)
+        .await
+        .expect("connect");
+    let started = Instant::now();
+    stream
+        .write_all(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: web")
+        .await
+        .expect("write");
+    let mut rest = Vec::new();
+    // The server gives up on the headers and closes; reading to the end proves it.
+    let closed = timeout(STEP, stream.read_to_end(&mut rest)).await;
+    assert!(closed.is_ok(), "half-sent request kept the connection open");
+    assert!(started.elapsed() >= Duration::from_millis(250));
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn disconnect_in_the_middle_of_an_update_ends_only_that_session() {
     let server = TestServer::start(test_limits()).await;
     let healthy = HealthyPair::start(&server).await;

@@ -48,7 +48,9 @@ impl<S: AsyncRead + Unpin> AsyncRead for CountingStream<S> {
         let before = buf.filled().len();
         let polled = Pin::new(&mut self.inner).poll_read(cx, buf);
         let read = buf.filled().len().saturating_sub(before);
-        self.counters.bytes_in.fetch_add(read as u64, Ordering::Relaxed);
+        self.counters
+            .bytes_in
+            .fetch_add(read as u64, Ordering::Relaxed);
         polled
     }
 }
@@ -61,7 +63,9 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for CountingStream<S> {
     ) -> Poll<io::Result<usize>> {
         let polled = Pin::new(&mut self.inner).poll_write(cx, buf);
         if let Poll::Ready(Ok(written)) = &polled {
-            self.counters.bytes_out.fetch_add(*written as u64, Ordering::Relaxed);
+            self.counters
+                .bytes_out
+                .fetch_add(*written as u64, Ordering::Relaxed);
         }
         polled
     }

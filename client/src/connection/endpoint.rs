@@ -45,7 +45,11 @@ impl Endpoint {
             TransportKind::WebSocket if path.is_empty() => format!("{url}/"),
             _ => url.to_owned(),
         };
-        Ok(Self { kind, host_port: host_port.to_owned(), url })
+        Ok(Self {
+            kind,
+            host_port: host_port.to_owned(),
+            url,
+        })
     }
 
     /// What `TcpStream::connect` takes.

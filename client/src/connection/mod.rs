@@ -63,7 +63,10 @@ impl From<tokio_tungstenite::tungstenite::Error> for ConnError {
 }
 
 enum Inner {
-    Tcp { stream: CountingStream<TcpStream>, buf: Vec<u8> },
+    Tcp {
+        stream: CountingStream<TcpStream>,
+        buf: Vec<u8>,
+    },
     Ws(Box<WebSocketStream<CountingStream<TcpStream>>>),
 }
 
@@ -94,7 +97,10 @@ impl Connection {
         let counters = Arc::new(ByteCounters::default());
         let stream = CountingStream::new(tcp, Arc::clone(&counters));
         let inner = match endpoint.kind {
-            TransportKind::Tcp => Inner::Tcp { stream, buf: Vec::new() },
+            TransportKind::Tcp => Inner::Tcp {
+                stream,
+                buf: Vec::new(),
+            },
             TransportKind::WebSocket => {
                 let config = WebSocketConfig::default()
                     .max_message_size(Some(frame::MAX_FRAME_BYTES))
@@ -108,7 +114,11 @@ impl Connection {
                 Inner::Ws(Box::new(ws))
             }
         };
-        Ok(Self { inner, endpoint, counters })
+        Ok(Self {
+            inner,
+            endpoint,
+            counters,
+        })
     }
 
     pub fn endpoint(&self) -> &Endpoint {

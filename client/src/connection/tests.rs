@@ -18,18 +18,42 @@ fn framed(msg: &ServerMsg) -> Vec<u8> {
 }
 
 fn welcome() -> ServerMsg {
-    ServerMsg::Welcome { version: 1, server_name: "fake".into(), models: Vec::new() }
+    ServerMsg::Welcome {
+        version: 1,
+        server_name: "fake".into(),
+        models: Vec::new(),
+    }
 }
 
 #[test]
 fn endpoints_parse() {
     let tcp = Endpoint::parse("tcp://127.0.0.1:7878").expect("tcp");
-    assert_eq!((tcp.kind, tcp.authority()), (TransportKind::Tcp, "127.0.0.1:7878"));
+    assert_eq!(
+        (tcp.kind, tcp.authority()),
+        (TransportKind::Tcp, "127.0.0.1:7878")
+    );
     let ws = Endpoint::parse("ws://localhost:8080/ws").expect("ws");
-    assert_eq!((ws.kind, ws.authority()), (TransportKind::WebSocket, "localhost:8080"));
-    assert_eq!(Endpoint::parse("ws://[::1]:80").expect("v6").url, "ws://[::1]:80/");
-    for bad in ["", "http://x:1", "tcp://x", "tcp://:80", "tcp://x:99999", "tcp://x:1/path", "wss://x:1/ws"] {
-        assert!(matches!(Endpoint::parse(bad), Err(ConnError::BadUrl(_))), "{bad}");
+    assert_eq!(
+        (ws.kind, ws.authority()),
+        (TransportKind::WebSocket, "localhost:8080")
+    );
+    assert_eq!(
+        Endpoint::parse("ws://[::1]:80").expect("v6").url,
+        "ws://[::1]:80/"
+    );
+    for bad in [
+        "",
+        "http://x:1",
+        "tcp://x",
+        "tcp://:80",
+        "tcp://x:99999",
+        "tcp://x:1/path",
+        "wss://x:1/ws",
+    ] {
+        assert!(
+            matches!(Endpoint::parse(bad), Err(ConnError::BadUrl(_))),
+            "{bad}"
+        );
     }
 }
 
@@ -47,18 +71,30 @@ async fn tcp_round_trip_counts_every_byte_and_reassembles_split_frames() {
         socket.read_exact(&mut payload).await.expect("payload");
         let hello = decode_client(&payload).expect("hello");
         // Split inside the first frame's prefix and inside the second frame.
-        for part in [&reply[..2], &reply[2..reply.len() - 3], &reply[reply.len() - 3..]] {
+        for part in [
+            &reply[..2],
+            &reply[2..reply.len() - 3],
+            &reply[reply.len() - 3..],
+        ] {
             socket.write_all(part).await.expect("write");
             socket.flush().await.expect("flush");
             tokio::time::sleep(std::time::Duration::from_millis(10)).await;
         }
         (hello, 4 + payload.len())
     });
-    let mut conn = Connection::connect(&format!("tcp://{addr}")).await.expect("connect");
-    let hello = ClientMsg::Hello { version: 1, client_name: "t".into() };
+    let mut conn = Connection::connect(&format!("tcp://{addr}"))
+        .await
+        .expect("connect");
+    let hello = ClientMsg::Hello {
+        version: 1,
+        client_name: "t".into(),
+    };
     conn.send(&hello).await.expect("send");
     assert_eq!(conn.recv().await.expect("welcome"), welcome());
-    assert_eq!(conn.recv().await.expect("pong"), ServerMsg::Pong { nonce: 9 });
+    assert_eq!(
+        conn.recv().await.expect("pong"),
+        ServerMsg::Pong { nonce: 9 }
+    );
     let (got, hello_wire) = server.await.expect("server");
     assert_eq!(got, hello);
     assert_eq!(conn.bytes_out(), hello_wire as u64);
@@ -72,11 +108,19 @@ async fn tcp_oversize_prefix_from_the_server_is_a_frame_error() {
     let addr = listener.local_addr().expect("addr");
     let server = tokio::spawn(async move {
         let (mut socket, _) = listener.accept().await.expect("accept");
-        socket.write_all(&u32::MAX.to_le_bytes()).await.expect("write");
+        socket
+            .write_all(&u32::MAX.to_le_bytes())
+            .await
+            .expect("write");
         socket
     });
-    let mut conn = Connection::connect(&format!("tcp://{addr}")).await.expect("connect");
-    assert!(matches!(conn.recv().await, Err(ConnError::Frame(frame::FrameError::Invalid(_)))));
+    let mut conn = Connection::connect(&format!("tcp://{addr}"))
+        .await
+        .expect("connect");
+    assert!(matches!(
+        conn.recv().await,
+        Err(ConnError::Frame(frame::FrameError::Invalid(_)))
+    ));
     drop(server.await);
 }
 
@@ -86,19 +130,32 @@ async fn websocket_round_trip_counts_handshake_and_framing() {
     let addr = listener.local_addr().expect("addr");
     let server = tokio::spawn(async move {
         let (socket, _) = listener.accept().await.expect("accept");
-        let mut ws = tokio_tungstenite::accept_async(socket).await.expect("handshake");
-        let Some(Ok(Message::Binary(bytes))) = ws.next().await else { panic!("no message") };
+        let mut ws = tokio_tungstenite::accept_async(socket)
+            .await
+            .expect("handshake");
+        let Some(Ok(Message::Binary(bytes))) = ws.next().await else {
+            panic!("no message")
+        };
         let hello = decode_client(&bytes).expect("hello");
         let reply = encode_server(&welcome()).expect("encode");
         let reply_len = reply.len();
         ws.send(Message::Binary(reply.into())).await.expect("send");
-        ws.send(Message::Text("not protocol".into())).await.expect("send");
+        ws.send(Message::Text("not protocol".into()))
+            .await
+            .expect("send");
         (hello, reply_len)
     });
-    let mut conn = Connection::connect(&format!("ws://{addr}/ws")).await.expect("connect");
+    let mut conn = Connection::connect(&format!("ws://{addr}/ws"))
+        .await
+        .expect("connect");
     let after_handshake = conn.bytes_in();
-    assert!(after_handshake > 100, "handshake response not counted: {after_handshake}");
-    conn.send(&ClientMsg::Ping { nonce: 1 }).await.expect("send");
+    assert!(
+        after_handshake > 100,
+        "handshake response not counted: {after_handshake}"
+    );
+    conn.send(&ClientMsg::Ping { nonce: 1 })
+        .await
+        .expect("send");
     assert_eq!(conn.recv().await.expect("welcome"), welcome());
     let (hello, reply_len) = server.await.expect("server");
     assert_eq!(hello, ClientMsg::Ping { nonce: 1 });

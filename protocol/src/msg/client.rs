@@ -174,7 +174,8 @@ mod tests {
 
     #[test]
     fn bad_views_are_rejected_with_reason() {
-        let cases: Vec<(fn(&mut View), ViewError)> = vec![
+        type Mutation = fn(&mut View);
+        let cases: Vec<(Mutation, ViewError)> = vec![
             (|v| v.camera.eye[0] = f32::NAN, ViewError::NonFinite),
             (|v| v.camera.far = f32::INFINITY, ViewError::NonFinite),
             (|v| v.camera.eye = v.camera.target, ViewError::EyeAtTarget),

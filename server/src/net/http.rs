@@ -3,14 +3,19 @@
 //! page when no directory is given), so one port serves the browser client completely.
 
 use std::net::SocketAddr;
+use std::pin::pin;
 use std::sync::Arc;
+use std::time::Duration;
 
-use axum::Router;
 use axum::extract::ws::WebSocketUpgrade;
 use axum::extract::{ConnectInfo, State};
 use axum::http::header;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
+use axum::{Extension, Router};
+use hyper::server::conn::http1;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tower_http::services::ServeDir;
@@ -45,21 +50,52 @@ pub(crate) fn router(server: Arc<ServerState>, shutdown: watch::Receiver<bool>) 
     router.with_state(AppState { server, shutdown })
 }
 
-/// Serves HTTP until `shutdown` flips; upgraded WebSockets watch it themselves.
+/// Serves HTTP/1.1 until `shutdown` flips; upgraded WebSockets watch it themselves. Each
+/// connection gets `Limits::frame_timeout` to send its request headers, so a half-sent request
+/// (slowloris on the HTTP port) is dropped like a half-sent TCP frame.
 pub(crate) async fn serve(
     listener: TcpListener,
     server: Arc<ServerState>,
     shutdown: watch::Receiver<bool>,
 ) {
+    let header_timeout = server.limits.frame_timeout;
+    let grace = server.limits.shutdown_grace;
+    let app = router(server, shutdown.clone());
     let mut stop = shutdown.clone();
-    let app = router(server, shutdown).into_make_service_with_connect_info::<SocketAddr>();
-    let served = axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            super::stopped(&mut stop).await;
-        })
-        .await;
-    if let Err(e) = served {
-        tracing::error!("http listener failed: {e}");
+    loop {
+        let accepted = tokio::select! {
+            () = super::stopped(&mut stop) => break,
+            accepted = listener.accept() => accepted,
+        };
+        let (stream, peer) = match accepted {
+            Ok(pair) => pair,
+            Err(e) => {
+                tracing::warn!("http accept failed: {e}");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        let service = TowerToHyperService::new(app.clone().layer(Extension(ConnectInfo(peer))));
+        let mut stop = shutdown.clone();
+        tokio::spawn(async move {
+            let connection = http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(header_timeout)
+                .serve_connection(TokioIo::new(stream), service)
+                .with_upgrades();
+            let mut connection = pin!(connection);
+            let finished = tokio::select! {
+                finished = connection.as_mut() => finished,
+                () = super::stopped(&mut stop) => {
+                    // Finish the request in flight, then close; bounded by the grace period.
+                    connection.as_mut().graceful_shutdown();
+                    tokio::time::timeout(grace, connection).await.unwrap_or(Ok(()))
+                }
+            };
+            if let Err(e) = finished {
+                tracing::debug!(%peer, "http connection ended: {e}");
+            }
+        });
     }
     tracing::debug!("http listener stopped");
 }
