@@ -7,6 +7,7 @@
 
 pub mod angles;
 pub mod codebook;
+pub mod dp;
 pub mod frame;
 pub mod generate;
 pub mod msg;

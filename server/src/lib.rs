@@ -6,6 +6,7 @@
 pub mod archive;
 pub mod cli;
 pub mod cut;
+pub mod dp;
 pub mod eval;
 pub mod import;
 pub mod net;
