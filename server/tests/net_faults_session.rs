@@ -7,6 +7,7 @@ mod net_common;
 
 use cas_protocol::NodeId;
 use cas_protocol::msg::{ClientMsg, ErrorCode, ServerMsg, ViewMode};
+use cas_server::net::{LoadError, ModelEntry, ServerState};
 use net_common::{
     Client, CutTracker, HealthyPair, Kind, MODEL, TestServer, orbit_view, test_limits,
 };
@@ -220,4 +221,42 @@ async fn resume_naming_missing_nodes_is_refused_and_a_valid_resume_sends_no_payl
     }
     healthy.finish().await;
     server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn several_models_are_served_side_by_side_and_duplicates_are_refused() {
+    let plane = || cas_server::cut::synthetic::plane_model("plane", 10, 4).expect("plane");
+    let models = vec![net_common::model_entry(), ModelEntry::new(plane())];
+    let server = TestServer::start_models(test_limits(), None, models).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        let names: Vec<String> = client.hello().await.into_iter().map(|m| m.name).collect();
+        assert_eq!(names, ["bunny", "plane"]);
+        // Switching models in one session starts a fresh cut each time.
+        for name in ["plane", MODEL, "plane"] {
+            client
+                .send(&ClientMsg::OpenModel { name: name.into() })
+                .await;
+            let Some(ServerMsg::ModelInfo(info)) = client.recv().await else {
+                panic!("no ModelInfo for {name}")
+            };
+            assert_eq!(info.name, name);
+            let mut tracker = CutTracker::default();
+            tracker.apply(&client.expect_update().await);
+            client
+                .send(&ClientMsg::View(orbit_view(&info, 1, 1, 1.5)))
+                .await;
+            tracker.apply(&client.expect_update().await);
+        }
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+    let twice = vec![ModelEntry::new(plane()), ModelEntry::new(plane())];
+    let refused = ServerState::new("x", twice, test_limits(), None);
+    assert!(matches!(refused, Err(LoadError::DuplicateName(name)) if name == "plane"));
+    assert!(matches!(
+        ServerState::new("x", Vec::new(), test_limits(), None),
+        Err(LoadError::NoModels)
+    ));
 }

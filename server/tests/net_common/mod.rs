@@ -103,10 +103,16 @@ impl TestServer {
     }
 
     pub async fn start_with(limits: Limits, static_dir: Option<PathBuf>) -> Self {
-        let state = Arc::new(
-            ServerState::new("test-server", vec![model_entry()], limits, static_dir)
-                .expect("state"),
-        );
+        Self::start_models(limits, static_dir, vec![model_entry()]).await
+    }
+
+    pub async fn start_models(
+        limits: Limits,
+        static_dir: Option<PathBuf>,
+        models: Vec<ModelEntry>,
+    ) -> Self {
+        let state =
+            Arc::new(ServerState::new("test-server", models, limits, static_dir).expect("state"));
         let tcp = TcpListener::bind("127.0.0.1:0").await.expect("bind tcp");
         let http = TcpListener::bind("127.0.0.1:0").await.expect("bind http");
         let (tcp_addr, http_addr) = (
