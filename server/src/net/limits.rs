@@ -38,7 +38,8 @@ impl Default for Limits {
     fn default() -> Self {
         Self {
             max_clients: 256,
-            max_frame_bytes: 1 << 20,
+            // A Resume names the whole cut: ~4 bytes an id, so this allows ~2 M-node cuts.
+            max_frame_bytes: 8 << 20,
             frame_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(300),
             write_timeout: Duration::from_secs(30),
