@@ -1,0 +1,122 @@
+//! LAS / LAZ / COPC reader through the `las` crate (LAZ via its `laz` feature; COPC files are
+//! LAZ 1.4 and read the same way). Coordinates come out as f64 (scale and offset applied by
+//! the crate) and stay f64 here; the common offset is removed later in f64. Colours are 16-bit
+//! in the format, but many writers store 8-bit values in them: if no channel exceeds 255 the
+//! values are used as they are, otherwise they are scaled down by 257.
+
+use std::path::Path;
+
+use las::{PointDataBuilder, Reader};
+
+use crate::normals::Orientation;
+
+use super::ImportError;
+use super::raw::RawCloud;
+use super::text::malformed;
+
+/// Points decoded per batch: large enough to amortise the call, small enough that the raw
+/// record buffer (34 bytes a point for format 3) stays a few tens of MB.
+const BATCH_POINTS: u64 = 1 << 20;
+
+/// Airborne LIDAR is much wider than it is tall. Such clouds, and every georeferenced one (a
+/// CRS record means z is up and the scan is of the ground, from above), have their estimated
+/// normals oriented upward, toward the scanner; local object scans (statues) point outward.
+const FLAT_HEIGHT_RATIO: f64 = 0.25;
+
+/// Points sampled to measure a cloud's shape.
+const SHAPE_SAMPLE: usize = 100_000;
+
+/// Reads a LAS, LAZ or COPC file.
+pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
+    let las_error = |what: &str, e: las::Error| malformed(path, format!("{what}: {e}"));
+    let mut reader =
+        Reader::from_path(path).map_err(|e| las_error("cannot read the LAS header", e))?;
+    let header = reader.header().clone();
+    let total = header.number_of_points();
+    let has_color = header.point_format().has_color;
+    let capacity = usize::try_from(total)
+        .ok()
+        .filter(|&n| n <= u32::MAX as usize)
+        .ok_or_else(|| {
+            malformed(
+                path,
+                format!("header claims {total} points (more than 2^32 - 1)"),
+            )
+        })?;
+    // The header's count can lie; a file's own size bounds how many points it can hold.
+    let file_bytes = std::fs::metadata(path)
+        .map(|m| m.len() as usize)
+        .unwrap_or(usize::MAX);
+    let capacity = capacity.min(file_bytes);
+    let mut raw = RawCloud::default();
+    raw.positions.reserve(capacity);
+    let mut colors16: Vec<[u16; 3]> = Vec::with_capacity(if has_color { capacity } else { 0 });
+    let mut batch = PointDataBuilder::new().for_header(&header).build();
+    let mut read_so_far = 0u64;
+    while read_so_far < total {
+        let got = reader
+            .fill_points(BATCH_POINTS.min(total - read_so_far), &mut batch)
+            .map_err(|e| las_error(&format!("points {read_so_far}.. of {total}"), e))?;
+        if got == 0 {
+            return Err(malformed(
+                path,
+                format!("point data ends after {read_so_far} of {total} points"),
+            ));
+        }
+        let before = raw.positions.len();
+        raw.positions.extend(
+            batch
+                .x()
+                .zip(batch.y())
+                .zip(batch.z())
+                .map(|((x, y), z)| [x, y, z]),
+        );
+        if raw.positions.len() - before != got as usize {
+            return Err(malformed(
+                path,
+                format!("point record batch at point {read_so_far} is short"),
+            ));
+        }
+        if let Some(rgb) = batch.rgb() {
+            colors16.extend(rgb.map(|(r, g, b)| [r, g, b]));
+        }
+        read_so_far += got;
+    }
+    if has_color {
+        let max = colors16.iter().flatten().copied().max().unwrap_or(0);
+        let to_u8 = |v: u16| {
+            if max <= 255 {
+                v as u8
+            } else {
+                ((v as u32 + 128) / 257) as u8
+            }
+        };
+        raw.colors = Some(colors16.iter().map(|c| c.map(to_u8)).collect());
+    }
+    let orientation = if header.has_crs_vlrs() || is_flat(&raw.positions) {
+        Orientation::Up
+    } else {
+        Orientation::Outward
+    };
+    raw.orientation_runs = vec![(raw.positions.len(), orientation)];
+    Ok(raw)
+}
+
+/// Whether a cloud is wide and low like an airborne LIDAR strip. Extents are taken between
+/// the 1st and 99th percentiles of a sample, so a few stray returns far above or below do not
+/// make a tile look tall.
+fn is_flat(positions: &[[f64; 3]]) -> bool {
+    let step = (positions.len() / SHAPE_SAMPLE).max(1);
+    let extent = [0, 1, 2].map(|axis| {
+        let mut values: Vec<f64> = positions.iter().step_by(step).map(|p| p[axis]).collect();
+        values.sort_unstable_by(f64::total_cmp);
+        let at = |q: f64| {
+            values
+                .get((values.len().saturating_sub(1) as f64 * q) as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        at(0.99) - at(0.01)
+    });
+    extent[2] < FLAT_HEIGHT_RATIO * extent[0].min(extent[1])
+}
