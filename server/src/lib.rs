@@ -10,5 +10,6 @@ pub mod dp;
 pub mod eval;
 pub mod import;
 pub mod net;
+pub mod normals;
 pub mod serve;
 pub mod sp;
