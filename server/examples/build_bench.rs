@@ -16,10 +16,20 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+/// User + system CPU seconds of this process so far (fields 14 and 15 of /proc/self/stat,
+/// in clock ticks of 1/100 s). Next to wall time it shows how much of the machine a phase got.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn report(phase: &str, start: Instant) {
     let hwm = peak_rss_mib().map_or_else(|| "?".to_string(), |m| format!("{m:.0}"));
+    let cpu = cpu_seconds().map_or_else(|| "?".to_string(), |c| format!("{c:.1}"));
     println!(
-        "{phase:<12} {:>8.2} s   peak RSS so far {hwm} MiB",
+        "{phase:<12} {:>8.2} s   process CPU so far {cpu} s   peak RSS so far {hwm} MiB",
         start.elapsed().as_secs_f64()
     );
 }
