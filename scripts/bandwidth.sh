@@ -10,7 +10,7 @@
 #        FRAMES     frames per path (default 120)
 #        BUDGET     per-update byte budget passed to the probe (default: none)
 #        FPS        Views per second (default 25, under the server's default rate limit)
-#        PORT       loopback TCP port (default 7979)
+#        PORT       loopback TCP port (default 17979)
 #        REBUILD=1  rebuild archives that already exist
 #        NO_BUILD=1 skip `cargo build --release`
 # Writes: OUT_DIR/MODEL-PATH.csv, OUT_DIR/MODEL-PATH.jsonl (probe output), OUT_DIR/summary.csv.
@@ -22,7 +22,7 @@ data="${DATA:-$root/../shared/data}"
 size="${SIZE:-1024x1024}"
 frames="${FRAMES:-120}"
 fps="${FPS:-25}"
-port="${PORT:-7979}"
+port="${PORT:-17979}"
 server="$root/target/release/cas-server"
 probe="$root/target/release/cas-desktop"
 mkdir -p "$out"
@@ -55,6 +55,10 @@ for model in bunny lion-takanawa; do
 done
 [ "${#archives[@]}" -gt 0 ] || { echo "no models to stream" >&2; exit 1; }
 
+if (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; then
+  echo "port $port is already in use; set PORT" >&2
+  exit 1
+fi
 "$server" -q serve "${archives[@]}" --tcp "127.0.0.1:$port" --no-http &
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT
@@ -76,7 +80,8 @@ for model in "${models[@]}"; do
     "$probe" probe --server "tcp://127.0.0.1:$port" --model "$model" --path "$spec$axis" \
       --size "$size" --fps "$fps" --csv "$out/$name.csv" "${budget_args[@]}" > "$out/$name.jsonl"
     line="$(grep '"summary":true' "$out/$name.jsonl")"
-    printf '%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s\n' "$model" "$spec$axis" \
+    # The path's own commas become semicolons in the CSV.
+    printf '%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s\n' "$model" "${spec//,/;}${axis//,/;}" \
       "$(echo "$line" | field frames)" "$(echo "$line" | field startup_bytes_in)" \
       "$(echo "$line" | field frame_bytes_in)" "$(echo "$line" | field mean_bytes_per_frame)" \
       "$(echo "$line" | field max_bytes_per_frame)" "$(echo "$line" | field final_cut)" \

@@ -8,7 +8,7 @@
 # Usage: scripts/load.sh [OUT_DIR]                       (default OUT_DIR: out/bandwidth, shared
 #                                                        with scripts/bandwidth.sh for the archive)
 # Env:   DATA, CLIENTS (200), DURATION (seconds, 20), FPS (10), SIZE (1024x1024), PATH_SPEC
-#        (orbit:2.5,120,axis=z), PORT (7980), MODEL (lion-takanawa; autzen-full if built),
+#        (orbit:2.5,120,axis=z), PORT (17980), MODEL (lion-takanawa; autzen-full if built),
 #        NO_BUILD=1 to skip `cargo build --release`.
 set -euo pipefail
 
@@ -16,7 +16,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 out="${1:-$root/out/bandwidth}"
 data="${DATA:-$root/../shared/data}"
 model="${MODEL:-lion-takanawa}"
-port="${PORT:-7980}"
+port="${PORT:-17980}"
 server="$root/target/release/cas-server"
 tool="$root/target/release/cas-desktop"
 mkdir -p "$out"
@@ -34,6 +34,10 @@ if [ ! -f "$archive" ]; then
   "$server" -q build "$input" -o "$archive" --no-point-map
 fi
 
+if (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; then
+  echo "port $port is already in use; set PORT" >&2
+  exit 1
+fi
 "$server" -q serve "$archive" --tcp "127.0.0.1:$port" --no-http --max-clients 1000 &
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT

@@ -1,15 +1,18 @@
 //! `cas-desktop load`: many probe sessions at once from one process (one tokio task each), all
 //! flying the same camera path, each starting at a different frame, at a fixed View rate.
+//! Every session is opened and fully refined first; the clock starts when all are ready.
 //! Reports update latency percentiles, bytes per second and, given the server's pid, the CPU
 //! the server used (from `/proc`). Loopback only and bounded in clients and time: it is a
 //! measurement tool, not a traffic generator.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use cas_client::connection::Endpoint;
 use clap::Args;
 use serde::Serialize;
+use tokio::sync::{Barrier, watch};
 
 use crate::stream::{Stream, StreamArgs};
 
@@ -34,6 +37,7 @@ pub struct LoadArgs {
 
 #[derive(Default)]
 struct ClientResult {
+    first_update_ms: f64,
     latencies_ms: Vec<f64>,
     bytes_in: u64,
     not_converged: u64,
@@ -42,6 +46,9 @@ struct ClientResult {
 #[derive(Serialize)]
 struct LoadReport {
     clients: usize,
+    /// Opening every session and its first, full refinement (not in the figures below).
+    warm_up_seconds: f64,
+    p50_first_update_ms: f64,
     seconds: f64,
     fps_per_client: f64,
     updates: usize,
@@ -83,16 +90,39 @@ fn rss_mib(pid: u32) -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+/// Opens a session and flies its first frame (the full refinement from the initial cut), so
+/// the timed phase measures steady-state updates only.
+async fn warm_up(args: &StreamArgs, index: usize) -> anyhow::Result<(Stream, u32, f64)> {
+    let mut stream = Stream::open(&args.server, &args.model, "cas-desktop load").await?;
+    // Spread the sessions over the path, as real users would be.
+    let frame = (index as u32).wrapping_mul(7) % args.path.frames;
+    let camera = args.path.camera(frame, &stream.frame);
+    let first = stream
+        .step(camera, args.size, args.mode, args.budget)
+        .await?;
+    Ok((stream, (frame + 1) % args.path.frames, first.update_ms))
+}
+
 async fn one_client(
     args: StreamArgs,
     index: usize,
-    deadline: Instant,
+    ready: Arc<Barrier>,
+    mut go: watch::Receiver<Option<Instant>>,
 ) -> anyhow::Result<ClientResult> {
-    let mut stream = Stream::open(&args.server, &args.model, "cas-desktop load").await?;
-    let mut result = ClientResult::default();
+    let warmed = warm_up(&args, index).await;
+    // Every task reaches the barrier, failed or not, so the others are not held forever.
+    ready.wait().await;
+    let (mut stream, mut frame, first_ms) = warmed?;
+    let deadline = match *go.wait_for(Option::is_some).await? {
+        Some(deadline) => deadline,
+        None => bail!("no start signal"),
+    };
+    let mut result = ClientResult {
+        first_update_ms: first_ms,
+        ..ClientResult::default()
+    };
     let pace = Duration::from_secs_f64(1.0 / args.fps.max(0.1));
-    // Spread the sessions over the path and over one frame interval, as real users would be.
-    let mut frame = (index as u32).wrapping_mul(7) % args.path.frames;
+    // Spread the sends over one frame interval.
     let mut next_at = Instant::now() + pace.mul_f64((index % 97) as f64 / 97.0);
     let start_bytes = stream.bytes_in();
     while next_at < deadline {
@@ -128,14 +158,27 @@ pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
         bail!("--seconds must be in (0, {MAX_SECONDS}]");
     }
     let pid = args.server_pid.map(|p| p.to_string());
+    let warm_start = Instant::now();
+    let ready = Arc::new(Barrier::new(args.clients + 1));
+    let (go_tx, go_rx) = watch::channel(None);
+    let tasks: Vec<_> = (0..args.clients)
+        .map(|i| {
+            tokio::spawn(one_client(
+                args.stream.clone(),
+                i,
+                Arc::clone(&ready),
+                go_rx.clone(),
+            ))
+        })
+        .collect();
+    ready.wait().await;
+    let warm_up_seconds = warm_start.elapsed().as_secs_f64();
     let server_cpu_before = pid.as_deref().and_then(cpu_seconds);
     let self_cpu_before = cpu_seconds("self");
     let started = Instant::now();
-    let deadline = started + Duration::from_secs_f64(args.seconds);
-    let tasks: Vec<_> = (0..args.clients)
-        .map(|i| tokio::spawn(one_client(args.stream.clone(), i, deadline)))
-        .collect();
+    go_tx.send(Some(started + Duration::from_secs_f64(args.seconds)))?;
     let mut latencies = Vec::new();
+    let mut first = Vec::new();
     let mut bytes_in = 0u64;
     let mut not_converged = 0u64;
     let mut failed = 0usize;
@@ -143,6 +186,7 @@ pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
         match task.await.context("client task")? {
             Ok(r) => {
                 latencies.extend(r.latencies_ms);
+                first.push(r.first_update_ms);
                 bytes_in += r.bytes_in;
                 not_converged += r.not_converged;
             }
@@ -154,9 +198,12 @@ pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
     }
     let elapsed = started.elapsed().as_secs_f64();
     latencies.sort_by(f64::total_cmp);
+    first.sort_by(f64::total_cmp);
     let cores = |before: Option<f64>, after: Option<f64>| Some((after? - before?) / elapsed);
     let report = LoadReport {
         clients: args.clients,
+        warm_up_seconds,
+        p50_first_update_ms: percentile(&first, 50.0),
         seconds: elapsed,
         fps_per_client: args.stream.fps,
         updates: latencies.len(),
