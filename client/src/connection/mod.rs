@@ -193,7 +193,8 @@ impl Connection {
                 let _ = stream.shutdown().await;
             }
             Inner::Ws(ws) => {
-                let _ = ws.close(None).await;
+                // The Sink close sends a Close frame and flushes; it exists on every tokio-tungstenite version.
+                let _ = SinkExt::close(ws).await;
             }
         }
     }

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# One command for a fresh Debian machine: installs what is missing, builds the release binaries,
+# turns the bundled Stanford Bunny (data/bunny.obj) into an archive and serves it. Open the
+# printed address in a browser, or run the desktop viewer against the TCP address.
+#   bash scripts/demo.sh            # serve bunny on 127.0.0.1:7878 (TCP) and :8080 (HTTP/WebSocket)
+#   MODEL=path/to/scan.laz bash scripts/demo.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! command -v cargo >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq curl build-essential; fi
+  curl --proto '=https' --tlsv1.2 -sSf https://sh.rustup.rs | sh -s -- -y --profile minimal
+  # shellcheck disable=SC1091
+  . "$HOME/.cargo/env"
+fi
+
+model_in=${MODEL:-data/bunny.obj}
+name=$(basename "${model_in%.*}")
+name=${name%.copc}
+mkdir -p out
+archive="out/${name}.cas"
+
+if [ -f client-web/build.sh ] && [ ! -f client-web/dist/index.html ]; then
+  bash client-web/build.sh || echo "web client not built (see client-web/build.sh); serving the placeholder page"
+fi
+cargo build --release --locked -p cas-server -p cas-desktop
+if [ ! -f "$archive" ] || [ "$model_in" -nt "$archive" ]; then
+  target/release/cas-server build "$model_in" -o "$archive"
+fi
+static_args=()
+[ -f client-web/dist/index.html ] && static_args=(--static client-web/dist)
+echo
+echo "Serving $archive — browser: http://127.0.0.1:8080/?model=${name}   TCP: tcp://127.0.0.1:7878"
+echo "Headless probe: target/release/cas-desktop probe --server tcp://127.0.0.1:7878 --model ${name} --path orbit:3,36 --size 1024x1024"
+exec target/release/cas-server serve "$archive" --tcp 127.0.0.1:7878 --http 127.0.0.1:8080 "${static_args[@]}"
