@@ -8,6 +8,9 @@
 //!    point every frame. Reports time per frame, points per second and bytes uploaded per
 //!    frame for both.
 //!
+//! 3. Full frames (generation, 4× MSAA drawing, read-back) for compute expansion, vertex
+//!    pulling (points generated in the vertex shader) and CPU generation + upload.
+//!
 //! The cut: a wavy sheet of `SIDE²` nodes seen from the front so most nodes get 3–12 points.
 
 use std::time::Instant;
@@ -164,7 +167,7 @@ fn main() {
             upload / u64::from(FRAMES)
         );
     }
-    for generation in [Generation::Gpu, Generation::Cpu] {
+    for generation in [Generation::Gpu, Generation::VertexPulling, Generation::Cpu] {
         let s = RenderSettings {
             generation,
             ..settings

@@ -30,9 +30,23 @@ pub const NODES: &str = concat!(
     include_str!("../wgsl/nodes.wgsl"),
 );
 
+/// Vertex pulling: points generated in the vertex shader, no intermediate buffer.
+pub const PULL: &str = concat!(
+    include_str!("../wgsl/common.wgsl"),
+    include_str!("../wgsl/cull.wgsl"),
+    include_str!("../wgsl/shading.wgsl"),
+    include_str!("../wgsl/sprite.wgsl"),
+    include_str!("../wgsl/sample.wgsl"),
+    include_str!("../wgsl/pull.wgsl"),
+);
+
 /// Every assembled module with its name, for validation and labels.
-pub const MODULES: &[(&str, &str)] =
-    &[("generate", GENERATE), ("points", POINTS), ("nodes", NODES)];
+pub const MODULES: &[(&str, &str)] = &[
+    ("generate", GENERATE),
+    ("points", POINTS),
+    ("nodes", NODES),
+    ("pull", PULL),
+];
 
 /// Every WGSL source file in the crate, so a test can check none is left out of [`MODULES`].
 pub const FILES: &[&str] = &[
@@ -41,6 +55,7 @@ pub const FILES: &[&str] = &[
     "generate.wgsl",
     "nodes.wgsl",
     "points.wgsl",
+    "pull.wgsl",
     "sample.wgsl",
     "shading.wgsl",
     "sprite.wgsl",

@@ -67,6 +67,11 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
                 "CPU generation",
             );
         });
+        ui.selectable_value(
+            &mut v.settings.generation,
+            Generation::VertexPulling,
+            "vertex pulling",
+        );
         ui.horizontal(|ui| {
             ui.selectable_value(&mut v.settings.sampling, Sampling::Quasi, "quasi");
             ui.selectable_value(&mut v.settings.sampling, Sampling::Pseudo, "pseudo");

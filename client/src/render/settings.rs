@@ -48,6 +48,9 @@ pub enum Generation {
     Gpu,
     /// The CPU generates every point (rayon) and uploads them each frame.
     Cpu,
+    /// The vertex shader generates each point (instance = node, vertex = point corner); the
+    /// alternative to compute expansion, kept for measurement.
+    VertexPulling,
 }
 
 /// Which uniform numbers feed the Gaussian transforms.

@@ -19,13 +19,14 @@ use super::node_store::NodeStore;
 use super::settings::{Generation, RenderMode, RenderSettings};
 use super::uniforms::frame_uniforms;
 use buffers::{NodeBuffers, PointBuffer, max_points, point_bytes};
-use pipelines::{DEPTH_FORMAT, Pipelines};
+use pipelines::{DEPTH_FORMAT, PULL_VERTICES, Pipelines};
 pub use stats::{FrameStats, map_blocking};
 
 const WORKGROUP: u64 = 64;
 
 struct BindGroups {
     generate: BindGroup,
+    pull: BindGroup,
     points: BindGroup,
     nodes: BindGroup,
 }
@@ -205,6 +206,7 @@ impl Renderer {
                     ],
                 ),
                 points: group(&p.points_layout, &[frame, &points.points]),
+                pull: group(&p.pull_layout, &[frame, tables, &nodes.nodes, quasi]),
                 nodes: group(&p.nodes_layout, &[frame, &nodes.nodes, &nodes.draws]),
             }
         })
@@ -351,9 +353,14 @@ impl Renderer {
         );
         let (gx, gy) = (groups_needed.min(max_x), groups_needed.div_ceil(max_x));
         let bind = self.bind_groups();
+        let pulling = settings.generation == Generation::VertexPulling;
         let (generate_group, points_group, nodes_group) = (
             bind.generate.clone(),
-            bind.points.clone(),
+            if pulling {
+                bind.pull.clone()
+            } else {
+                bind.points.clone()
+            },
             bind.nodes.clone(),
         );
         {
@@ -414,6 +421,11 @@ impl Renderer {
                 multiview_mask: None,
             });
             match self.pipelines.node_view(settings.mode) {
+                None if settings.generation == Generation::VertexPulling => {
+                    pass.set_pipeline(&self.pipelines.pull);
+                    pass.set_bind_group(0, points_group, &[]);
+                    pass.draw(0..PULL_VERTICES, 0..slots);
+                }
                 None => {
                     pass.set_pipeline(&self.pipelines.points);
                     pass.set_bind_group(0, points_group, &[]);

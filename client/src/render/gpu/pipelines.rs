@@ -40,6 +40,7 @@ pub struct Pipelines {
     pub generate_layout: BindGroupLayout,
     pub points_layout: BindGroupLayout,
     pub nodes_layout: BindGroupLayout,
+    pub pull_layout: BindGroupLayout,
     pub generate: ComputePipeline,
     pub finalize: ComputePipeline,
     pub points: RenderPipeline,
@@ -47,6 +48,7 @@ pub struct Pipelines {
     pub squares: RenderPipeline,
     pub ellipses: RenderPipeline,
     pub ellipsoids: RenderPipeline,
+    pub pull: RenderPipeline,
 }
 
 impl Pipelines {
@@ -74,6 +76,15 @@ impl Pipelines {
             label: Some("cas nodes"),
             entries: &[uniform(0, vf), storage(1, v, true), storage(2, v, true)],
         });
+        let pull_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("cas pull"),
+            entries: &[
+                uniform(0, vf),
+                uniform(1, v),
+                storage(2, v, true),
+                storage(3, v, true),
+            ],
+        });
         let module = |label: &str, source: &str| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(label),
@@ -83,6 +94,7 @@ impl Pipelines {
         let generate_module = module("cas generate", cas_shaders::GENERATE);
         let points_module = module("cas points", cas_shaders::POINTS);
         let nodes_module = module("cas nodes", cas_shaders::NODES);
+        let pull_module = module("cas pull", cas_shaders::PULL);
         let layout = |l: &BindGroupLayout| {
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: None,
@@ -103,6 +115,7 @@ impl Pipelines {
         };
         let points_pl = layout(&points_layout);
         let nodes_pl = layout(&nodes_layout);
+        let pull_pl = layout(&pull_layout);
         let raster = RasterSpec {
             device,
             format,
@@ -116,9 +129,11 @@ impl Pipelines {
             squares: raster.build(&nodes_pl, &nodes_module, "vs_square", "fs_node", true),
             ellipses: raster.build(&nodes_pl, &nodes_module, "vs_ellipse", "fs_ellipse", true),
             ellipsoids: raster.build(&nodes_pl, &nodes_module, "vs_ellipsoid", "fs_node", false),
+            pull: raster.build(&pull_pl, &pull_module, "vs_pull", "fs_pull", false),
             generate_layout,
             points_layout,
             nodes_layout,
+            pull_layout,
         }
     }
 
@@ -133,6 +148,9 @@ impl Pipelines {
         }
     }
 }
+
+/// Vertices per node of the vertex-pulling draw: `MAX_POINTS` × 6 in pull.wgsl.
+pub const PULL_VERTICES: u32 = 54 * 6;
 
 /// `ELLIPSOID_VERTICES` of nodes.wgsl.
 const ELLIPSOID_VERTICES: u32 = 288;

@@ -43,6 +43,17 @@ fn gpu_cpu_and_software_paths_agree() {
     assert!(iou_cpu > 0.99, "gpu vs cpu generation {iou_cpu}");
     // Same coverage rule and sample pattern: nearly identical silhouettes.
     assert!(iou_soft >= 0.95, "gpu vs software {iou_soft}");
+    // Vertex pulling generates the same points in the vertex shader.
+    let pull_settings = RenderSettings {
+        generation: Generation::VertexPulling,
+        ..settings
+    };
+    let (pulled, _) = g
+        .render_image(&camera, viewport, &pull_settings)
+        .expect("pull");
+    let iou_pull = gpu_image.silhouette_iou(&pulled).expect("size");
+    println!("IoU compute/vertex pulling {iou_pull:.4}");
+    assert!(iou_pull > 0.99, "compute vs vertex pulling {iou_pull}");
     // Pseudo-random points differ from frame to frame; quasi points do not.
     let pseudo = |seed| RenderSettings {
         sampling: Sampling::Pseudo,

@@ -1,0 +1,41 @@
+// Vertex pulling, the alternative to compute expansion (measured against it by the
+// generation benchmark): instance = node slot, vertex = point index × 6 + corner of a
+// two-triangle square. Every vertex repeats the node's culling and count and generates its
+// point, so nothing is stored between passes, at the price of MAX_POINTS × 6 vertex
+// invocations per node, most of them collapsed.
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(1) var<uniform> tables: Tables;
+@group(0) @binding(2) var<storage, read> nodes: array<GpuNode>;
+@group(0) @binding(3) var<storage, read> quasi: array<vec4<f32>>;
+
+// Table 3.1's largest count.
+const MAX_POINTS: u32 = 54u;
+
+struct PullOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) @interpolate(flat) color: vec4<f32>,
+}
+
+@vertex
+fn vs_pull(@builtin(vertex_index) vertex: u32, @builtin(instance_index) slot: u32) -> PullOut {
+    var out: PullOut;
+    out.clip = CLIPPED;
+    out.color = vec4<f32>(0.0);
+    let index = vertex / 6u;
+    let node = nodes[slot];
+    if index >= points_to_generate(node) {
+        return out;
+    }
+    let p = generate_point(node, slot, index);
+    // Triangle list corners of the square in strip numbering: 0 1 2 / 2 1 3.
+    let corner = array<u32, 6>(0u, 1u, 2u, 2u, 1u, 3u)[vertex % 6u];
+    out.clip = square_corner(frame.clip_from_model * vec4<f32>(p.position, 1.0), corner, frame.viewport.z);
+    out.color = vec4<f32>(shade(unpack4x8unorm(p.color).rgb, p.normal, p.position), 1.0);
+    return out;
+}
+
+@fragment
+fn fs_pull(in: PullOut) -> @location(0) vec4<f32> {
+    return in.color;
+}
