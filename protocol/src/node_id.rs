@@ -34,12 +34,20 @@ impl NodeId {
 
     /// The parent, or `None` for the root (and the invalid id 0).
     pub fn parent(self) -> Option<NodeId> {
-        if self.0 > 1 { Some(NodeId(self.0 >> 1)) } else { None }
+        if self.0 > 1 {
+            Some(NodeId(self.0 >> 1))
+        } else {
+            None
+        }
     }
 
     /// The other child of this node's parent.
     pub fn sibling(self) -> Option<NodeId> {
-        if self.0 > 1 { Some(NodeId(self.0 ^ 1)) } else { None }
+        if self.0 > 1 {
+            Some(NodeId(self.0 ^ 1))
+        } else {
+            None
+        }
     }
 
     pub fn is_valid(self) -> bool {

@@ -193,8 +193,9 @@ impl Connection {
                 let _ = stream.shutdown().await;
             }
             Inner::Ws(ws) => {
-                // The Sink close sends a Close frame and flushes; it exists on every tokio-tungstenite version.
-                let _ = SinkExt::close(ws).await;
+                // The inherent close (Close frame + flush); named explicitly because `SinkExt::close`
+                // shadows it only when futures' `alloc` feature is on in the build.
+                let _ = WebSocketStream::close(ws, None).await;
             }
         }
     }

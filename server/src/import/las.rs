@@ -29,8 +29,15 @@ const SHAPE_SAMPLE: usize = 100_000;
 /// Reads a LAS, LAZ or COPC file.
 pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
     let las_error = |what: &str, e: las::Error| malformed(path, format!("{what}: {e}"));
-    let mut reader =
-        Reader::from_path(path).map_err(|e| las_error("cannot read the LAS header", e))?;
+    let file_bytes = std::fs::metadata(path)
+        .map(|m| m.len() as usize)
+        .unwrap_or(usize::MAX);
+    let mut reader = Reader::from_path(path).map_err(|e| {
+        las_error(
+            &format!("cannot open a {file_bytes}-byte file (header, VLRs or LAZ chunk table)"),
+            e,
+        )
+    })?;
     let header = reader.header().clone();
     let total = header.number_of_points();
     let has_color = header.point_format().has_color;
@@ -44,9 +51,6 @@ pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
             )
         })?;
     // The header's count can lie; a file's own size bounds how many points it can hold.
-    let file_bytes = std::fs::metadata(path)
-        .map(|m| m.len() as usize)
-        .unwrap_or(usize::MAX);
     let capacity = capacity.min(file_bytes);
     let mut raw = RawCloud::default();
     raw.positions.reserve(capacity);
@@ -56,7 +60,7 @@ pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
     while read_so_far < total {
         let got = reader
             .fill_points(BATCH_POINTS.min(total - read_so_far), &mut batch)
-            .map_err(|e| las_error(&format!("points {read_so_far}.. of {total}"), e))?;
+            .map_err(|e| las_error(&format!("reading points {read_so_far}.. of {total}"), e))?;
         if got == 0 {
             return Err(malformed(
                 path,

@@ -161,7 +161,7 @@ pub fn import_paths_with_report(
             &segments,
             opts.k,
         );
-    } else if cloud.normals.iter().any(|n| *n == [0.0; 3]) {
+    } else if cloud.normals.contains(&[0.0; 3]) {
         cloud.normals = Vec::new();
     }
     tracing::debug!(points = cloud.positions.len(), ?report, "imported");

@@ -24,8 +24,14 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
     let mut corner_normals: Vec<u32> = Vec::new();
     let mut corners: Vec<(u32, Option<u32>)> = Vec::new();
     let mut lines = Lines::new(data);
+    let mut declared = Declared::default();
+    let mut polygons = 0usize;
     while let Some(line) = lines.next_line(path)? {
         let line_no = lines.line_no();
+        if let Some(comment) = line.trim_start().strip_prefix('#') {
+            declared.read_comment(comment);
+            continue;
+        }
         let line = line.split('#').next().unwrap_or("");
         let mut fields = line.split_ascii_whitespace();
         let Some(keyword) = fields.next() else {
@@ -48,6 +54,7 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
                 file_normals.push(n.map(|c| c as f32));
             }
             "f" => {
+                polygons += 1;
                 corners.clear();
                 for field in &fields {
                     corners.push(parse_corner(
@@ -78,12 +85,53 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
             _ => {}
         }
     }
+    declared.check(path, raw.positions.len(), polygons)?;
     if !colors.is_empty() {
         colors.resize(raw.positions.len(), [0; 3]);
         raw.colors = Some(colors);
     }
     raw.normals = vertex_normals(raw.positions.len(), &file_normals, &corner_normals);
     Ok(raw)
+}
+
+/// Element counts some writers (MeshLab) state in header comments (`# Vertices: N`,
+/// `# Faces: N`). OBJ has no other way to tell a truncated file from a shorter one.
+#[derive(Default)]
+struct Declared {
+    vertices: Option<usize>,
+    faces: Option<usize>,
+}
+
+impl Declared {
+    fn read_comment(&mut self, comment: &str) {
+        let Some((key, value)) = comment.split_once(':') else {
+            return;
+        };
+        let value = value.trim().parse().ok();
+        match key.trim().to_ascii_lowercase().as_str() {
+            "vertices" => self.vertices = value,
+            "faces" => self.faces = value,
+            _ => {}
+        }
+    }
+
+    fn check(&self, path: &Path, vertices: usize, faces: usize) -> Result<(), ImportError> {
+        for (what, declared, found) in [
+            ("vertices", self.vertices, vertices),
+            ("faces", self.faces, faces),
+        ] {
+            if let Some(declared) = declared.filter(|&d| d != found) {
+                return Err(malformed(
+                    path,
+                    format!(
+                        "the header comment declares {declared} {what}, the file has {found} \
+                         (truncated?)"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// File normals per vertex: through face corners when they name normals, else one-to-one when

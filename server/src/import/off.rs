@@ -102,7 +102,7 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
         let (line_no, fields) = next_record(path, &mut lines)?
             .ok_or_else(|| malformed(path, format!("file ends at face {f} of {face_count}")))?;
         let n: usize = parse_number(path, fields[0], "face corner count", line_no)?;
-        if fields.len() < n + 1 {
+        if n >= fields.len() {
             return Err(malformed(
                 path,
                 format!(

@@ -138,6 +138,12 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
                 ),
             ));
         }
+        if !(1..=1 << 16).contains(&counts[i]) {
+            return Err(malformed(
+                path,
+                format!("field {name}: COUNT {} is not in 1..=65536", counts[i]),
+            ));
+        }
         fields.push(Field {
             name,
             size: sizes[i],
@@ -149,7 +155,7 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
     }
     let stride = offset;
     let n = points
-        .or(width.map(|w| w * height))
+        .or(width.and_then(|w| w.checked_mul(height)))
         .ok_or_else(|| malformed(path, "header gives neither POINTS nor WIDTH"))?;
     let find = |name: &str| fields.iter().position(|f| f.name == name);
     let xyz = [find("x"), find("y"), find("z")];

@@ -352,7 +352,7 @@ fn skip_element(path: &Path, element: &Element, body: &mut Body) -> Result<(), I
     if let (Body::Binary { data, pos, .. }, Some(stride)) = (&mut *body, element.fixed_row_bytes())
     {
         let needed = stride.saturating_mul(n);
-        if *pos + needed > data.len() {
+        if pos.saturating_add(needed) > data.len() {
             let row = (data.len() - (*pos).min(data.len())) / stride.max(1);
             return Err(row_error(
                 path,

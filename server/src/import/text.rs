@@ -112,10 +112,10 @@ impl<'a> Tokens<'a> {
             let Some(mut line) = self.lines.next_line(path)? else {
                 return Ok(None);
             };
-            if self.strip_comments {
-                if let Some(hash) = line.find('#') {
-                    line = &line[..hash];
-                }
+            if self.strip_comments
+                && let Some(hash) = line.find('#')
+            {
+                line = &line[..hash];
             }
             self.current = line.split_ascii_whitespace();
         }

@@ -41,7 +41,7 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
                 path,
                 format!(
                     "expected {} values at line {line_no} (as on the first data line), found {}",
-                    expected.min(9).max(3),
+                    expected.clamp(3, 9),
                     fields.len()
                 ),
             ));

@@ -1,13 +1,19 @@
-//! k-nearest-neighbour PCA normals and the neighbour graph used to orient them. One kd-tree
-//! query per point (in parallel with rayon) serves both: the `k` nearest give the covariance
-//! whose smallest eigenvector is the normal (unoriented), and the nearest [`GRAPH_K`] of them,
-//! kept as a fixed-width row, are the edges along which orientation is propagated. Queries go
-//! through the exact grid search of [`super::grid`].
+//! k-nearest-neighbour PCA normals and the neighbour graph used to orient them. One
+//! neighbour query per point (in parallel with rayon) serves both: the `k` nearest give the
+//! covariance whose smallest eigenvector is the normal (unoriented), and the nearest
+//! [`GRAPH_K`] of them, kept as a fixed-width row, are the edges along which orientation is
+//! propagated. Queries go through the exact grid search of [`super::grid`]; the points of
+//! clusters far denser than the rest, where a uniform grid would turn quadratic, go to a
+//! kiddo kd-tree (built only then, since it costs 24 bytes a point while it is built).
 
+use std::num::NonZero;
+
+use kiddo::SquaredEuclidean;
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use rayon::prelude::*;
 
 use super::eigen::{SymMat3, smallest_eigenvector};
-use super::grid::{Grid, QueryBuffers};
+use super::grid::{Grid, QueryBuffers, Unsure};
 
 /// Neighbours kept per point for orientation: enough to connect the surface, few enough to
 /// cost 32 bytes a point.
@@ -25,6 +31,14 @@ const CELLS_PER_BATCH: usize = 1 << 14;
 /// Direction given to points whose neighbourhood has no defined normal (all coincident).
 const FALLBACK_NORMAL: [f32; 3] = [0.0, 0.0, 1.0];
 
+/// How many queries needed the slower paths.
+pub(crate) struct KnnCounts {
+    /// Answered on coarser grid levels.
+    pub isolated: usize,
+    /// Answered by the kd-tree (inside dense clusters).
+    pub tree_queries: usize,
+}
+
 /// One answered query: the point, its graph row, and its PCA normal when it needed one.
 type Answer = (u32, [u32; GRAPH_K], Option<[f32; 3]>);
 
@@ -35,7 +49,7 @@ pub(crate) fn estimate(
     positions: &[[f32; 3]],
     normals: &mut [[f32; 3]],
     k: usize,
-) -> (Graph, usize, usize) {
+) -> (Graph, usize, KnnCounts) {
     let k = k.max(3);
     // One more than needed, since each point finds itself.
     let query_k = (k.max(GRAPH_K) + 1).min(positions.len()).max(1);
@@ -55,16 +69,18 @@ pub(crate) fn estimate(
         (i, row, normal)
     };
     // The grid is built before the graph is allocated, to keep the peak memory down.
-    let grid = Grid::new(positions);
+    let grid = Grid::new(positions, query_k);
     let mut graph: Graph = vec![[NO_NEIGHBOUR; GRAPH_K]; positions.len()];
     let mut estimated = 0;
     let mut unsure: Vec<u32> = Vec::new();
+    // Queries the grid cannot answer cheaply (dense clusters): a kd-tree takes them at the end.
+    let mut dense: Vec<u32> = Vec::new();
     let mut cell = 0;
     while cell < grid.cell_count() {
         let batch = cell..(cell + CELLS_PER_BATCH).min(grid.cell_count());
         cell = batch.end;
         let normals_read: &[[f32; 3]] = normals;
-        let results: Vec<(Vec<Answer>, Vec<u32>)> = batch
+        let results: Vec<(Vec<Answer>, Vec<(u32, Unsure)>)> = batch
             .into_par_iter()
             .map_init(QueryBuffers::default, |buffers, cell| {
                 let mut answers = Vec::new();
@@ -74,39 +90,51 @@ pub(crate) fn estimate(
                     query_k,
                     buffers,
                     |i, found| answers.push(answer(i, found, normals_read)),
-                    |i| cell_unsure.push(i),
+                    |i, why| cell_unsure.push((i, why)),
                 );
                 (answers, cell_unsure)
             })
             .collect();
         for (answers, cell_unsure) in results {
             estimated += store(&answers, &mut graph, normals);
-            unsure.extend(cell_unsure);
+            for (i, why) in cell_unsure {
+                match why {
+                    Unsure::Wider => unsure.push(i),
+                    Unsure::Dense => dense.push(i),
+                }
+            }
         }
     }
-    // Wider blocks for the queries the 3×3×3 block could not settle.
-    let normals_read: &[[f32; 3]] = normals;
-    let (answers, left): (Vec<Option<Answer>>, Vec<Option<u32>>) = unsure
-        .par_iter()
-        .map_init(QueryBuffers::default, |buffers, &i| {
-            match grid.query_point(positions[i as usize], query_k, buffers) {
-                Some(found) => (Some(answer(i, found, normals_read)), None),
-                None => (None, Some(i)),
-            }
-        })
-        .unzip();
-    let answers: Vec<Answer> = answers.into_iter().flatten().collect();
+    let mut answers = Vec::new();
+    grid.excess_neighbours(query_k - 1, |i, found| {
+        answers.push(answer(i, found, normals))
+    });
     estimated += store(&answers, &mut graph, normals);
-    let left: Vec<u32> = left.into_iter().flatten().collect();
-    if !left.is_empty() {
-        // Isolated points far from everything: answered on coarser levels of the same grid.
+    // Wider blocks for the queries the 3×3×3 block could not settle.
+    let (answers, isolated) = answer_each(&unsure, &mut dense, |i, buffers| {
+        grid.query_point(positions[i as usize], query_k, buffers)
+            .map(|found| answer(i, found, normals))
+    });
+    estimated += store(&answers, &mut graph, normals);
+    if !isolated.is_empty() {
+        // Isolated points far from everything: coarser levels of the same grid.
         let coarse = grid.coarse_levels();
-        let normals_read: &[[f32; 3]] = normals;
-        let answers: Vec<Answer> = left
+        let (answers, _) = answer_each(&isolated, &mut dense, |i, buffers| {
+            grid.query_isolated(positions[i as usize], query_k, &coarse, buffers)
+                .map(|found| answer(i, found, normals))
+        });
+        estimated += store(&answers, &mut graph, normals);
+    }
+    drop(grid);
+    if !dense.is_empty() {
+        let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(positions);
+        let nk = NonZero::new(query_k).unwrap_or(NonZero::<usize>::MIN);
+        let answers: Vec<Answer> = dense
             .par_iter()
-            .map_init(QueryBuffers::default, |buffers, &i| {
-                let found = grid.query_isolated(positions[i as usize], query_k, &coarse, buffers);
-                answer(i, found, normals_read)
+            .map(|&i| {
+                let found = tree.nearest_n::<SquaredEuclidean>(&positions[i as usize], nk);
+                let nearest: Vec<u32> = found.iter().map(|n| n.item).collect();
+                answer(i, &nearest, normals)
             })
             .collect();
         estimated += store(&answers, &mut graph, normals);
@@ -114,10 +142,41 @@ pub(crate) fn estimate(
     tracing::debug!(
         points = positions.len(),
         unsure = unsure.len(),
-        isolated = left.len(),
+        isolated = isolated.len(),
+        dense = dense.len(),
         "kNN graph built"
     );
-    (graph, estimated, left.len())
+    (
+        graph,
+        estimated,
+        KnnCounts {
+            isolated: isolated.len(),
+            tree_queries: dense.len(),
+        },
+    )
+}
+
+/// Runs `query` on each point in parallel: answers, the points still unsettled, and (pushed
+/// onto `dense`) those whose blocks were too full.
+fn answer_each(
+    points: &[u32],
+    dense: &mut Vec<u32>,
+    query: impl Fn(u32, &mut QueryBuffers) -> Result<Answer, Unsure> + Sync,
+) -> (Vec<Answer>, Vec<u32>) {
+    let outcomes: Vec<(u32, Result<Answer, Unsure>)> = points
+        .par_iter()
+        .map_init(QueryBuffers::default, |buffers, &i| (i, query(i, buffers)))
+        .collect();
+    let mut answers = Vec::with_capacity(outcomes.len());
+    let mut unsettled = Vec::new();
+    for (i, outcome) in outcomes {
+        match outcome {
+            Ok(answer) => answers.push(answer),
+            Err(Unsure::Wider) => unsettled.push(i),
+            Err(Unsure::Dense) => dense.push(i),
+        }
+    }
+    (answers, unsettled)
 }
 
 /// Writes answers into the graph and normals; returns how many normals were estimated.
@@ -170,4 +229,79 @@ fn pca_normal(
     smallest_eigenvector(&cov)
         .map(|v| v.map(|c| c as f32))
         .unwrap_or(FALLBACK_NORMAL)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sheet_normals_and_a_pile_of_duplicates() {
+        // A tilted plane z = 0.5 x, plus 200k copies of one point (missing samples written
+        // as zeros, as some organised scans do): the pile must not make the search quadratic.
+        let mut positions: Vec<[f32; 3]> = (0..10_000)
+            .map(|i| {
+                let (x, y) = ((i % 100) as f32 * 0.01, (i / 100) as f32 * 0.01);
+                [x, y, 0.5 * x]
+            })
+            .collect();
+        positions.extend(std::iter::repeat_n([5.0, 5.0, 5.0], 200_000));
+        let mut normals = vec![[0.0; 3]; positions.len()];
+        let (graph, estimated, _) = estimate(&positions, &mut normals, 16);
+        assert_eq!(estimated, positions.len());
+        let expected = [-0.5 / 1.25f32.sqrt(), 0.0, 1.0 / 1.25f32.sqrt()];
+        for n in &normals[..10_000] {
+            let d = n[0] * expected[0] + n[1] * expected[1] + n[2] * expected[2];
+            assert!(d.abs() > 0.999, "normal {n:?}");
+        }
+        // Duplicates find duplicates.
+        for row in &graph[10_000..] {
+            assert!(
+                row.iter().all(|&j| j >= 10_000 && j != NO_NEIGHBOUR),
+                "{row:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn dense_cluster_in_a_sparse_cloud_matches_brute_force() {
+        // 60k points in a 1 cm cube beside 20k points spread over 100 m: at the grid's level
+        // the cube is one cell, too full to search, so its queries take the kd-tree.
+        let mut positions: Vec<[f32; 3]> = (0..20_000)
+            .map(|i| {
+                let (x, y) = ((i % 200) as f32 * 0.5, (i / 200) as f32 * 0.5);
+                [x, y, (x * 0.05).sin()]
+            })
+            .collect();
+        let mut seed = 12345u64;
+        let mut unit = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        positions.extend(
+            (0..60_000).map(|_| [50.0 + 0.01 * unit(), 25.0 + 0.01 * unit(), 0.01 * unit()]),
+        );
+        let mut normals = vec![[0.0; 3]; positions.len()];
+        let (graph, _, counts) = estimate(&positions, &mut normals, 16);
+        assert!(
+            counts.tree_queries >= 60_000,
+            "{} tree queries",
+            counts.tree_queries
+        );
+        let d2 = |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>();
+        for i in (0..positions.len()).step_by(997) {
+            let mut brute: Vec<f32> = (0..positions.len())
+                .filter(|&j| j != i)
+                .map(|j| d2(positions[i], positions[j]))
+                .collect();
+            brute.sort_by(f32::total_cmp);
+            let got: Vec<f32> = graph[i]
+                .iter()
+                .map(|&j| d2(positions[i], positions[j as usize]))
+                .collect();
+            assert_eq!(got, brute[..GRAPH_K], "point {i}");
+        }
+    }
 }

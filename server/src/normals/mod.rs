@@ -46,6 +46,8 @@ pub struct NormalReport {
     pub estimated: usize,
     /// Isolated points whose neighbours were searched on coarser grid levels.
     pub isolated: usize,
+    /// Points inside dense clusters whose neighbours a kd-tree found.
+    pub tree_queries: usize,
     /// How the estimated normals were oriented.
     pub orientation: OrientStats,
 }
@@ -75,13 +77,18 @@ pub fn fill_normals(
         return report;
     }
     let fixed: Vec<bool> = normals.iter().map(|n| *n != [0.0; 3]).collect();
-    let t0 = std::time::Instant::now();
-    let (graph, estimated, isolated) = knn::estimate(positions, normals, k);
-    report.isolated = isolated;
-    let t1 = std::time::Instant::now();
+    let knn_start = std::time::Instant::now();
+    let (graph, estimated, counts) = knn::estimate(positions, normals, k);
+    report.isolated = counts.isolated;
+    report.tree_queries = counts.tree_queries;
+    let orient_start = std::time::Instant::now();
     report.estimated = estimated;
     report.orientation = orient::orient(positions, normals, &graph, &fixed, segments);
-    eprintln!("TIMING knn {:?} orient {:?}", t1 - t0, t1.elapsed());
+    tracing::debug!(
+        knn_s = (orient_start - knn_start).as_secs_f64(),
+        orient_s = orient_start.elapsed().as_secs_f64(),
+        "normals estimated and oriented"
+    );
     report
 }
 
@@ -98,4 +105,65 @@ pub fn estimate_normals(
     }];
     fill_normals(positions, &mut normals, None, &segments, k);
     normals
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points spread evenly over the unit sphere (Fibonacci lattice).
+    fn sphere(n: usize) -> Vec<[f32; 3]> {
+        let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+                let r = (1.0 - z * z).sqrt();
+                let a = golden * i as f32;
+                [r * a.cos(), r * a.sin(), z]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sphere_normals_point_outward() {
+        let points = sphere(4000);
+        let normals = estimate_normals(&points, DEFAULT_K, Orientation::Outward);
+        for (p, n) in points.iter().zip(&normals) {
+            let radial = p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
+            assert!(radial > 0.95, "point {p:?} normal {n:?}");
+        }
+    }
+
+    #[test]
+    fn terrain_normals_point_up_and_toward_a_scanner() {
+        let terrain: Vec<[f32; 3]> = (0..6400)
+            .map(|i| {
+                let (x, y) = ((i % 80) as f32, (i / 80) as f32);
+                [x, y, 3.0 * (x * 0.1).sin() * (y * 0.13).cos()]
+            })
+            .collect();
+        let up = estimate_normals(&terrain, DEFAULT_K, Orientation::Up);
+        assert!(up.iter().all(|n| n[2] > 0.5), "some normals point down");
+        let down = estimate_normals(&terrain, DEFAULT_K, Orientation::Toward([0.0, 0.0, -1.0]));
+        assert!(down.iter().all(|n| n[2] < -0.5), "some normals point up");
+    }
+
+    #[test]
+    fn given_normals_are_kept_and_mesh_normals_follow_the_winding() {
+        let positions = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [5.0, 5.0, 5.0],
+        ];
+        let mut normals = vec![[0.0; 3], [0.0; 3], [0.0; 3], [1.0, 0.0, 0.0]];
+        let faces = [[0, 2, 1]];
+        let report = fill_normals(&positions, &mut normals, Some(&faces), &[], DEFAULT_K);
+        assert_eq!(
+            (report.given, report.from_faces, report.estimated),
+            (1, 3, 0)
+        );
+        assert_eq!(normals[..3], [[0.0, 0.0, -1.0]; 3]);
+        assert_eq!(normals[3], [1.0, 0.0, 0.0]);
+    }
 }

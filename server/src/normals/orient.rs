@@ -6,7 +6,9 @@
 //! it is reached. Start points: points whose normal is already known (file, mesh faces), points
 //! whose sign a per-input rule decides confidently (up for airborne LIDAR, toward the scanner
 //! for range scans), and, for each connected part still unreached, the point farthest from the
-//! part's centroid, made to point away from it (there the surface faces outward).
+//! part's centroid, made to point away from it (there the surface faces outward). Last, two
+//! sweeps of neighbour voting flip the points most of whose neighbours disagree: propagation
+//! takes each sign from a single neighbour, and noise makes some of those choices wrong.
 
 use std::collections::HashMap;
 
@@ -191,17 +193,6 @@ pub(crate) fn orient(
         seed_unreached_parts(&mut prop, positions);
         prop.run();
     }
-    if std::env::var_os("POSTFIX").is_some() {
-        for segment in segments {
-            if segment.orientation == Orientation::Up {
-                for i in segment.range.clone().filter(|&i| i < fixed.len() && !fixed[i]) {
-                    if prop.normals[i][2] < -0.5 {
-                        prop.normals[i] = prop.normals[i].map(|v| -v);
-                    }
-                }
-            }
-        }
-    }
     for _ in 0..VOTE_SWEEPS {
         prop.stats.revoted += vote_signs(prop.normals, graph, fixed);
     }
@@ -236,8 +227,8 @@ fn seed_unreached_parts(prop: &mut Propagation, positions: &[[f32; 3]]) {
         let entry = centroids
             .entry(find(&mut parent, i as u32))
             .or_insert(([0.0; 3], 0));
-        for a in 0..3 {
-            entry.0[a] += f64::from(positions[i][a]);
+        for (sum, &coord) in entry.0.iter_mut().zip(&positions[i]) {
+            *sum += f64::from(coord);
         }
         entry.1 += 1;
     }

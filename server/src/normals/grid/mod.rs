@@ -3,16 +3,21 @@
 //! each cell gathers the points of its 3×3×3 block once and answers all its points' queries
 //! from that list. A query is exact when its k-th distance lies inside the block (no closer
 //! point can be outside it); the few that are not (sparse regions, scan borders) are asked
-//! again over wider blocks, and isolated points on coarser levels of the same grid (in Z-order
-//! a coarse cell is a run of fine cells, so those levels cost only a small table each). Within a cell,
-//! the previous query's k-th distance plus the step between the two points bounds the current
-//! one, which skips most candidates. Several times faster than one kd-tree query per point;
-//! costs 16 bytes a point (sorted copy and index) plus the cell table.
+//! again over wider blocks, and isolated points on coarser levels of the same grid ([`wide`]).
+//! Within a cell, the previous query's k-th distance plus the step between the two points
+//! bounds the current one, which skips most candidates. About 4× faster here than one kiddo
+//! kd-tree query per point, and it costs 16 bytes a point (sorted copy and index) plus the
+//! cell table.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use rayon::prelude::*;
+
+mod codes;
+mod wide;
+
+use codes::{choose_level, morton};
 
 /// Bits per axis of the Z-order code (63 bits in all).
 const MORTON_BITS: u32 = 21;
@@ -23,6 +28,20 @@ const MIN_POINTS_PER_CELL: f64 = 8.0;
 
 /// Widest block (in cells from the centre) tried for queries the 3×3×3 block left unsure.
 pub(crate) const MAX_RING: u32 = 4;
+
+/// Most candidates one block may hold. Beyond that (a dense cluster inside a much sparser
+/// cloud, so the grid is too coarse there) the grid search would turn quadratic, and those
+/// queries go to a kd-tree instead.
+pub(crate) const MAX_CANDIDATES: usize = 1 << 15;
+
+/// Why a query was not answered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Unsure {
+    /// The block could not prove the answer; a wider one may.
+    Wider,
+    /// The block holds more than [`MAX_CANDIDATES`] points.
+    Dense,
+}
 
 /// Hasher for cell keys, which are Z-order codes: one multiply mixes them enough.
 #[derive(Default)]
@@ -50,6 +69,9 @@ pub(crate) struct Grid {
     cell_start: Vec<u32>,
     cell_coords: Vec<[u32; 3]>,
     cells: HashMap<u64, u32, BuildHasherDefault<CellHasher>>,
+    /// Points left out as duplicates: (point, sorted index of the first kept point with the
+    /// same code).
+    excess: Vec<(u32, u32)>,
     origin: [f32; 3],
     /// Size of the grid's cube (all levels).
     grid_extent: f32,
@@ -105,25 +127,11 @@ pub(crate) struct QueryBuffers {
     found: Vec<u32>,
 }
 
-/// Spreads the low 21 bits of `v` so that there are two zero bits between each.
-fn spread_bits(v: u64) -> u64 {
-    let mut x = v & 0x1f_ffff;
-    x = (x | x << 32) & 0x001f_0000_0000_ffff;
-    x = (x | x << 16) & 0x001f_0000_ff00_00ff;
-    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-    x = (x | x << 2) & 0x1249_2492_4924_9249;
-    x
-}
-
-fn morton(c: [u32; 3]) -> u64 {
-    spread_bits(u64::from(c[0]))
-        | spread_bits(u64::from(c[1])) << 1
-        | spread_bits(u64::from(c[2])) << 2
-}
-
 impl Grid {
-    pub(crate) fn new(positions: &[[f32; 3]]) -> Self {
+    /// Builds the grid. Points sharing a finest-level code (closer than 2⁻²¹ of the extent:
+    /// duplicates, in practice) beyond `keep_per_code` are left out of the candidates, so a
+    /// pile of identical points cannot make the search quadratic; see [`Self::excess`].
+    pub(crate) fn new(positions: &[[f32; 3]], keep_per_code: usize) -> Self {
         let mut lo = [f32::INFINITY; 3];
         let mut hi = [f32::NEG_INFINITY; 3];
         for p in positions {
@@ -147,7 +155,22 @@ impl Grid {
             .map(|(i, p)| (morton(coord(p)), i as u32))
             .collect();
         keyed.par_sort_unstable();
-        let level = choose_level(&keyed, positions.len());
+        let mut excess = Vec::new();
+        let mut run_start = 0;
+        let mut kept = 0;
+        for j in 0..keyed.len() {
+            if j == 0 || keyed[j].0 != keyed[j - 1].0 {
+                run_start = kept;
+            }
+            if kept - run_start < keep_per_code.max(1) {
+                keyed[kept] = keyed[j];
+                kept += 1;
+            } else {
+                excess.push((keyed[j].1, run_start as u32));
+            }
+        }
+        keyed.truncate(kept);
+        let level = choose_level(&keyed, keyed.len());
         let shift = 3 * (MORTON_BITS - level);
         let mut cell_start = Vec::new();
         let mut cell_coords = Vec::new();
@@ -172,11 +195,25 @@ impl Grid {
             cell_start,
             cell_coords,
             cells,
+            excess,
             origin: lo,
             grid_extent,
             level,
             cell_size: grid_extent / (1u32 << level) as f32,
             cells_per_axis: 1 << level,
+        }
+    }
+
+    /// Points left out as duplicates, each with `count` of the kept points that share its
+    /// position (its neighbours at distance ~0), appended after the point itself.
+    pub(crate) fn excess_neighbours(&self, count: usize, mut emit: impl FnMut(u32, &[u32])) {
+        let mut found = Vec::with_capacity(count + 1);
+        for &(i, first) in &self.excess {
+            found.clear();
+            found.push(i);
+            let first = first as usize;
+            found.extend(&self.index[first..(first + count).min(self.index.len())]);
+            emit(i, &found);
         }
     }
 
@@ -193,29 +230,10 @@ impl Grid {
         }
     }
 
-    /// The level `levels_up` coarser than the chosen one (cells 2^levels_up times wider).
-    pub(crate) fn coarse_level(&self, levels_up: u32) -> CoarseLevel {
-        let levels_up = levels_up.min(self.level);
-        let mut cells: HashMap<u64, (u32, u32), BuildHasherDefault<CellHasher>> =
-            HashMap::default();
-        for (c, coords) in self.cell_coords.iter().enumerate() {
-            let code = morton(coords.map(|v| v >> levels_up));
-            let (start, end) = (self.cell_start[c], self.cell_start[c + 1]);
-            cells
-                .entry(code)
-                .and_modify(|r| r.1 = end)
-                .or_insert((start, end));
-        }
-        let cells_per_axis = 1u32 << (self.level - levels_up);
-        CoarseLevel {
-            cells,
-            cell_size: self.grid_extent / cells_per_axis as f32,
-            cells_per_axis,
-        }
-    }
-
     /// Gathers the points of all cells within `ring` cells of `c` into the buffers.
-    fn gather(&self, view: LevelView, c: [u32; 3], ring: u32, buffers: &mut QueryBuffers) {
+    /// Returns false, leaving the buffers incomplete, when the block holds more than
+    /// [`MAX_CANDIDATES`] points (a dense cluster inside a sparse cloud).
+    fn gather(&self, view: LevelView, c: [u32; 3], ring: u32, buffers: &mut QueryBuffers) -> bool {
         let QueryBuffers {
             xs,
             ys,
@@ -238,6 +256,9 @@ impl Grid {
                         continue;
                     };
                     let start = ids.len();
+                    if start + (last - first) > MAX_CANDIDATES {
+                        return false;
+                    }
                     for j in first..last {
                         let p = self.sorted[j];
                         xs.push(p[0]);
@@ -253,6 +274,7 @@ impl Grid {
             }
         }
         buffers.nearest.resize(buffers.ids.len(), (0.0, 0));
+        true
     }
 
     /// Distance from `q` to the nearest face of the block of cells `c ± ring` that has points
@@ -327,17 +349,24 @@ impl Grid {
 
     /// Answers the k-nearest query (the point itself included) of every point of cell `cell`
     /// from its 3×3×3 block. `emit(i, neighbours)` receives the caller's index and the
-    /// neighbours' indices, nearest first, when exact; `emit_unsure(i)` otherwise.
+    /// neighbours' indices, nearest first, when exact; `emit_unsure(i, Unsure::Wider)` when a
+    /// wider block may settle it, `Unsure::Dense` when the block is too full to search.
     pub(crate) fn query_cell(
         &self,
         cell: usize,
         k: usize,
         buffers: &mut QueryBuffers,
         mut emit: impl FnMut(u32, &[u32]),
-        mut emit_unsure: impl FnMut(u32),
+        mut emit_unsure: impl FnMut(u32, Unsure),
     ) {
         let c = self.cell_coords[cell];
-        self.gather(self.fine_view(), c, 1, buffers);
+        let points = self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize;
+        if !self.gather(self.fine_view(), c, 1, buffers) {
+            for j in points {
+                emit_unsure(self.index[j], Unsure::Dense);
+            }
+            return;
+        }
         // The previous query's k nearest are all within r_prev + |q − q_prev| of q.
         let mut previous: Option<([f32; 3], f32)> = None;
         for j in self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize {
@@ -362,169 +391,12 @@ impl Grid {
                 }
                 None => {
                     previous = None;
-                    emit_unsure(self.index[j]);
+                    emit_unsure(self.index[j], Unsure::Wider);
                 }
             }
         }
     }
-
-    /// Answers one query over blocks widened ring by ring up to [`MAX_RING`] on the chosen
-    /// level; `None` if even the widest block cannot prove its answer.
-    pub(crate) fn query_point<'b>(
-        &self,
-        q: [f32; 3],
-        k: usize,
-        buffers: &'b mut QueryBuffers,
-    ) -> Option<&'b [u32]> {
-        (2..=MAX_RING).find_map(|ring| {
-            self.query_in(self.fine_view(), q, ring, k, buffers)
-                .then_some(())
-        })?;
-        Some(&buffers.found)
-    }
-
-    /// Answers one query on coarser and coarser levels (each `levels` apart would hold the
-    /// previous block); always succeeds, at worst on level 0, which holds the whole cloud.
-    pub(crate) fn query_isolated<'b>(
-        &self,
-        q: [f32; 3],
-        k: usize,
-        coarse: &[CoarseLevel],
-        buffers: &'b mut QueryBuffers,
-    ) -> &'b [u32] {
-        for level in coarse {
-            let view = LevelView {
-                fine: None,
-                coarse: Some(level),
-                cell_size: level.cell_size,
-                cells_per_axis: level.cells_per_axis,
-            };
-            if self.query_in(view, q, 2, k, buffers) {
-                break;
-            }
-        }
-        &buffers.found
-    }
-
-    /// One query over the block `ring` cells around `q`'s cell of `view`; true when exact.
-    fn query_in(
-        &self,
-        view: LevelView,
-        q: [f32; 3],
-        ring: u32,
-        k: usize,
-        buffers: &mut QueryBuffers,
-    ) -> bool {
-        let c = [0, 1, 2].map(|a| {
-            (((q[a] - self.origin[a]) / view.cell_size).max(0.0) as u32)
-                .min(view.cells_per_axis - 1)
-        });
-        self.gather(view, c, ring, buffers);
-        let safe = self.safe_radius(view, c, ring, q);
-        self.select(q, k, f32::INFINITY, safe, buffers).is_some()
-    }
-
-    /// The coarser levels [`Self::query_isolated`] walks: every second level up to level 0.
-    pub(crate) fn coarse_levels(&self) -> Vec<CoarseLevel> {
-        let mut levels: Vec<CoarseLevel> = (1..=self.level / 2)
-            .map(|m| self.coarse_level(2 * m))
-            .collect();
-        if self.level % 2 == 1 || levels.is_empty() {
-            levels.push(self.coarse_level(self.level));
-        }
-        levels
-    }
-}
-
-/// Finest level whose occupied cells average at least [`MIN_POINTS_PER_CELL`] points, from
-/// the sorted codes: two neighbours in Z-order share a cell at level L exactly when their
-/// codes agree in the top 3L bits.
-fn choose_level(keyed: &[(u64, u32)], n: usize) -> u32 {
-    // first_split[b]: adjacent pairs whose highest differing bit is b.
-    let mut first_split = [0usize; 64];
-    for pair in keyed.windows(2) {
-        let x = pair[0].0 ^ pair[1].0;
-        if x != 0 {
-            first_split[63 - x.leading_zeros() as usize] += 1;
-        }
-    }
-    let mut level = 0;
-    for l in 1..=MORTON_BITS {
-        // Cells at level l: 1 + pairs differing in the top 3l bits (bits >= 63 - 3l).
-        let low_bit = (3 * (MORTON_BITS - l)) as usize;
-        let occupied = 1 + first_split[low_bit..].iter().sum::<usize>();
-        if (n as f64) / (occupied as f64) < MIN_POINTS_PER_CELL {
-            break;
-        }
-        level = l;
-    }
-    level
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Brute-force k nearest (self included), as distances, for comparison.
-    fn brute(points: &[[f32; 3]], q: [f32; 3], k: usize) -> Vec<f32> {
-        let mut d: Vec<f32> = points
-            .iter()
-            .map(|p| (0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f32>())
-            .collect();
-        d.sort_by(f32::total_cmp);
-        d.truncate(k);
-        d
-    }
-
-    #[test]
-    fn grid_answers_match_brute_force() {
-        // A wavy sheet plus a few far outliers, to exercise unsure and ring queries.
-        let mut points: Vec<[f32; 3]> = (0..4000)
-            .map(|i| {
-                let (u, v) = ((i % 80) as f32 * 0.1, (i / 80) as f32 * 0.13);
-                [
-                    u,
-                    v,
-                    (u * 1.3).sin() * 0.4 + ((i * 7919) % 13) as f32 * 1e-3,
-                ]
-            })
-            .collect();
-        points.extend([[30.0, 30.0, 5.0], [-20.0, 4.0, 0.0], [4.0, -25.0, 9.0]]);
-        let grid = Grid::new(&points);
-        let k = 17;
-        let mut buffers = QueryBuffers::default();
-        let mut answered = vec![None; points.len()];
-        let mut unsure = Vec::new();
-        for cell in 0..grid.cell_count() {
-            grid.query_cell(
-                cell,
-                k,
-                &mut buffers,
-                |i, found| answered[i as usize] = Some(found.to_vec()),
-                |i| unsure.push(i),
-            );
-        }
-        let coarse = grid.coarse_levels();
-        let mut isolated = 0;
-        for &i in &unsure {
-            let q = points[i as usize];
-            answered[i as usize] = Some(match grid.query_point(q, k, &mut buffers) {
-                Some(found) => found.to_vec(),
-                None => {
-                    isolated += 1;
-                    grid.query_isolated(q, k, &coarse, &mut buffers).to_vec()
-                }
-            });
-        }
-        assert!(isolated >= 3, "the outliers need the coarse levels");
-        for (i, found) in answered.iter().enumerate() {
-            let found = found.as_ref().expect("every point answered");
-            let q = points[i];
-            let got: Vec<f32> = found
-                .iter()
-                .map(|&j| (0..3).map(|a| (points[j as usize][a] - q[a]).powi(2)).sum())
-                .collect();
-            assert_eq!(got, brute(&points, q, k), "point {i}");
-        }
-    }
-}
+mod tests;

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Builds the browser client into client-web/dist/: cas-web for wasm32 with the size-tuned
+# `wasm-release` profile, the JS glue from wasm-bindgen (`--target web`, no bundler), wasm-opt
+# -Oz when asked for, and index.html. Prints the wasm size raw and gzipped.
+# Needs: the wasm32-unknown-unknown target and wasm-bindgen-cli of the same version as the
+# wasm-bindgen crate in Cargo.lock (scripts/ci-browser.sh installs both).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+profile="${CAS_WEB_PROFILE:-wasm-release}"
+out="client-web/dist"
+
+want="$(awk '/^name = "wasm-bindgen"$/ { getline; gsub(/version = |"/, ""); print; exit }' Cargo.lock)"
+have="$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" || true
+if [ -z "$have" ]; then
+  echo "wasm-bindgen not found: cargo install wasm-bindgen-cli --version $want" >&2
+  exit 1
+fi
+if [ "$have" != "$want" ]; then
+  echo "wasm-bindgen $have installed, Cargo.lock has $want: cargo install wasm-bindgen-cli --version $want" >&2
+  exit 1
+fi
+
+nice -n 19 cargo build -p cas-web --target wasm32-unknown-unknown --profile "$profile"
+dir="$profile"
+[ "$profile" = dev ] && dir=debug
+wasm="target/wasm32-unknown-unknown/$dir/cas_web.wasm"
+
+rm -rf "$out"
+mkdir -p "$out"
+wasm-bindgen --target web --no-typescript --out-dir "$out" "$wasm"
+# binaryen's wasm-opt shrinks the file ~10 % more, but version 108 (Debian 12) breaks
+# wasm-bindgen's externref table ("WebAssembly.Table.set(): Argument 1 is invalid"), so it
+# runs only when asked for (CAS_WEB_WASM_OPT=1) with a newer binaryen.
+if [ "${CAS_WEB_WASM_OPT:-0}" = 1 ] && command -v wasm-opt >/dev/null; then
+  wasm-opt -Oz --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext \
+    --enable-mutable-globals --enable-reference-types --enable-multivalue \
+    -o "$out/cas_web_bg.opt.wasm" "$out/cas_web_bg.wasm"
+  mv "$out/cas_web_bg.opt.wasm" "$out/cas_web_bg.wasm"
+  echo "wasm-opt -Oz applied ($(wasm-opt --version))"
+fi
+cp client-web/index.html "$out/"
+
+raw=$(stat -c %s "$out/cas_web_bg.wasm")
+gz=$(gzip -9 -c "$out/cas_web_bg.wasm" | wc -c)
+echo "dist: $out  wasm ${raw} B raw, ${gz} B gzip -9 (profile $profile)"

@@ -1,0 +1,435 @@
+//! The page's streaming client as a state machine driven once a frame, never waiting: it
+//! connects, greets (Hello → Welcome), opens the model (OpenModel → ModelInfo + first Update),
+//! reports the camera as Views and applies every Update to the [`ClientSession`]. When the
+//! link drops it shows "reconnecting", retries with a growing delay and, once the server is
+//! back, sends the session's Resume — its cut by id — so no node it holds is sent again. The
+//! socket is behind [`Transport`] so the same logic runs against a scripted server in native
+//! tests; time comes in as milliseconds.
+
+use cas_client::session::ClientSession;
+use cas_protocol::msg::{
+    Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, ServerMsg, Update,
+    View, ViewMode,
+};
+use cas_protocol::quant::ModelKind;
+
+/// What a transport's socket is doing.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum LinkPhase {
+    Connecting,
+    Open,
+    Closed(String),
+}
+
+/// A message link that never blocks.
+pub trait Transport {
+    fn phase(&self) -> LinkPhase;
+    fn send(&mut self, msg: &ClientMsg) -> Result<(), String>;
+    fn try_recv(&mut self) -> Option<Result<ServerMsg, String>>;
+    fn bytes_in(&self) -> u64;
+    fn bytes_out(&self) -> u64;
+}
+
+/// Where the stream is, as the page shows it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Status {
+    Connecting,
+    Handshake,
+    Opening,
+    Resuming,
+    Streaming,
+    Reconnecting { attempt: u32 },
+    Failed(String),
+}
+
+impl Status {
+    pub fn label(&self) -> String {
+        match self {
+            Status::Connecting => "connecting".into(),
+            Status::Handshake => "handshake".into(),
+            Status::Opening => "opening model".into(),
+            Status::Resuming => "resuming".into(),
+            Status::Streaming => "streaming".into(),
+            Status::Reconnecting { attempt } => format!("reconnecting (attempt {attempt})"),
+            Status::Failed(why) => format!("failed: {why}"),
+        }
+    }
+}
+
+/// Totals over every connection of the page.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StreamTotals {
+    pub updates: u64,
+    pub splits: u64,
+    pub merges: u64,
+    /// Node record bytes received.
+    pub payload_bytes: u64,
+    pub connections: u32,
+    /// Sessions continued with Resume after a lost link.
+    pub resumes: u32,
+}
+
+/// The answer to the newest View answered so far.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Answer {
+    view_seq: u32,
+    converged: bool,
+    ops: usize,
+}
+
+/// Retry delays grow from this, doubling, up to [`RETRY_MAX_MS`].
+pub const RETRY_FIRST_MS: f64 = 250.0;
+pub const RETRY_MAX_MS: f64 = 2000.0;
+
+/// See the module docs.
+pub struct WebStream<T: Transport> {
+    url: String,
+    wanted_model: Option<String>,
+    client_name: String,
+    transport: Option<T>,
+    hello_sent: bool,
+    status: Status,
+    retry_at_ms: f64,
+    attempt: u32,
+    session: Option<ClientSession>,
+    pub models: Vec<ModelSummary>,
+    pub server_name: String,
+    next_view_seq: u32,
+    in_flight: Vec<u32>,
+    last_sent_seq: Option<u32>,
+    last_answer: Option<Answer>,
+    closed_bytes_in: u64,
+    closed_bytes_out: u64,
+    pub totals: StreamTotals,
+    cut_changed: bool,
+    opened: Option<ModelInfo>,
+    pub last_error: Option<String>,
+}
+
+impl<T: Transport> WebStream<T> {
+    pub fn new(url: &str, model: Option<String>, client_name: &str) -> Self {
+        WebStream {
+            url: url.to_owned(),
+            wanted_model: model,
+            client_name: client_name.to_owned(),
+            transport: None,
+            hello_sent: false,
+            status: Status::Connecting,
+            retry_at_ms: 0.0,
+            attempt: 0,
+            session: None,
+            models: Vec::new(),
+            server_name: String::new(),
+            next_view_seq: 1,
+            in_flight: Vec::new(),
+            last_sent_seq: None,
+            last_answer: None,
+            closed_bytes_in: 0,
+            closed_bytes_out: 0,
+            totals: StreamTotals::default(),
+            cut_changed: false,
+            opened: None,
+            last_error: None,
+        }
+    }
+
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    pub fn status(&self) -> &Status {
+        &self.status
+    }
+
+    pub fn session(&self) -> Option<&ClientSession> {
+        self.session.as_ref()
+    }
+
+    /// Bytes received over all connections.
+    pub fn bytes_in(&self) -> u64 {
+        self.closed_bytes_in + self.transport.as_ref().map_or(0, T::bytes_in)
+    }
+
+    pub fn bytes_out(&self) -> u64 {
+        self.closed_bytes_out + self.transport.as_ref().map_or(0, T::bytes_out)
+    }
+
+    /// Bytes received by the current connection alone.
+    pub fn connection_bytes_in(&self) -> u64 {
+        self.transport.as_ref().map_or(0, T::bytes_in)
+    }
+
+    pub fn views_in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// True once the cut changed since the last call (the renderer must re-sync).
+    pub fn take_cut_changed(&mut self) -> bool {
+        std::mem::take(&mut self.cut_changed)
+    }
+
+    /// The model info once a model has been opened fresh (not on Resume).
+    pub fn take_opened(&mut self) -> Option<ModelInfo> {
+        self.opened.take()
+    }
+
+    /// The newest View has been answered by a converged Update with nothing left to do.
+    pub fn settled(&self) -> bool {
+        self.in_flight.is_empty()
+            && self.last_sent_seq.is_some()
+            && self.last_answer.is_some_and(|a| {
+                Some(a.view_seq) == self.last_sent_seq && a.converged && a.ops == 0
+            })
+    }
+
+    /// When the stream next needs a tick without any socket event (a retry), in ms.
+    pub fn wake_at_ms(&self) -> Option<f64> {
+        matches!(
+            self.status,
+            Status::Reconnecting { .. } | Status::Connecting
+        )
+        .then_some(self.retry_at_ms)
+        .filter(|_| self.transport.is_none())
+    }
+
+    /// Reports the camera; only while streaming. Returns the View's sequence number.
+    pub fn send_view(
+        &mut self,
+        camera: &Camera,
+        viewport_px: [u32; 2],
+        mode: ViewMode,
+        budget_bytes: Option<u32>,
+    ) -> Option<u32> {
+        if self.status != Status::Streaming {
+            return None;
+        }
+        let seq = self.next_view_seq;
+        let view = View {
+            seq,
+            camera: *camera,
+            viewport_px,
+            mode,
+            budget_bytes,
+        };
+        // A bad View (say a degenerate camera) is the caller's bug, not the link's: skip it.
+        if let Err(e) = view.validate() {
+            self.last_error = Some(format!("view not sent: {e}"));
+            return None;
+        }
+        self.next_view_seq = seq.wrapping_add(1);
+        self.send(&ClientMsg::View(view));
+        self.in_flight.push(seq);
+        self.last_sent_seq = Some(seq);
+        Some(seq)
+    }
+
+    /// Drives the stream: (re)connects when due, greets, drains every waiting message, and
+    /// notices a lost link. `connect` opens a new transport to a URL.
+    pub fn tick(&mut self, now_ms: f64, connect: &mut dyn FnMut(&str) -> Result<T, String>) {
+        if matches!(self.status, Status::Failed(_)) {
+            return;
+        }
+        if self.transport.is_none() {
+            if now_ms < self.retry_at_ms {
+                return;
+            }
+            match connect(&self.url) {
+                Ok(t) => {
+                    self.transport = Some(t);
+                    self.hello_sent = false;
+                    self.totals.connections += 1;
+                }
+                Err(e) => return self.lost(now_ms, e),
+            }
+        }
+        let phase = self.transport.as_ref().map(T::phase);
+        match phase {
+            Some(LinkPhase::Open) if !self.hello_sent => {
+                self.hello_sent = true;
+                if self.status == Status::Connecting {
+                    self.status = Status::Handshake;
+                }
+                self.send(&ClientMsg::Hello {
+                    version: PROTOCOL_VERSION,
+                    client_name: self.client_name.clone(),
+                });
+            }
+            Some(LinkPhase::Closed(why)) => {
+                // Whatever arrived before the close is still worth applying.
+                self.drain(now_ms);
+                return self.lost(now_ms, why);
+            }
+            _ => {}
+        }
+        self.drain(now_ms);
+    }
+
+    fn drain(&mut self, now_ms: f64) {
+        while let Some(t) = self.transport.as_mut() {
+            let Some(msg) = t.try_recv() else { break };
+            match msg {
+                Ok(msg) => self.handle(msg, now_ms),
+                Err(e) => return self.lost(now_ms, e),
+            }
+        }
+    }
+
+    fn send(&mut self, msg: &ClientMsg) {
+        if let Some(t) = self.transport.as_mut()
+            && let Err(e) = t.send(msg)
+        {
+            // The close event follows; tick turns it into a reconnect.
+            self.last_error = Some(format!("send: {e}"));
+        }
+    }
+
+    /// The link is gone: keep the session (its cut is what Resume sends) and retry later.
+    fn lost(&mut self, now_ms: f64, why: String) {
+        if let Some(t) = self.transport.take() {
+            self.closed_bytes_in += t.bytes_in();
+            self.closed_bytes_out += t.bytes_out();
+        }
+        self.in_flight.clear();
+        self.attempt += 1;
+        let delay = (RETRY_FIRST_MS * 2f64.powi(self.attempt.min(8) as i32 - 1)).min(RETRY_MAX_MS);
+        self.retry_at_ms = now_ms + delay;
+        let ever_connected = self.totals.updates > 0 || !self.models.is_empty();
+        self.status = if ever_connected {
+            Status::Reconnecting {
+                attempt: self.attempt,
+            }
+        } else {
+            Status::Connecting
+        };
+        self.last_error = Some(why);
+    }
+
+    fn fail(&mut self, why: String) {
+        if let Some(t) = self.transport.as_mut() {
+            let _ = t.send(&ClientMsg::Bye);
+        }
+        self.status = Status::Failed(why);
+    }
+
+    fn open_fresh(&mut self) {
+        let name = match &self.wanted_model {
+            Some(m) => m.clone(),
+            None => match self
+                .models
+                .iter()
+                .find(|m| m.kind == ModelKind::Statistical)
+            {
+                Some(m) => m.name.clone(),
+                None => return self.fail("the server lists no statistical-point model".into()),
+            },
+        };
+        self.session = None;
+        self.status = Status::Opening;
+        self.send(&ClientMsg::OpenModel { name });
+    }
+
+    fn handle(&mut self, msg: ServerMsg, now_ms: f64) {
+        match msg {
+            ServerMsg::Welcome {
+                server_name,
+                models,
+                ..
+            } => {
+                self.server_name = server_name;
+                self.models = models;
+                match self.session.as_ref().map(ClientSession::resume_request) {
+                    Some(resume) => {
+                        self.status = Status::Resuming;
+                        self.send(&resume);
+                    }
+                    None => self.open_fresh(),
+                }
+            }
+            ServerMsg::ModelInfo(info) => {
+                if info.codec.kind != ModelKind::Statistical {
+                    return self.fail(format!("{} is not a statistical-point model", info.name));
+                }
+                if self.status == Status::Resuming {
+                    if self.session.as_ref().is_some_and(|s| s.info() == &info) {
+                        return;
+                    }
+                    // The model changed under the same name: the held cut means nothing now.
+                    return self.open_fresh();
+                }
+                self.session = Some(ClientSession::new(info.clone()));
+                self.last_answer = None;
+                self.last_sent_seq = None;
+                self.cut_changed = true;
+                self.opened = Some(info);
+            }
+            ServerMsg::Update(update) => self.apply(&update, now_ms),
+            ServerMsg::Error { code, message } => self.server_error(code, message, now_ms),
+            ServerMsg::Pong { .. } => {}
+            ServerMsg::Bye => self.lost(now_ms, "the server said Bye".into()),
+        }
+    }
+
+    fn apply(&mut self, update: &Update, now_ms: f64) {
+        let Some(session) = self.session.as_mut() else {
+            // The answer to a Resume that was abandoned for a fresh open.
+            if self.status == Status::Opening {
+                return;
+            }
+            return self.lost(now_ms, "an Update before any model was opened".into());
+        };
+        match session.apply(update) {
+            Ok(applied) => {
+                let t = &mut self.totals;
+                t.updates += 1;
+                t.splits += applied.splits as u64;
+                t.merges += applied.merges as u64;
+                t.payload_bytes += applied.payload_bytes as u64;
+                if applied.ops > 0 {
+                    self.cut_changed = true;
+                }
+                if self.status == Status::Resuming {
+                    self.totals.resumes += 1;
+                    // The View in flight when the link dropped was lost: report the camera anew.
+                    self.last_answer = None;
+                    self.last_sent_seq = None;
+                }
+                self.status = Status::Streaming;
+                self.attempt = 0;
+                // The server may coalesce Views: an Update answers its View and all before it.
+                if let Some(pos) = self.in_flight.iter().position(|s| *s == update.view_seq) {
+                    self.in_flight.drain(..=pos);
+                    self.last_answer = Some(Answer {
+                        view_seq: update.view_seq,
+                        converged: update.converged,
+                        ops: update.ops.len(),
+                    });
+                }
+            }
+            // The ops before the bad one were applied and the cut is still a valid cut:
+            // reconnect and Resume with it (the server re-validates it).
+            Err(e) => {
+                self.cut_changed = true;
+                self.lost(now_ms, format!("bad update: {e}"));
+            }
+        }
+    }
+
+    fn server_error(&mut self, code: ErrorCode, message: String, now_ms: f64) {
+        let text = format!("server: {code:?}: {message}");
+        match code {
+            ErrorCode::BadResume => {
+                // The server no longer knows this cut (say, a rebuilt model): start over.
+                self.last_error = Some(text);
+                self.open_fresh();
+            }
+            ErrorCode::BadVersion | ErrorCode::UnknownModel => self.fail(text),
+            ErrorCode::TooManyClients | ErrorCode::MemoryLimit | ErrorCode::Internal => {
+                self.lost(now_ms, text)
+            }
+            _ => self.last_error = Some(text),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

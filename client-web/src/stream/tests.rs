@@ -1,0 +1,349 @@
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+use cas_protocol::codebook::Codebooks;
+use cas_protocol::msg::{DeltaOp, ModelInfo, Update, cut_digest};
+use cas_protocol::quant::{ModelKind, QuantParams};
+use cas_protocol::sp::SpEncoder;
+use cas_protocol::{ModelCodec, NodeId, SpNode};
+use glam::{Vec2, Vec3};
+
+use super::*;
+
+/// One end of a scripted link: the test plays the server.
+struct Wire {
+    phase: LinkPhase,
+    to_client: VecDeque<ServerMsg>,
+    from_client: Vec<ClientMsg>,
+    bytes_in: u64,
+}
+
+#[derive(Clone)]
+struct Fake(Rc<RefCell<Wire>>);
+
+impl Fake {
+    fn new() -> Self {
+        Fake(Rc::new(RefCell::new(Wire {
+            phase: LinkPhase::Connecting,
+            to_client: VecDeque::new(),
+            from_client: Vec::new(),
+            bytes_in: 0,
+        })))
+    }
+    fn set(&self, phase: LinkPhase) {
+        self.0.borrow_mut().phase = phase;
+    }
+    fn push(&self, msg: ServerMsg) {
+        self.0.borrow_mut().to_client.push_back(msg);
+    }
+    fn sent(&self) -> Vec<ClientMsg> {
+        std::mem::take(&mut self.0.borrow_mut().from_client)
+    }
+}
+
+impl Transport for Fake {
+    fn phase(&self) -> LinkPhase {
+        self.0.borrow().phase.clone()
+    }
+    fn send(&mut self, msg: &ClientMsg) -> Result<(), String> {
+        self.0.borrow_mut().from_client.push(msg.clone());
+        Ok(())
+    }
+    fn try_recv(&mut self) -> Option<Result<ServerMsg, String>> {
+        let mut w = self.0.borrow_mut();
+        let msg = w.to_client.pop_front()?;
+        w.bytes_in += 100;
+        Some(Ok(msg))
+    }
+    fn bytes_in(&self) -> u64 {
+        self.0.borrow().bytes_in
+    }
+    fn bytes_out(&self) -> u64 {
+        0
+    }
+}
+
+fn info() -> ModelInfo {
+    ModelInfo {
+        name: "plane".into(),
+        codec: ModelCodec {
+            kind: ModelKind::Statistical,
+            quant: QuantParams {
+                offset: [0.0; 3],
+                bbox_min: [-1.0; 3],
+                bbox_max: [1.0; 3],
+            },
+            codebooks: Codebooks {
+                sigma_p: vec![[0.1, 0.05, 0.01]],
+                sigma_n: vec![[0.05, 0.02]],
+                sigma_c: Vec::new(),
+            },
+            has_color: false,
+        },
+        nodes: 7,
+        max_depth: 2,
+        input_points: 16,
+    }
+}
+
+fn record(x: f32) -> Vec<u8> {
+    let codec = info().codec;
+    let node = SpNode {
+        mu_p: Vec3::new(x, 0.0, 0.0),
+        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
+        sigma_p: Vec3::new(0.1, 0.05, 0.01),
+        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
+        sigma_n: Vec2::new(0.05, 0.02),
+        color: None,
+    };
+    let encoder = SpEncoder::new(&codec);
+    let mut out = Vec::new();
+    encoder.encode(&node, encoder.classify(&node), &mut out);
+    out
+}
+
+fn update(seq: u64, view_seq: u32, ops: Vec<DeltaOp>, cut: &[u64], converged: bool) -> ServerMsg {
+    ServerMsg::Update(Update {
+        seq,
+        view_seq,
+        ops,
+        cut_len: cut.len() as u32,
+        cut_digest: cut_digest(cut.iter().map(|&n| NodeId(n))),
+        converged,
+    })
+}
+
+fn camera() -> Camera {
+    Camera {
+        eye: [0.0, 0.0, 3.0],
+        target: [0.0; 3],
+        up: [0.0, 1.0, 0.0],
+        fov_y_rad: 0.8,
+        near: 0.01,
+        far: 10.0,
+    }
+}
+
+fn welcome() -> ServerMsg {
+    ServerMsg::Welcome {
+        version: PROTOCOL_VERSION,
+        server_name: "test".into(),
+        models: vec![ModelSummary {
+            name: "plane".into(),
+            kind: ModelKind::Statistical,
+            nodes: 7,
+            input_points: 16,
+        }],
+    }
+}
+
+/// A stream that has opened "plane" and split its root: cut {2, 3}.
+fn streaming(links: &mut Vec<Fake>) -> WebStream<Fake> {
+    let mut s = WebStream::new("ws://test/ws", None, "test");
+    let link = Fake::new();
+    links.push(link.clone());
+    let l = link.clone();
+    let mut connect = move |_: &str| Ok(l.clone());
+    s.tick(0.0, &mut connect);
+    assert!(
+        link.sent().is_empty(),
+        "nothing is sent before the socket opens"
+    );
+    link.set(LinkPhase::Open);
+    s.tick(1.0, &mut connect);
+    assert!(matches!(link.sent()[..], [ClientMsg::Hello { .. }]));
+    link.push(welcome());
+    s.tick(2.0, &mut connect);
+    assert_eq!(
+        link.sent(),
+        vec![ClientMsg::OpenModel {
+            name: "plane".into()
+        }]
+    );
+    assert_eq!(s.status(), &Status::Opening);
+    link.push(ServerMsg::ModelInfo(info()));
+    let split = DeltaOp::Split {
+        node: NodeId(1),
+        children: [record(-0.5), record(0.5)].concat(),
+    };
+    link.push(update(
+        1,
+        0,
+        vec![
+            DeltaOp::Root {
+                record: record(0.0),
+            },
+            split,
+        ],
+        &[2, 3],
+        true,
+    ));
+    s.tick(3.0, &mut connect);
+    assert_eq!(s.status(), &Status::Streaming);
+    assert!(s.take_opened().is_some());
+    assert!(s.take_cut_changed());
+    s
+}
+
+#[test]
+fn handshake_open_and_views_until_settled() {
+    let mut links = Vec::new();
+    let mut s = streaming(&mut links);
+    let link = links[0].clone();
+    assert_eq!(s.session().map(ClientSession::cut_len), Some(2));
+    assert!(!s.settled(), "no View answered yet");
+    let seq = s
+        .send_view(&camera(), [64, 64], ViewMode::ViewDependent, None)
+        .expect("sent");
+    assert!(matches!(link.sent()[..], [ClientMsg::View(View { seq: q, .. })] if q == seq));
+    let merge = DeltaOp::Merge { node: NodeId(1) };
+    link.push(update(2, seq, vec![merge], &[1], true));
+    s.tick(4.0, &mut |_| Err("unused".into()));
+    assert!(!s.settled(), "an answer with ops may not be the last");
+    assert!(s.take_cut_changed());
+    let seq = s
+        .send_view(&camera(), [64, 64], ViewMode::ViewDependent, None)
+        .expect("sent");
+    link.push(update(3, seq, Vec::new(), &[1], true));
+    s.tick(5.0, &mut |_| Err("unused".into()));
+    assert!(s.settled());
+    assert!(!s.take_cut_changed());
+    assert_eq!(s.totals.updates, 3);
+    assert_eq!(s.bytes_in(), 500);
+}
+
+#[test]
+fn a_lost_link_reconnects_and_resumes_the_held_cut() {
+    let mut links = Vec::new();
+    let mut s = streaming(&mut links);
+    s.send_view(&camera(), [64, 64], ViewMode::ViewDependent, None);
+    links[0].set(LinkPhase::Closed("1006".into()));
+    s.tick(10.0, &mut |_| panic!("no reconnect before the retry delay"));
+    assert_eq!(s.status(), &Status::Reconnecting { attempt: 1 });
+    assert_eq!(s.status().label(), "reconnecting (attempt 1)");
+    assert_eq!(
+        s.views_in_flight(),
+        0,
+        "the View in flight died with the link"
+    );
+    assert_eq!(s.wake_at_ms(), Some(10.0 + RETRY_FIRST_MS));
+    s.tick(100.0, &mut |_| panic!("still too early"));
+    let fresh = Fake::new();
+    let f = fresh.clone();
+    s.tick(10.0 + RETRY_FIRST_MS, &mut |_| Ok(f.clone()));
+    fresh.set(LinkPhase::Open);
+    s.tick(300.0, &mut |_| panic!("connected already"));
+    assert!(matches!(fresh.sent()[..], [ClientMsg::Hello { .. }]));
+    fresh.push(welcome());
+    s.tick(301.0, &mut |_| panic!("connected already"));
+    match &fresh.sent()[..] {
+        [ClientMsg::Resume { model, cut }] => {
+            assert_eq!(model, "plane");
+            let mut ids: Vec<u64> = cut.iter().map(|n| n.0).collect();
+            ids.sort_unstable();
+            assert_eq!(ids, vec![2, 3]);
+        }
+        other => panic!("expected Resume, got {other:?}"),
+    }
+    assert_eq!(s.status(), &Status::Resuming);
+    fresh.push(ServerMsg::ModelInfo(info()));
+    fresh.push(update(0, 0, Vec::new(), &[2, 3], true));
+    s.tick(302.0, &mut |_| panic!("connected already"));
+    assert_eq!(s.status(), &Status::Streaming);
+    assert_eq!(s.totals.resumes, 1);
+    assert!(
+        s.take_opened().is_none(),
+        "a resumed model is not re-opened"
+    );
+    assert!(!s.take_cut_changed(), "nothing was re-sent");
+    assert!(!s.settled(), "the camera must be reported again");
+    assert_eq!(s.bytes_in(), 300 + 300);
+    assert_eq!(s.connection_bytes_in(), 300);
+    assert_eq!(s.totals.connections, 2);
+}
+
+#[test]
+fn a_refused_resume_opens_the_model_again() {
+    let mut links = Vec::new();
+    let mut s = streaming(&mut links);
+    links[0].set(LinkPhase::Closed("gone".into()));
+    s.tick(10.0, &mut |_| panic!("too early"));
+    let fresh = Fake::new();
+    fresh.set(LinkPhase::Open);
+    let f = fresh.clone();
+    s.tick(1000.0, &mut |_| Ok(f.clone()));
+    fresh.push(welcome());
+    s.tick(1001.0, &mut |_| panic!("connected"));
+    fresh.sent();
+    fresh.push(ServerMsg::Error {
+        code: ErrorCode::BadResume,
+        message: "unknown node".into(),
+    });
+    s.tick(1002.0, &mut |_| panic!("connected"));
+    assert_eq!(
+        fresh.sent(),
+        vec![ClientMsg::OpenModel {
+            name: "plane".into()
+        }]
+    );
+    assert!(s.session().is_none());
+    assert_eq!(s.status(), &Status::Opening);
+}
+
+#[test]
+fn an_unknown_model_fails_for_good() {
+    let mut s: WebStream<Fake> = WebStream::new("ws://test/ws", Some("nope".into()), "test");
+    let link = Fake::new();
+    link.set(LinkPhase::Open);
+    let l = link.clone();
+    s.tick(0.0, &mut |_| Ok(l.clone()));
+    link.push(welcome());
+    s.tick(1.0, &mut |_| panic!("connected"));
+    assert!(link.sent().contains(&ClientMsg::OpenModel {
+        name: "nope".into()
+    }));
+    link.push(ServerMsg::Error {
+        code: ErrorCode::UnknownModel,
+        message: "nope".into(),
+    });
+    s.tick(2.0, &mut |_| panic!("connected"));
+    assert!(matches!(s.status(), Status::Failed(_)));
+    s.tick(5000.0, &mut |_| {
+        panic!("a failed stream does not reconnect")
+    });
+}
+
+#[test]
+fn a_bad_update_drops_the_link_and_keeps_the_cut() {
+    let mut links = Vec::new();
+    let mut s = streaming(&mut links);
+    // Digest of a cut the client does not have.
+    links[0].push(update(2, 0, Vec::new(), &[4, 5], true));
+    s.tick(4.0, &mut |_| panic!("too early"));
+    assert!(matches!(s.status(), Status::Reconnecting { .. }));
+    assert_eq!(s.session().map(ClientSession::cut_len), Some(2));
+    assert!(
+        s.last_error
+            .as_deref()
+            .is_some_and(|e| e.contains("bad update"))
+    );
+}
+
+#[test]
+fn a_server_that_is_not_up_yet_is_retried() {
+    let mut s: WebStream<Fake> = WebStream::new("ws://test/ws", None, "test");
+    s.tick(0.0, &mut |_| Err("refused".into()));
+    assert_eq!(s.status(), &Status::Connecting);
+    s.tick(1.0, &mut |_| panic!("too early"));
+    let link = Fake::new();
+    link.set(LinkPhase::Closed("refused".into()));
+    let l = link.clone();
+    s.tick(RETRY_FIRST_MS, &mut |_| Ok(l.clone()));
+    assert_eq!(
+        s.status(),
+        &Status::Connecting,
+        "never connected: not 'reconnecting'"
+    );
+    assert_eq!(s.wake_at_ms(), Some(3.0 * RETRY_FIRST_MS));
+}

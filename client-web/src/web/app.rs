@@ -1,0 +1,331 @@
+//! The viewer app of the page (an eframe `App`): each frame it pumps the stream, mirrors the
+//! session's cut into the painter's node store, moves the camera (mouse, or the scripted
+//! `?path=`), reports it as a View when it changed or the last answer was not final, draws
+//! the view and the panels, and keeps the page's report current: the status line,
+//! `window.casStats()`, a `STEP:` line per scripted frame and a `RESULT:` line whenever the
+//! view settles.
+
+use std::rc::Rc;
+use std::time::Duration;
+
+use cas_client::camera_path::{CameraPath, ModelFrame};
+use cas_client::render::RenderSettings;
+use cas_client::render::orbit::{OrbitCamera, UpAxis};
+use cas_protocol::msg::{Camera, ViewMode};
+use cas_protocol::{NodeId, SpNode};
+use egui::{Color32, Rect, Sense};
+use glam::Vec3;
+
+use super::dom;
+use super::net::Net;
+use super::painter::ViewPainter;
+use super::panels;
+use crate::params::{PageMode, PageParams};
+use crate::report::{PageReport, VIEW_BACKGROUND_RGB};
+use crate::stream::Status;
+
+/// Views a second at most while the camera moves.
+const VIEWS_PER_SECOND: f64 = 20.0;
+
+pub struct WebApp {
+    pub params: PageParams,
+    pub net: Rc<Net>,
+    pub painter: ViewPainter,
+    pub settings: RenderSettings,
+    pub orbit: OrbitCamera,
+    model_frame: Option<ModelFrame>,
+    pub path_frame: u32,
+    last_sent: Option<(Camera, [u32; 2])>,
+    last_view_ms: f64,
+    cut_revision: u64,
+    pub first_image_ms: Option<f64>,
+    pub converged_ms: Option<f64>,
+    was_settled: bool,
+    pub report: PageReport,
+    pub store_errors: usize,
+    pub frame_ms: f64,
+    last_frame_ms: f64,
+    ui_frames: u64,
+    app_ready_ms: f64,
+    first_update_ms: Option<f64>,
+    status_shown: String,
+}
+
+impl WebApp {
+    pub fn new(cc: &eframe::CreationContext<'_>, params: PageParams, url: String) -> Self {
+        let painter = ViewPainter::new(cc, params.force_cpu, params.msaa);
+        let mut settings = RenderSettings::default();
+        if !painter.is_gpu() {
+            settings.generation = cas_client::render::Generation::Cpu;
+        }
+        WebApp {
+            net: Net::new(&url, params.model.clone(), cc.egui_ctx.clone()),
+            params,
+            painter,
+            settings,
+            orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
+            model_frame: None,
+            path_frame: 0,
+            last_sent: None,
+            last_view_ms: f64::NEG_INFINITY,
+            cut_revision: 0,
+            first_image_ms: None,
+            converged_ms: None,
+            was_settled: false,
+            report: PageReport::default(),
+            store_errors: 0,
+            frame_ms: 0.0,
+            last_frame_ms: dom::now_ms(),
+            ui_frames: 0,
+            app_ready_ms: dom::now_ms(),
+            first_update_ms: None,
+            status_shown: String::new(),
+        }
+    }
+
+    fn path(&self) -> Option<CameraPath> {
+        self.params.path
+    }
+
+    pub fn path_done(&self) -> bool {
+        self.path().is_none_or(|p| self.path_frame + 1 >= p.frames)
+    }
+
+    fn camera(&self) -> Camera {
+        match (self.path(), self.model_frame) {
+            (Some(path), Some(frame)) => path.camera(self.path_frame, &frame),
+            _ => self.orbit.camera(),
+        }
+    }
+
+    /// Makes the painter's store hold exactly the session's cut (new nodes decoded once).
+    fn sync_store(&mut self) {
+        let stream = self.net.stream();
+        let Some(session) = stream.session() else {
+            self.painter.store().clear();
+            self.cut_revision += 1;
+            return;
+        };
+        let store = self.painter.store();
+        let stale: Vec<NodeId> = store
+            .iter()
+            .map(|(_, s)| s.id)
+            .filter(|id| !session.is_in_cut(*id))
+            .collect();
+        for id in stale {
+            store.remove(id);
+        }
+        let fresh: Vec<(NodeId, SpNode)> = session
+            .cut()
+            .filter(|(id, _)| store.slot_of(*id).is_none())
+            .filter_map(|(id, record)| session.decoder().decode(record).ok().map(|n| (id, n)))
+            .collect();
+        for (id, node) in fresh {
+            if store.insert(id, &node).is_err() {
+                self.store_errors += 1;
+            }
+        }
+        self.cut_revision += 1;
+    }
+
+    fn on_model_opened(&mut self, info: &cas_protocol::msg::ModelInfo) {
+        let q = &info.codec.quant;
+        let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
+        self.orbit = OrbitCamera::fit(lo, hi, UpAxis::guess(lo, hi));
+        self.model_frame = Some(ModelFrame::of(info));
+        self.path_frame = 0;
+        self.last_sent = None;
+    }
+
+    /// Sends a View when the camera changed or the last answer left work to do; advances
+    /// the scripted path once the current frame has settled.
+    fn drive_views(&mut self, now_ms: f64, viewport_px: [u32; 2]) {
+        if self.net.stream().status() != &Status::Streaming || self.model_frame.is_none() {
+            return;
+        }
+        if let Some(path) = self.path()
+            && self.net.stream().settled()
+            && self.path_frame + 1 < path.frames
+            && self
+                .last_sent
+                .is_some_and(|(c, v)| c == self.camera() && v == viewport_px)
+        {
+            self.refresh_report("step");
+            dom::console_log(&self.report.line("STEP"));
+            self.path_frame += 1;
+        }
+        let camera = self.camera();
+        let changed = self.last_sent != Some((camera, viewport_px));
+        let due = now_ms - self.last_view_ms >= 1e3 / VIEWS_PER_SECOND;
+        let (settled, in_flight) = {
+            let s = self.net.stream();
+            (s.settled(), s.views_in_flight())
+        };
+        if (changed || !settled) && in_flight == 0 && due {
+            let [w, h] = viewport_px;
+            let mode = match self.params.mode {
+                PageMode::View => ViewMode::ViewDependent,
+                PageMode::Demand => ViewMode::OnDemand {
+                    window_px: [w / 4, h / 4, (w / 2).max(1), (h / 2).max(1)],
+                },
+            };
+            let budget = self.params.budget_bytes();
+            let sent = self
+                .net
+                .stream_mut()
+                .send_view(&camera, viewport_px, mode, budget);
+            if sent.is_some() {
+                self.last_sent = Some((camera, viewport_px));
+                self.last_view_ms = now_ms;
+            }
+        }
+    }
+
+    pub fn refresh_report(&mut self, event: &str) {
+        let converged = self.net.stream().settled() && self.path_done();
+        let path_frames = self.path().map_or(0, |p| p.frames);
+        let camera = self.model_frame.map(|_| self.camera());
+        let s = self.net.stream();
+        let r = &mut self.report;
+        r.event = event.to_owned();
+        r.backend = self.painter.backend.label().to_owned();
+        r.generation = self.painter.generation(&self.settings).to_owned();
+        r.adapter = self.painter.adapter.clone();
+        r.status = s.status().label();
+        r.model = s
+            .session()
+            .map(|x| x.info().name.clone())
+            .unwrap_or_default();
+        r.nodes_in_cut = s.session().map_or(0, |x| x.cut_len());
+        r.frames_drawn = self.painter.frames_drawn;
+        r.points_drawn = self.painter.points_drawn;
+        r.bytes_received = s.bytes_in();
+        r.bytes_sent = s.bytes_out();
+        r.connection_bytes_received = s.connection_bytes_in();
+        r.updates = s.totals.updates;
+        r.payload_bytes = s.totals.payload_bytes;
+        r.connections = s.totals.connections;
+        r.resumes = s.totals.resumes;
+        r.converged = converged;
+        r.path_frame = self.path_frame;
+        r.path_frames = path_frames;
+        r.first_image_ms = self.first_image_ms;
+        r.converged_ms = self.converged_ms;
+        r.camera = camera;
+        r.ui_frames = self.ui_frames;
+        r.frame_ms = self.frame_ms;
+        r.app_ready_ms = Some(self.app_ready_ms);
+        r.first_update_ms = self.first_update_ms;
+        r.error = s.last_error.clone();
+    }
+
+    fn view_panel(&mut self, ui: &mut egui::Ui, now_ms: f64) {
+        let size = ui.available_size();
+        let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
+        let ppp = ui.ctx().pixels_per_point();
+        let viewport_px = [
+            (rect.width() * ppp).round().max(1.0) as u32,
+            (rect.height() * ppp).round().max(1.0) as u32,
+        ];
+        if self.path().is_none() {
+            let d = response.drag_delta();
+            if response.dragged_by(egui::PointerButton::Primary) {
+                self.orbit.orbit(-d.x * 0.008, d.y * 0.008);
+            } else if response.dragged() {
+                self.orbit.pan(d.x, d.y, rect.height());
+            }
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if response.hovered() && scroll != 0.0 {
+                self.orbit.zoom((-scroll * 0.002).exp());
+            }
+        }
+        self.drive_views(now_ms, viewport_px);
+        let [r, g, b] = VIEW_BACKGROUND_RGB;
+        ui.painter()
+            .rect_filled(rect, 0.0, Color32::from_rgb(r, g, b));
+        let camera = self.camera();
+        // Nothing to draw before the first nodes: skip the (software) clear of the frame.
+        let texture = if self.painter.node_count() > 0 {
+            self.painter.draw(
+                ui.ctx(),
+                &camera,
+                viewport_px,
+                &self.settings,
+                self.cut_revision,
+            )
+        } else {
+            None
+        };
+        if let Some(id) = texture {
+            let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+            ui.painter().image(id, rect, uv, Color32::WHITE);
+            if self.first_image_ms.is_none() && self.painter.node_count() > 0 {
+                self.first_image_ms = Some(now_ms);
+            }
+        }
+        self.report.viewport_px = viewport_px;
+        self.report.view_rect_css = [rect.min.x, rect.min.y, rect.width(), rect.height()];
+    }
+
+    /// Status line, stats JSON and the RESULT line when the view has just settled.
+    fn publish(&mut self, now_ms: f64) {
+        let settled = self.net.stream().settled() && self.path_done();
+        if settled && !self.was_settled {
+            self.converged_ms.get_or_insert(now_ms);
+            self.refresh_report("converged");
+            dom::console_log(&self.report.line("RESULT"));
+        } else {
+            self.refresh_report(if settled { "converged" } else { "update" });
+        }
+        self.was_settled = settled;
+        dom::set_stats_json(self.report.json());
+        let label = self.net.stream().status().label();
+        if label != self.status_shown {
+            let text = format!("{} · {}", self.painter.backend.label(), label);
+            dom::set_status(&label, &text);
+            self.status_shown = label;
+        }
+    }
+}
+
+impl eframe::App for WebApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let now_ms = dom::now_ms();
+        let dt = now_ms - self.last_frame_ms;
+        self.frame_ms = if self.frame_ms == 0.0 {
+            dt
+        } else {
+            0.9 * self.frame_ms + 0.1 * dt
+        };
+        self.last_frame_ms = now_ms;
+        self.ui_frames += 1;
+        self.net.pump();
+        let opened = self.net.stream_mut().take_opened();
+        if let Some(info) = opened {
+            self.on_model_opened(&info);
+        }
+        if self.first_update_ms.is_none() && self.net.stream().totals.updates > 0 {
+            self.first_update_ms = Some(now_ms);
+        }
+        let cut_changed = self.net.stream_mut().take_cut_changed();
+        if cut_changed {
+            self.sync_store();
+        }
+        panels::top_bar(self, ui);
+        panels::side_panel(self, ui);
+        egui::CentralPanel::no_frame().show(ui, |ui| self.view_panel(ui, now_ms));
+        self.publish(now_ms);
+        let ctx = ui.ctx();
+        // Socket events repaint by themselves; time-driven work needs a timer.
+        let (settled, wake_at_ms) = {
+            let s = self.net.stream();
+            (s.settled(), s.wake_at_ms())
+        };
+        if !settled || !self.path_done() {
+            ctx.request_repaint_after(Duration::from_millis(30));
+        }
+        if let Some(at) = wake_at_ms {
+            ctx.request_repaint_after(Duration::from_secs_f64(((at - now_ms) / 1e3).max(0.0)));
+        }
+    }
+}

@@ -1,0 +1,268 @@
+//! Drawing the view into an egui texture, two ways. On WebGPU the shared wgpu [`Renderer`]
+//! draws into an offscreen texture egui shows (compute-shader point generation, or CPU
+//! generation uploaded). WebGL2 has no compute shaders and no storage buffers, which the
+//! renderer's pipelines need, so there the CPU generates the points and the software
+//! rasteriser splats them into an image that egui uploads as a texture. Either way a frame is
+//! only redrawn when the camera, viewport, settings or cut changed.
+
+use std::sync::Arc;
+
+use cas_client::render::{
+    Generation, NodeStore, OffscreenTarget, RenderSettings, Renderer, Sampling, SoftwareRenderer,
+};
+use cas_protocol::msg::Camera;
+use egui::TextureId;
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// The graphics API egui (and the view) draws with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    WebGpu,
+    WebGl2,
+    /// No wgpu state: nothing but the CPU.
+    Cpu,
+}
+
+impl Backend {
+    pub fn label(self) -> &'static str {
+        match self {
+            Backend::WebGpu => "WebGPU",
+            Backend::WebGl2 => "WebGL2",
+            Backend::Cpu => "CPU",
+        }
+    }
+}
+
+/// What is drawn this frame's texture from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FrameKey {
+    camera: Camera,
+    viewport_px: [u32; 2],
+    settings: RenderSettings,
+    cut_revision: u64,
+}
+
+struct GpuView {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    egui: Arc<egui::mutex::RwLock<eframe::egui_wgpu::Renderer>>,
+    renderer: Renderer,
+    target: Option<OffscreenTarget>,
+    texture: Option<TextureId>,
+}
+
+struct CpuView {
+    software: SoftwareRenderer,
+    texture: Option<egui::TextureHandle>,
+}
+
+enum Kind {
+    Gpu(Box<GpuView>),
+    Cpu(CpuView),
+}
+
+/// See the module docs.
+pub struct ViewPainter {
+    kind: Kind,
+    pub backend: Backend,
+    pub adapter: String,
+    /// Why the CPU path is used, when it is.
+    pub cpu_reason: Option<String>,
+    last: Option<FrameKey>,
+    pub frames_drawn: u64,
+    pub points_drawn: u64,
+}
+
+/// Whether the device can run the renderer's compute and storage-buffer pipelines.
+fn runs_gpu_generation(adapter: &wgpu::Adapter, device: &wgpu::Device) -> Result<(), String> {
+    let flags = adapter.get_downlevel_capabilities().flags;
+    if !flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS) {
+        return Err("no compute shaders".into());
+    }
+    let storage = device.limits().max_storage_buffers_per_shader_stage;
+    if storage < 5 {
+        return Err(format!("{storage} storage buffers per stage, 5 needed"));
+    }
+    Ok(())
+}
+
+impl ViewPainter {
+    pub fn new(cc: &eframe::CreationContext<'_>, force_cpu: bool, msaa: Option<u32>) -> Self {
+        let cpu = |backend, adapter, why: String| ViewPainter {
+            kind: Kind::Cpu(CpuView {
+                software: SoftwareRenderer::new(),
+                texture: None,
+            }),
+            backend,
+            adapter,
+            cpu_reason: Some(why),
+            last: None,
+            frames_drawn: 0,
+            points_drawn: 0,
+        };
+        let Some(rs) = cc.wgpu_render_state.as_ref() else {
+            return cpu(Backend::Cpu, "none".into(), "no wgpu device".into());
+        };
+        let info = rs.adapter.get_info();
+        let backend = match info.backend {
+            wgpu::Backend::BrowserWebGpu => Backend::WebGpu,
+            _ => Backend::WebGl2,
+        };
+        let adapter = if info.name.is_empty() {
+            info.backend.to_str().to_owned()
+        } else {
+            info.name.clone()
+        };
+        if force_cpu {
+            return cpu(backend, adapter, "asked for (?cpu=1)".into());
+        }
+        if let Err(why) = runs_gpu_generation(&rs.adapter, &rs.device) {
+            return cpu(backend, adapter, format!("{}: {why}", backend.label()));
+        }
+        let caps = rs.adapter.get_texture_format_features(FORMAT);
+        let msaa = match msaa {
+            Some(1) => 1,
+            _ if caps.flags.sample_count_supported(4) => 4,
+            _ => 1,
+        };
+        match Renderer::new(&rs.device, &rs.queue, FORMAT, msaa) {
+            Ok(renderer) => ViewPainter {
+                kind: Kind::Gpu(Box::new(GpuView {
+                    device: rs.device.clone(),
+                    queue: rs.queue.clone(),
+                    egui: rs.renderer.clone(),
+                    renderer,
+                    target: None,
+                    texture: None,
+                })),
+                backend,
+                adapter,
+                cpu_reason: None,
+                last: None,
+                frames_drawn: 0,
+                points_drawn: 0,
+            },
+            Err(e) => cpu(backend, adapter, format!("renderer: {e}")),
+        }
+    }
+
+    /// `"gpu"` or `"cpu"` for the settings' generation on this painter.
+    pub fn generation(&self, settings: &RenderSettings) -> &'static str {
+        match (&self.kind, settings.generation) {
+            (Kind::Gpu(_), Generation::Gpu) => "gpu",
+            _ => "cpu",
+        }
+    }
+
+    pub fn is_gpu(&self) -> bool {
+        matches!(self.kind, Kind::Gpu(_))
+    }
+
+    pub fn store(&mut self) -> &mut NodeStore {
+        match &mut self.kind {
+            Kind::Gpu(g) => g.renderer.nodes(),
+            Kind::Cpu(c) => c.software.nodes(),
+        }
+    }
+
+    pub fn node_count(&self) -> usize {
+        match &self.kind {
+            Kind::Gpu(g) => g.renderer.store().len(),
+            Kind::Cpu(c) => c.software.store().len(),
+        }
+    }
+
+    /// The texture showing the view; redrawn only when something it depends on changed.
+    pub fn draw(
+        &mut self,
+        ctx: &egui::Context,
+        camera: &Camera,
+        viewport_px: [u32; 2],
+        settings: &RenderSettings,
+        cut_revision: u64,
+    ) -> Option<TextureId> {
+        let key = FrameKey {
+            camera: *camera,
+            viewport_px,
+            settings: *settings,
+            cut_revision,
+        };
+        let fresh = self.last != Some(key) || settings.sampling == Sampling::Pseudo;
+        if fresh {
+            self.last = Some(key);
+        }
+        match &mut self.kind {
+            Kind::Gpu(g) => {
+                if fresh {
+                    let points = draw_gpu(g, camera, viewport_px, settings);
+                    self.frames_drawn += 1;
+                    self.points_drawn = points.unwrap_or(self.points_drawn);
+                } else if let Ok(Some(s)) = g.renderer.poll_stats(false) {
+                    self.points_drawn = s.drawn_points.unwrap_or(0);
+                }
+                g.texture
+            }
+            Kind::Cpu(c) => {
+                if fresh || c.texture.is_none() {
+                    let (image, points) = c.software.render(camera, viewport_px, settings);
+                    let size = [image.width as usize, image.height as usize];
+                    let color = egui::ColorImage::from_rgba_premultiplied(size, &image.rgba);
+                    match &mut c.texture {
+                        Some(t) => t.set(color, egui::TextureOptions::NEAREST),
+                        None => {
+                            c.texture = Some(ctx.load_texture(
+                                "cas view",
+                                color,
+                                egui::TextureOptions::NEAREST,
+                            ))
+                        }
+                    }
+                    self.frames_drawn += 1;
+                    self.points_drawn = points;
+                }
+                c.texture.as_ref().map(egui::TextureHandle::id)
+            }
+        }
+    }
+}
+
+/// Encodes and submits one frame into the offscreen target; the points of an earlier frame
+/// when its counters have come back.
+fn draw_gpu(
+    g: &mut GpuView,
+    camera: &Camera,
+    viewport_px: [u32; 2],
+    settings: &RenderSettings,
+) -> Option<u64> {
+    if g.target.as_ref().is_none_or(|t| t.size != viewport_px) {
+        let target = OffscreenTarget::new(&g.device, viewport_px, FORMAT);
+        let mut egui = g.egui.write();
+        match g.texture {
+            Some(id) => egui.update_egui_texture_from_wgpu_texture(
+                &g.device,
+                &target.view,
+                wgpu::FilterMode::Nearest,
+                id,
+            ),
+            None => {
+                g.texture = Some(egui.register_native_texture(
+                    &g.device,
+                    &target.view,
+                    wgpu::FilterMode::Nearest,
+                ))
+            }
+        }
+        g.target = Some(target);
+    }
+    let target = g.target.as_ref()?;
+    let mut encoder = g.device.create_command_encoder(&Default::default());
+    g.renderer
+        .render(&mut encoder, camera, viewport_px, settings, &target.view);
+    g.queue.submit([encoder.finish()]);
+    g.renderer.after_submit();
+    match g.renderer.poll_stats(false) {
+        Ok(Some(s)) => s.drawn_points,
+        _ => g.renderer.last_stats().generated_points,
+    }
+}
