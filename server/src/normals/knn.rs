@@ -2,10 +2,12 @@
 //! neighbour query per point (in parallel with rayon) serves both: the `k` nearest give the
 //! covariance whose smallest eigenvector is the normal (unoriented), and the nearest
 //! [`GRAPH_K`] of them, kept as a fixed-width row, are the edges along which orientation is
-//! propagated. Queries go through the exact grid search of [`super::grid`]; the points of
-//! clusters far denser than the rest, where a uniform grid would turn quadratic, go to a
-//! kiddo kd-tree (built only then, since it costs 24 bytes a point while it is built).
+//! propagated. Queries go through the exact grid search of [`super::grid`]; the few it leaves
+//! (points far from everything) are answered by scanning the cloud, and when there are many
+//! (clusters far denser than the rest, where a uniform grid would turn quadratic) by a kiddo
+//! kd-tree, built only then since it costs 24 bytes a point while it is built.
 
+use std::collections::BinaryHeap;
 use std::num::NonZero;
 
 use kiddo::SquaredEuclidean;
@@ -31,12 +33,20 @@ const CELLS_PER_BATCH: usize = 1 << 14;
 /// Direction given to points whose neighbourhood has no defined normal (all coincident).
 const FALLBACK_NORMAL: [f32; 3] = [0.0, 0.0, 1.0];
 
+/// Most point-to-point distances the leftover queries may cost as whole-cloud scans before a
+/// kd-tree is built instead (the tree costs 24 bytes a point while it is built).
+const BRUTE_FORCE_BUDGET: usize = 1 << 31;
+
+/// A cell's answered queries and the points it could not settle (with the reason).
+type CellOutcome = (Vec<Answer>, Vec<(u32, Unsure)>);
+
 /// How many queries needed the slower paths.
 pub(crate) struct KnnCounts {
     /// Answered on coarser grid levels.
     pub isolated: usize,
-    /// Answered by the kd-tree (inside dense clusters).
-    pub tree_queries: usize,
+    /// Left by the grid (too far from everything, or inside clusters too dense for it):
+    /// answered by whole-cloud scans, or by a kd-tree when there are many.
+    pub leftover_queries: usize,
 }
 
 /// One answered query: the point, its graph row, and its PCA normal when it needed one.
@@ -80,7 +90,7 @@ pub(crate) fn estimate(
         let batch = cell..(cell + CELLS_PER_BATCH).min(grid.cell_count());
         cell = batch.end;
         let normals_read: &[[f32; 3]] = normals;
-        let results: Vec<(Vec<Answer>, Vec<(u32, Unsure)>)> = batch
+        let results: Vec<CellOutcome> = batch
             .into_par_iter()
             .map_init(QueryBuffers::default, |buffers, cell| {
                 let mut answers = Vec::new();
@@ -126,7 +136,21 @@ pub(crate) fn estimate(
         estimated += store(&answers, &mut graph, normals);
     }
     drop(grid);
-    if !dense.is_empty() {
+    let brute_force = dense.len().saturating_mul(positions.len()) <= BRUTE_FORCE_BUDGET;
+    if !dense.is_empty() && brute_force {
+        // A few queries: a scan of the whole cloud each is cheaper than building a tree.
+        let answers: Vec<Answer> = dense
+            .par_iter()
+            .map(|&i| {
+                answer(
+                    i,
+                    &scan_nearest(positions, positions[i as usize], query_k),
+                    normals,
+                )
+            })
+            .collect();
+        estimated += store(&answers, &mut graph, normals);
+    } else if !dense.is_empty() {
         let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(positions);
         let nk = NonZero::new(query_k).unwrap_or(NonZero::<usize>::MIN);
         let answers: Vec<Answer> = dense
@@ -151,7 +175,7 @@ pub(crate) fn estimate(
         estimated,
         KnnCounts {
             isolated: isolated.len(),
-            tree_queries: dense.len(),
+            leftover_queries: dense.len(),
         },
     )
 }
@@ -177,6 +201,24 @@ fn answer_each(
         }
     }
     (answers, unsettled)
+}
+
+/// The `k` nearest of `q` by a scan of every point, nearest first (ties by index).
+fn scan_nearest(positions: &[[f32; 3]], q: [f32; 3], k: usize) -> Vec<u32> {
+    // Max-heap of the best k so far; squared distances of finite points order like their
+    // bit patterns, so they are kept as u32.
+    let mut best: BinaryHeap<(u32, u32)> = BinaryHeap::with_capacity(k + 1);
+    for (j, p) in positions.iter().enumerate() {
+        let d = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+        let entry = (d.to_bits(), j as u32);
+        if best.len() < k {
+            best.push(entry);
+        } else if best.peek().is_some_and(|&top| entry < top) {
+            best.pop();
+            best.push(entry);
+        }
+    }
+    best.into_sorted_vec().into_iter().map(|(_, j)| j).collect()
 }
 
 /// Writes answers into the graph and normals; returns how many normals were estimated.
@@ -286,9 +328,9 @@ mod tests {
         let mut normals = vec![[0.0; 3]; positions.len()];
         let (graph, _, counts) = estimate(&positions, &mut normals, 16);
         assert!(
-            counts.tree_queries >= 60_000,
+            counts.leftover_queries >= 60_000,
             "{} tree queries",
-            counts.tree_queries
+            counts.leftover_queries
         );
         let d2 = |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>();
         for i in (0..positions.len()).step_by(997) {
@@ -303,5 +345,22 @@ mod tests {
                 .collect();
             assert_eq!(got, brute[..GRAPH_K], "point {i}");
         }
+    }
+
+    #[test]
+    fn scan_nearest_is_sorted_and_exact() {
+        let positions: Vec<[f32; 3]> = (0..500)
+            .map(|i| [(i * 37 % 101) as f32, (i % 7) as f32, 0.0])
+            .collect();
+        let q = [50.2, 3.1, 0.4];
+        let found = scan_nearest(&positions, q, 10);
+        let d2 = |j: u32| {
+            (0..3)
+                .map(|a| (positions[j as usize][a] - q[a]).powi(2))
+                .sum::<f32>()
+        };
+        let mut all: Vec<f32> = (0..500).map(d2).collect();
+        all.sort_by(f32::total_cmp);
+        assert_eq!(found.iter().map(|&j| d2(j)).collect::<Vec<_>>(), all[..10]);
     }
 }

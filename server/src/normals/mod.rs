@@ -46,8 +46,9 @@ pub struct NormalReport {
     pub estimated: usize,
     /// Isolated points whose neighbours were searched on coarser grid levels.
     pub isolated: usize,
-    /// Points inside dense clusters whose neighbours a kd-tree found.
-    pub tree_queries: usize,
+    /// Queries the grid left (points far from everything, or inside clusters too dense for
+    /// it), answered by whole-cloud scans or, when many, by a kd-tree.
+    pub leftover_queries: usize,
     /// How the estimated normals were oriented.
     pub orientation: OrientStats,
 }
@@ -80,7 +81,7 @@ pub fn fill_normals(
     let knn_start = std::time::Instant::now();
     let (graph, estimated, counts) = knn::estimate(positions, normals, k);
     report.isolated = counts.isolated;
-    report.tree_queries = counts.tree_queries;
+    report.leftover_queries = counts.leftover_queries;
     let orient_start = std::time::Instant::now();
     report.estimated = estimated;
     report.orientation = orient::orient(positions, normals, &graph, &fixed, segments);

@@ -204,19 +204,6 @@ impl Grid {
         }
     }
 
-    /// Points left out as duplicates, each with `count` of the kept points that share its
-    /// position (its neighbours at distance ~0), appended after the point itself.
-    pub(crate) fn excess_neighbours(&self, count: usize, mut emit: impl FnMut(u32, &[u32])) {
-        let mut found = Vec::with_capacity(count + 1);
-        for &(i, first) in &self.excess {
-            found.clear();
-            found.push(i);
-            let first = first as usize;
-            found.extend(&self.index[first..(first + count).min(self.index.len())]);
-            emit(i, &found);
-        }
-    }
-
     pub(crate) fn cell_count(&self) -> usize {
         self.cell_coords.len()
     }

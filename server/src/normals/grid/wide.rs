@@ -1,5 +1,5 @@
-//! Wider searches for the queries a cell's 3×3×3 block leaves unsure: blocks widened ring by
-//! ring on the chosen level, then coarser levels of the same grid for isolated points.
+//! The queries the cell pass leaves: duplicates left out of the candidates, then wider blocks
+//! ring by ring on the chosen level, then coarser levels of the same grid for isolated points.
 
 use std::collections::HashMap;
 use std::hash::BuildHasherDefault;
@@ -7,6 +7,19 @@ use std::hash::BuildHasherDefault;
 use super::{CellHasher, CoarseLevel, Grid, LevelView, MAX_RING, QueryBuffers, Unsure, morton};
 
 impl Grid {
+    /// Points left out as duplicates, each with `count` of the kept points that share its
+    /// position (its neighbours at distance ~0), appended after the point itself.
+    pub(crate) fn excess_neighbours(&self, count: usize, mut emit: impl FnMut(u32, &[u32])) {
+        let mut found = Vec::with_capacity(count + 1);
+        for &(i, first) in &self.excess {
+            found.clear();
+            found.push(i);
+            let first = first as usize;
+            found.extend(&self.index[first..(first + count).min(self.index.len())]);
+            emit(i, &found);
+        }
+    }
+
     /// The level `levels_up` coarser than the chosen one (cells 2^levels_up times wider).
     pub(crate) fn coarse_level(&self, levels_up: u32) -> CoarseLevel {
         let levels_up = levels_up.min(self.level);
