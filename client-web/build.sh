@@ -21,7 +21,7 @@ if [ "$have" != "$want" ]; then
   exit 1
 fi
 
-nice -n 19 cargo build -p cas-web --target wasm32-unknown-unknown --profile "$profile"
+nice -n 19 cargo build --locked -p cas-web --target wasm32-unknown-unknown --profile "$profile"
 dir="$profile"
 [ "$profile" = dev ] && dir=debug
 wasm="target/wasm32-unknown-unknown/$dir/cas_web.wasm"

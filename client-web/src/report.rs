@@ -53,8 +53,10 @@ pub struct PageReport {
     /// egui frames run, and their mean interval (ms, exponential average).
     pub ui_frames: u64,
     pub frame_ms: f64,
-    /// Milliseconds since navigation start: the app created (graphics up), the first Update.
+    /// Milliseconds since navigation start: the app created (graphics up), its first frame,
+    /// the first Update applied.
     pub app_ready_ms: Option<f64>,
+    pub first_frame_ms: Option<f64>,
     pub first_update_ms: Option<f64>,
     pub viewport_px: [u32; 2],
     /// The view's rectangle in CSS pixels: x, y, width, height.

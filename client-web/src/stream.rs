@@ -104,6 +104,8 @@ pub struct WebStream<T: Transport> {
     cut_changed: bool,
     opened: Option<ModelInfo>,
     pub last_error: Option<String>,
+    /// When the first Update was applied (the `now_ms` of that tick).
+    pub first_update_ms: Option<f64>,
 }
 
 impl<T: Transport> WebStream<T> {
@@ -130,6 +132,7 @@ impl<T: Transport> WebStream<T> {
             cut_changed: false,
             opened: None,
             last_error: None,
+            first_update_ms: None,
         }
     }
 
@@ -384,6 +387,7 @@ impl<T: Transport> WebStream<T> {
                 t.splits += applied.splits as u64;
                 t.merges += applied.merges as u64;
                 t.payload_bytes += applied.payload_bytes as u64;
+                self.first_update_ms.get_or_insert(now_ms);
                 if applied.ops > 0 {
                     self.cut_changed = true;
                 }

@@ -8,10 +8,7 @@
 //   node run.mjs --url URL [--gpu webgpu|webgl] [--scenario load|reconnect]
 //                [--screenshot FILE] [--timeout-s N] [--chromium PATH]
 
-import { mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
-import { join } from 'node:path';
-import { chromium } from 'playwright-core';
+import { launch } from './chromium.mjs';
 
 function parseArgs(argv) {
   const args = { gpu: 'webgpu', scenario: 'load', timeoutS: 120, chromium: '/usr/bin/chromium' };
@@ -29,14 +26,6 @@ function parseArgs(argv) {
   if (!args.url) throw new Error('--url is required');
   return args;
 }
-
-// GUIDE §3: WebGPU on a canvas in headless Chromium works only with exactly these flags.
-const BASE_FLAGS = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run',
-  '--disable-background-networking', '--disable-component-update', '--disable-sync'];
-const WEBGPU_FLAGS = ['--enable-unsafe-webgpu', '--enable-features=Vulkan',
-  '--use-vulkan=swiftshader', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
-// Without the WebGPU flags the page falls back to WebGL2 (SwiftShader through ANGLE).
-const WEBGL_FLAGS = ['--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
 
 const args = parseArgs(process.argv.slice(2));
 const started = Date.now();
@@ -67,18 +56,11 @@ async function waitForStatus(page, pred, what) {
   throw new Error(`timed out waiting for status ${what}`);
 }
 
-const userDataDir = mkdtempSync(join(tmpdir(), 'cas-chromium-'));
-let context;
+let browser;
 let exitCode = 0;
 try {
-  const flags = [...BASE_FLAGS, ...(args.gpu === 'webgpu' ? WEBGPU_FLAGS : WEBGL_FLAGS)];
-  context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: args.chromium,
-    headless: true,
-    args: flags,
-    viewport: { width: 1280, height: 800 },
-    deviceScaleFactor: 1,
-  });
+  browser = await launch(args.chromium, args.gpu);
+  const { context } = browser;
   const page = context.pages()[0] ?? await context.newPage();
   page.on('console', (msg) => {
     const text = msg.text();
@@ -125,8 +107,7 @@ try {
   exitCode = 1;
 } finally {
   summary.elapsed_ms = Date.now() - started;
-  if (context) await context.close().catch(() => {});
-  rmSync(userDataDir, { recursive: true, force: true });
+  if (browser) await browser.close();
 }
 console.log(`DRIVER: ${JSON.stringify(summary)}`);
 process.exit(exitCode);

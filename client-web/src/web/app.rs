@@ -36,6 +36,7 @@ pub struct WebApp {
     model_frame: Option<ModelFrame>,
     pub path_frame: u32,
     last_sent: Option<(Camera, [u32; 2])>,
+    viewport_px: [u32; 2],
     last_view_ms: f64,
     cut_revision: u64,
     pub first_image_ms: Option<f64>,
@@ -47,7 +48,7 @@ pub struct WebApp {
     last_frame_ms: f64,
     ui_frames: u64,
     app_ready_ms: f64,
-    first_update_ms: Option<f64>,
+    first_frame_ms: Option<f64>,
     status_shown: String,
 }
 
@@ -67,6 +68,7 @@ impl WebApp {
             model_frame: None,
             path_frame: 0,
             last_sent: None,
+            viewport_px: [1, 1],
             last_view_ms: f64::NEG_INFINITY,
             cut_revision: 0,
             first_image_ms: None,
@@ -78,7 +80,7 @@ impl WebApp {
             last_frame_ms: dom::now_ms(),
             ui_frames: 0,
             app_ready_ms: dom::now_ms(),
-            first_update_ms: None,
+            first_frame_ms: None,
             status_shown: String::new(),
         }
     }
@@ -89,6 +91,11 @@ impl WebApp {
 
     pub fn path_done(&self) -> bool {
         self.path().is_none_or(|p| self.path_frame + 1 >= p.frames)
+    }
+
+    /// The View of the current camera and viewport has been answered with nothing left to do.
+    fn view_settled(&self) -> bool {
+        self.net.stream().settled() && self.last_sent == Some((self.camera(), self.viewport_px))
     }
 
     fn camera(&self) -> Camera {
@@ -143,12 +150,10 @@ impl WebApp {
         if self.net.stream().status() != &Status::Streaming || self.model_frame.is_none() {
             return;
         }
+        self.viewport_px = viewport_px;
         if let Some(path) = self.path()
-            && self.net.stream().settled()
+            && self.view_settled()
             && self.path_frame + 1 < path.frames
-            && self
-                .last_sent
-                .is_some_and(|(c, v)| c == self.camera() && v == viewport_px)
         {
             self.refresh_report("step");
             dom::console_log(&self.report.line("STEP"));
@@ -182,7 +187,7 @@ impl WebApp {
     }
 
     pub fn refresh_report(&mut self, event: &str) {
-        let converged = self.net.stream().settled() && self.path_done();
+        let converged = self.view_settled() && self.path_done();
         let path_frames = self.path().map_or(0, |p| p.frames);
         let camera = self.model_frame.map(|_| self.camera());
         let s = self.net.stream();
@@ -215,7 +220,8 @@ impl WebApp {
         r.ui_frames = self.ui_frames;
         r.frame_ms = self.frame_ms;
         r.app_ready_ms = Some(self.app_ready_ms);
-        r.first_update_ms = self.first_update_ms;
+        r.first_update_ms = s.first_update_ms;
+        r.first_frame_ms = self.first_frame_ms;
         r.error = s.last_error.clone();
     }
 
@@ -269,7 +275,7 @@ impl WebApp {
 
     /// Status line, stats JSON and the RESULT line when the view has just settled.
     fn publish(&mut self, now_ms: f64) {
-        let settled = self.net.stream().settled() && self.path_done();
+        let settled = self.view_settled() && self.path_done();
         if settled && !self.was_settled {
             self.converged_ms.get_or_insert(now_ms);
             self.refresh_report("converged");
@@ -304,8 +310,8 @@ impl eframe::App for WebApp {
         if let Some(info) = opened {
             self.on_model_opened(&info);
         }
-        if self.first_update_ms.is_none() && self.net.stream().totals.updates > 0 {
-            self.first_update_ms = Some(now_ms);
+        if self.first_frame_ms.is_none() {
+            self.first_frame_ms = Some(now_ms);
         }
         let cut_changed = self.net.stream_mut().take_cut_changed();
         if cut_changed {
@@ -317,11 +323,9 @@ impl eframe::App for WebApp {
         self.publish(now_ms);
         let ctx = ui.ctx();
         // Socket events repaint by themselves; time-driven work needs a timer.
-        let (settled, wake_at_ms) = {
-            let s = self.net.stream();
-            (s.settled(), s.wake_at_ms())
-        };
-        if !settled || !self.path_done() {
+        let settled = self.view_settled();
+        let wake_at_ms = self.net.stream().wake_at_ms();
+        if !settled || !self.path_done() || self.painter.awaiting_counters {
             ctx.request_repaint_after(Duration::from_millis(30));
         }
         if let Some(at) = wake_at_ms {

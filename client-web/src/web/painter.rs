@@ -71,7 +71,11 @@ pub struct ViewPainter {
     pub cpu_reason: Option<String>,
     last: Option<FrameKey>,
     pub frames_drawn: u64,
+    /// Points of the last frame: the CPU path's count, or the GPU's counters read back a
+    /// frame or more later.
     pub points_drawn: u64,
+    /// A GPU frame was drawn whose counters have not been read back yet.
+    pub awaiting_counters: bool,
 }
 
 /// Whether the device can run the renderer's compute and storage-buffer pipelines.
@@ -100,6 +104,7 @@ impl ViewPainter {
             last: None,
             frames_drawn: 0,
             points_drawn: 0,
+            awaiting_counters: false,
         };
         let Some(rs) = cc.wgpu_render_state.as_ref() else {
             return cpu(Backend::Cpu, "none".into(), "no wgpu device".into());
@@ -142,6 +147,7 @@ impl ViewPainter {
                 last: None,
                 frames_drawn: 0,
                 points_drawn: 0,
+                awaiting_counters: false,
             },
             Err(e) => cpu(backend, adapter, format!("renderer: {e}")),
         }
@@ -195,11 +201,13 @@ impl ViewPainter {
         match &mut self.kind {
             Kind::Gpu(g) => {
                 if fresh {
-                    let points = draw_gpu(g, camera, viewport_px, settings);
+                    draw_gpu(g, camera, viewport_px, settings);
                     self.frames_drawn += 1;
-                    self.points_drawn = points.unwrap_or(self.points_drawn);
-                } else if let Ok(Some(s)) = g.renderer.poll_stats(false) {
+                    self.awaiting_counters = true;
+                }
+                if let Ok(Some(s)) = g.renderer.poll_stats(false) {
                     self.points_drawn = s.drawn_points.unwrap_or(0);
+                    self.awaiting_counters = false;
                 }
                 g.texture
             }
@@ -227,14 +235,8 @@ impl ViewPainter {
     }
 }
 
-/// Encodes and submits one frame into the offscreen target; the points of an earlier frame
-/// when its counters have come back.
-fn draw_gpu(
-    g: &mut GpuView,
-    camera: &Camera,
-    viewport_px: [u32; 2],
-    settings: &RenderSettings,
-) -> Option<u64> {
+/// Encodes and submits one frame into the offscreen target; its counters come back later.
+fn draw_gpu(g: &mut GpuView, camera: &Camera, viewport_px: [u32; 2], settings: &RenderSettings) {
     if g.target.as_ref().is_none_or(|t| t.size != viewport_px) {
         let target = OffscreenTarget::new(&g.device, viewport_px, FORMAT);
         let mut egui = g.egui.write();
@@ -255,14 +257,12 @@ fn draw_gpu(
         }
         g.target = Some(target);
     }
-    let target = g.target.as_ref()?;
+    let Some(target) = g.target.as_ref() else {
+        return;
+    };
     let mut encoder = g.device.create_command_encoder(&Default::default());
     g.renderer
         .render(&mut encoder, camera, viewport_px, settings, &target.view);
     g.queue.submit([encoder.finish()]);
     g.renderer.after_submit();
-    match g.renderer.poll_stats(false) {
-        Ok(Some(s)) => s.drawn_points,
-        _ => g.renderer.last_stats().generated_points,
-    }
 }
