@@ -21,6 +21,9 @@ if [ "$have" != "$want" ]; then
   exit 1
 fi
 
+# SIMD128 (every current browser has it) turns egui's glyph rasteriser (vello_cpu over
+# fearless_simd) from ~2 MB of scalar emulation into wasm vector code.
+export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS="${CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS:--C target-feature=+simd128}"
 nice -n 19 cargo build --locked -p cas-web --target wasm32-unknown-unknown --profile "$profile"
 dir="$profile"
 [ "$profile" = dev ] && dir=debug
