@@ -2,7 +2,8 @@
 //! away from the server; default: `/ws` on the page's own origin), `?mode=view|demand`,
 //! `?path=orbit:DIST,FRAMES` (a scripted camera, as the desktop's headless runs take),
 //! `?budget_kib=N` (byte budget per Update), `?cpu=1` (force the CPU generation path) and
-//! `?msaa=1|4` (samples per pixel of the GPU view; 4 where supported by default).
+//! `?msaa=1|4` (samples per pixel of the GPU view; 4 where supported by default) and
+//! `?up=y|z` (the model's up axis for the mouse camera; guessed from its box by default).
 //! Pure string handling, so it is tested natively.
 
 use cas_client::camera_path::{CameraPath, PathError};
@@ -17,6 +18,8 @@ pub enum ParamError {
     BadMode(String),
     #[error("msaa={0:?}: expected 1 or 4")]
     BadMsaa(String),
+    #[error("up={0:?}: expected y or z")]
+    BadUp(String),
     #[error("{name}={value:?}: expected a whole number")]
     BadNumber { name: &'static str, value: String },
     #[error(transparent)]
@@ -42,6 +45,8 @@ pub struct PageParams {
     pub budget_kib: Option<u32>,
     pub force_cpu: bool,
     pub msaa: Option<u32>,
+    /// `true` for z-up (LIDAR), `false` for y-up; `None`: guessed.
+    pub z_up: Option<bool>,
 }
 
 /// `%XX` and `+` decoding of one query component; malformed escapes stay as written.
@@ -115,6 +120,13 @@ impl PageParams {
                     p.budget_kib = Some(kib.max(1));
                 }
                 "cpu" => p.force_cpu = truthy(&value),
+                "up" => {
+                    p.z_up = match value.as_str() {
+                        "y" => Some(false),
+                        "z" => Some(true),
+                        _ => return Err(ParamError::BadUp(value)),
+                    }
+                }
                 "msaa" => {
                     p.msaa = match value.as_str() {
                         "1" => Some(1),
@@ -155,7 +167,7 @@ mod tests {
     fn every_parameter_is_read() {
         let p = PageParams::parse(
             "?model=lion-takanawa&server=ws%3A%2F%2F10.0.0.2%3A9000%2Fws&mode=demand\
-             &path=orbit%3A3%2C60&budget_kib=64&cpu=1&msaa=1&other=x",
+             &path=orbit%3A3%2C60&budget_kib=64&cpu=1&msaa=1&up=z&other=x",
         )
         .expect("valid");
         assert_eq!(p.model.as_deref(), Some("lion-takanawa"));
@@ -172,6 +184,7 @@ mod tests {
         assert_eq!(p.budget_bytes(), Some(64 * 1024));
         assert!(p.force_cpu);
         assert_eq!(p.msaa, Some(1));
+        assert_eq!(p.z_up, Some(true));
     }
 
     #[test]
@@ -201,6 +214,10 @@ mod tests {
             PageParams::parse("budget_kib=-3"),
             Err(ParamError::BadNumber { .. })
         ));
+        assert_eq!(
+            PageParams::parse("up=x"),
+            Err(ParamError::BadUp("x".into()))
+        );
         assert_eq!(
             PageParams::parse("msaa=2"),
             Err(ParamError::BadMsaa("2".into()))

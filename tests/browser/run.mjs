@@ -5,8 +5,12 @@
 // the server at the right moments: `EVENT: converged` → kill it; the page then shows
 // "reconnecting" → `EVENT: reconnecting` → start it again; the page resumes → summary.
 //
-//   node run.mjs --url URL [--gpu webgpu|webgl] [--scenario load|reconnect]
-//                [--screenshot FILE] [--timeout-s N] [--chromium PATH]
+// Scenario `no-graphics` waits for the page's message instead of a RESULT.
+//
+//   node run.mjs --url URL [--gpu webgpu|webgl|none] [--scenario load|reconnect|no-graphics]
+//                [--screenshot FILE] [--page-screenshot FILE] [--timeout-s N]
+//                [--chromium PATH]
+// --screenshot takes the view alone (for coverage), --page-screenshot the whole page.
 
 import { launch } from './chromium.mjs';
 
@@ -19,6 +23,7 @@ function parseArgs(argv) {
     else if (k === '--gpu') args.gpu = v;
     else if (k === '--scenario') args.scenario = v;
     else if (k === '--screenshot') args.screenshot = v;
+    else if (k === '--page-screenshot') args.pageScreenshot = v;
     else if (k === '--timeout-s') args.timeoutS = Number(v);
     else if (k === '--chromium') args.chromium = v;
     else throw new Error(`unknown option ${k}`);
@@ -56,6 +61,7 @@ async function waitForStatus(page, pred, what) {
   throw new Error(`timed out waiting for status ${what}`);
 }
 
+class NoGraphics extends Error {}
 let browser;
 let exitCode = 0;
 try {
@@ -79,6 +85,12 @@ try {
   page.on('pageerror', (e) => summary.page_errors.push(String(e)));
 
   await page.goto(args.url, { waitUntil: 'load' });
+  if (args.scenario === 'no-graphics') {
+    await page.waitForSelector('#cas-message:not([hidden])', { timeout: deadline - Date.now() });
+    await waitForStatus(page, (s) => s === 'no-graphics', 'no-graphics');
+    summary.message = await page.textContent('#cas-message');
+    throw new NoGraphics();
+  }
   const first = await nextResult(() => true);
   summary.first = first;
   if (args.scenario === 'reconnect') {
@@ -97,14 +109,17 @@ try {
     await page.screenshot({ path: args.screenshot, clip: { x, y, width, height } });
     summary.screenshot = args.screenshot;
   }
+  if (args.pageScreenshot) await page.screenshot({ path: args.pageScreenshot });
   summary.stats = await page.evaluate(() => (window.casStats ? window.casStats() : null));
   summary.message = await page.evaluate(() => {
     const m = document.getElementById('cas-message');
     return m && !m.hidden ? m.textContent : null;
   });
 } catch (e) {
-  summary.failure = String(e && e.stack ? e.stack : e);
-  exitCode = 1;
+  if (!(e instanceof NoGraphics)) {
+    summary.failure = String(e && e.stack ? e.stack : e);
+    exitCode = 1;
+  }
 } finally {
   summary.elapsed_ms = Date.now() - started;
   if (browser) await browser.close();

@@ -1,8 +1,9 @@
 //! The web client in a real headless Chromium against a live server on loopback: WebGPU with
-//! the guide's flags, WebGL2 (CPU generation) without them, a scripted orbit compared frame by
-//! frame with a native client following the same cameras, the screenshot's coverage against
-//! the desktop renderer's image of the same view, and a server killed mid-session that the
-//! page survives by Resume, without any node being sent again.
+//! the guide's flags, WebGL2 (CPU generation) without them, a message on a browser with
+//! neither, a scripted orbit compared frame by frame with a native client following the same
+//! cameras, the screenshot's coverage against the desktop renderer's image of the same view,
+//! and a server killed mid-session that the page survives by Resume, without any node being
+//! sent again.
 
 mod browser_support;
 
@@ -224,6 +225,26 @@ fn scripted_orbit_matches_a_native_client_frame_by_frame() {
         grew >= path.frames as usize / 2,
         "new views of the orbit bring new nodes"
     );
+}
+
+#[test]
+fn a_browser_without_webgpu_or_webgl2_gets_a_message() {
+    let Some((env, archive)) = setup() else {
+        return;
+    };
+    let _one = browser_support::one_browser();
+    let server = WebServer::start(&archive, &env.dist);
+    let url = server.page_url("?model=bunny");
+    let summary = browser_support::run_driver(&env, &url, "none", "no-graphics", None, |_, _| {});
+    assert!(summary.failure.is_none(), "{:?}", summary.failure);
+    assert_eq!(summary.statuses, vec!["no-graphics".to_owned()]);
+    let message = summary.message.unwrap_or_default();
+    assert!(
+        message.contains("WebGPU or WebGL2"),
+        "page message: {message:?}"
+    );
+    assert!(summary.results.is_empty());
+    assert!(summary.page_errors.is_empty(), "{:?}", summary.page_errors);
 }
 
 #[test]

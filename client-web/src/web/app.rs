@@ -138,7 +138,12 @@ impl WebApp {
     fn on_model_opened(&mut self, info: &cas_protocol::msg::ModelInfo) {
         let q = &info.codec.quant;
         let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
-        self.orbit = OrbitCamera::fit(lo, hi, UpAxis::guess(lo, hi));
+        let up = match self.params.z_up {
+            Some(true) => UpAxis::Z,
+            Some(false) => UpAxis::Y,
+            None => UpAxis::guess(lo, hi),
+        };
+        self.orbit = OrbitCamera::fit(lo, hi, up);
         self.model_frame = Some(ModelFrame::of(info));
         self.path_frame = 0;
         self.last_sent = None;

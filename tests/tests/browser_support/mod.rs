@@ -279,6 +279,13 @@ pub fn run_driver(
         .stdout(Stdio::piped());
     if let Some(path) = screenshot {
         cmd.arg("--screenshot").arg(path);
+        // The whole page too, beside it (the README's picture comes from the WebGPU run).
+        let page = path.with_file_name(format!(
+            "page-{}",
+            path.file_name()
+                .map_or("shot.png".into(), |n| n.to_string_lossy())
+        ));
+        cmd.arg("--page-screenshot").arg(page);
     }
     let mut child = cmd.spawn().expect("start node");
     let stdout = child.stdout.take().expect("stdout");
