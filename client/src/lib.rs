@@ -8,6 +8,7 @@ pub mod app;
 pub mod camera_path;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod connection;
+pub mod egui_target;
 // In the browser the one transport is the page's WebSocket; the native module needs tokio.
 #[cfg(target_arch = "wasm32")]
 #[path = "connection/web.rs"]

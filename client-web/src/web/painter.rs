@@ -7,8 +7,9 @@
 
 use std::sync::Arc;
 
+use cas_client::egui_target::EguiTarget;
 use cas_client::render::{
-    Generation, NodeStore, OffscreenTarget, RenderSettings, Renderer, Sampling, SoftwareRenderer,
+    Generation, NodeStore, RenderSettings, Renderer, Sampling, SoftwareRenderer,
 };
 use cas_protocol::msg::Camera;
 use egui::TextureId;
@@ -48,8 +49,7 @@ struct GpuView {
     queue: wgpu::Queue,
     egui: Arc<egui::mutex::RwLock<eframe::egui_wgpu::Renderer>>,
     renderer: Renderer,
-    target: Option<OffscreenTarget>,
-    texture: Option<TextureId>,
+    image: EguiTarget,
 }
 
 struct CpuView {
@@ -138,8 +138,7 @@ impl ViewPainter {
                     queue: rs.queue.clone(),
                     egui: rs.renderer.clone(),
                     renderer,
-                    target: None,
-                    texture: None,
+                    image: EguiTarget::default(),
                 })),
                 backend,
                 adapter,
@@ -209,7 +208,7 @@ impl ViewPainter {
                     self.points_drawn = s.drawn_points.unwrap_or(0);
                     self.awaiting_counters = false;
                 }
-                g.texture
+                g.image.texture()
             }
             Kind::Cpu(c) => {
                 if fresh || c.texture.is_none() {
@@ -237,27 +236,7 @@ impl ViewPainter {
 
 /// Encodes and submits one frame into the offscreen target; its counters come back later.
 fn draw_gpu(g: &mut GpuView, camera: &Camera, viewport_px: [u32; 2], settings: &RenderSettings) {
-    if g.target.as_ref().is_none_or(|t| t.size != viewport_px) {
-        let target = OffscreenTarget::new(&g.device, viewport_px, FORMAT);
-        let mut egui = g.egui.write();
-        match g.texture {
-            Some(id) => egui.update_egui_texture_from_wgpu_texture(
-                &g.device,
-                &target.view,
-                wgpu::FilterMode::Nearest,
-                id,
-            ),
-            None => {
-                g.texture = Some(egui.register_native_texture(
-                    &g.device,
-                    &target.view,
-                    wgpu::FilterMode::Nearest,
-                ))
-            }
-        }
-        g.target = Some(target);
-    }
-    let Some(target) = g.target.as_ref() else {
+    let Some(target) = g.image.ensure(&g.device, &g.egui, viewport_px, FORMAT) else {
         return;
     };
     let mut encoder = g.device.create_command_encoder(&Default::default());

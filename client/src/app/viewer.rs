@@ -15,8 +15,9 @@ use glam::Vec3;
 use super::input::{self, ViewInput};
 use super::panels;
 use super::stream::{StreamClient, StreamError, sync_store};
+use crate::egui_target::EguiTarget;
 use crate::render::orbit::{OrbitCamera, UpAxis};
-use crate::render::{FrameStats, OffscreenTarget, RenderSettings, Renderer};
+use crate::render::{FrameStats, RenderSettings, Renderer};
 
 pub const VIEWS_PER_SECOND: f64 = 10.0;
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -37,8 +38,7 @@ struct GpuView {
     queue: wgpu::Queue,
     egui: std::sync::Arc<egui::mutex::RwLock<eframe::egui_wgpu::Renderer>>,
     renderer: Renderer,
-    target: Option<OffscreenTarget>,
-    texture: Option<TextureId>,
+    image: EguiTarget,
 }
 
 /// Numbers the stats panel shows.
@@ -92,8 +92,7 @@ impl Viewer {
                     queue: rs.queue.clone(),
                     egui: rs.renderer.clone(),
                     renderer,
-                    target: None,
-                    texture: None,
+                    image: EguiTarget::default(),
                 }),
                 Err(e) => {
                     error = Some(format!("renderer: {e}"));
@@ -257,27 +256,7 @@ impl Viewer {
     /// Renders into the offscreen texture and returns its egui id.
     fn draw(&mut self, viewport_px: [u32; 2]) -> Option<TextureId> {
         let g = self.gpu.as_mut()?;
-        if g.target.as_ref().is_none_or(|t| t.size != viewport_px) {
-            let target = OffscreenTarget::new(&g.device, viewport_px, FORMAT);
-            let mut egui = g.egui.write();
-            match g.texture {
-                Some(id) => egui.update_egui_texture_from_wgpu_texture(
-                    &g.device,
-                    &target.view,
-                    wgpu::FilterMode::Nearest,
-                    id,
-                ),
-                None => {
-                    g.texture = Some(egui.register_native_texture(
-                        &g.device,
-                        &target.view,
-                        wgpu::FilterMode::Nearest,
-                    ))
-                }
-            }
-            g.target = Some(target);
-        }
-        let target = g.target.as_ref()?;
+        let target = g.image.ensure(&g.device, &g.egui, viewport_px, FORMAT)?;
         let mut encoder = g.device.create_command_encoder(&Default::default());
         g.renderer.render(
             &mut encoder,
@@ -296,13 +275,13 @@ impl Viewer {
         if self.settings.sampling == crate::render::Sampling::Pseudo {
             self.settings.seed = self.settings.seed.wrapping_add(1);
         }
-        g.texture
+        g.image.texture()
     }
 
     /// Saves the current view next to the working directory (or to `path`).
     pub fn save_screenshot(&mut self, path: Option<PathBuf>) {
         let Some(g) = self.gpu.as_ref() else { return };
-        let Some(target) = g.target.as_ref() else {
+        let Some(target) = g.image.target() else {
             return;
         };
         let path = path.unwrap_or_else(|| {
