@@ -8,7 +8,7 @@ use cas_protocol::quant::{ModelCodec, ModelKind, QuantParams};
 use cas_protocol::sp::frame_code::{FrameBits, FrameCodec};
 use cas_protocol::sp::position_code::max_position_error;
 use cas_protocol::sp::{SpColor, SpDecoder, SpEncoder, SpNode};
-use common::{angle_between, frame_defect, frame_from_angles};
+use common::{angle_between, frame_defect, frame_from_angles, uniform_f32, uniform_f64};
 use glam::{Vec2, Vec3};
 use proptest::prelude::*;
 
@@ -18,24 +18,24 @@ const ANGLE_SLACK_RAD: f64 = 2e-5;
 fn frame() -> impl Strategy<Value = [Vec3; 3]> {
     // Uniform on the sphere for f³, uniform ψ over the whole turn.
     (
-        -1.0f64..=1.0,
-        0.0f64..std::f64::consts::TAU,
-        0.0f64..std::f64::consts::TAU,
+        uniform_f64(-1.0, 1.0),
+        uniform_f64(0.0, std::f64::consts::TAU),
+        uniform_f64(0.0, std::f64::consts::TAU),
     )
         .prop_map(|(z, phi, psi)| frame_from_angles(z.acos(), phi, psi))
 }
 
 fn descending<const D: usize>(lo: f32, hi: f32) -> impl Strategy<Value = [f32; D]> {
-    proptest::array::uniform::<_, D>(lo..hi).prop_map(|mut v| {
+    proptest::array::uniform::<_, D>(uniform_f32(lo, hi)).prop_map(|mut v| {
         v.sort_by(|a, b| b.total_cmp(a));
         v.map(f32::exp)
     })
 }
 
 fn codec(has_color: bool) -> impl Strategy<Value = ModelCodec> {
-    let axis = prop_oneof![1 => Just(0.0f32), 9 => 1e-3f32..1e3];
+    let axis = prop_oneof![1 => Just(0.0f32), 9 => uniform_f32(1e-3, 1e3)];
     (
-        proptest::array::uniform3(-1e4f32..1e4),
+        proptest::array::uniform3(uniform_f32(-1e4, 1e4)),
         proptest::array::uniform3(axis),
         proptest::collection::vec(descending::<3>(-12.0, 3.0), 1..64),
         proptest::collection::vec(descending::<2>(-6.0, 0.5), 1..64),
@@ -60,14 +60,14 @@ fn codec(has_color: bool) -> impl Strategy<Value = ModelCodec> {
 fn model_and_node() -> impl Strategy<Value = (ModelCodec, SpNode)> {
     any::<bool>().prop_flat_map(codec).prop_flat_map(|codec| {
         let q = codec.quant;
-        let inside = proptest::array::uniform3(0.0f32..=1.0).prop_map(move |t| {
+        let inside = proptest::array::uniform3(uniform_f32(0.0, 1.0)).prop_map(move |t| {
             Vec3::from_array(std::array::from_fn(|i| {
                 q.bbox_min[i] + t[i] * (q.bbox_max[i] - q.bbox_min[i])
             }))
             .clamp(q.bbox_min.into(), q.bbox_max.into())
         });
         let color = (
-            proptest::array::uniform3(0.0f32..=1.0),
+            proptest::array::uniform3(uniform_f32(0.0, 1.0)),
             frame(),
             descending::<3>(-8.0, 0.0),
         )

@@ -31,6 +31,16 @@ fn params() -> DpCodecParams {
     }
 }
 
+/// A float uniform on [lo, hi], drawn through an integer: proptest's own float range sampler
+/// (1.12) can trip its internal assertion `self.low - result < initial.step` for some seeds.
+fn uniform(lo: f32, hi: f32) -> impl Strategy<Value = f32> + Clone {
+    const STEPS: u32 = 1 << 24;
+    (0..=STEPS).prop_map(move |i| {
+        let t = f64::from(i) / f64::from(STEPS);
+        ((f64::from(lo) + (f64::from(hi) - f64::from(lo)) * t) as f32).clamp(lo, hi)
+    })
+}
+
 fn unit(theta: f32, phi: f32) -> Vec3 {
     Vec3::new(
         phi.cos() * theta.sin(),
@@ -41,14 +51,14 @@ fn unit(theta: f32, phi: f32) -> Vec3 {
 
 prop_compose! {
     fn arb_node()(
-        t in [0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0],
-        theta in 0.0f32..std::f32::consts::PI,
-        phi in 0.0f32..std::f32::consts::TAU,
-        spin in 0.0f32..std::f32::consts::TAU,
-        log_lambda in -6.9f32..6.9,
+        t in [uniform(0.0, 1.0), uniform(0.0, 1.0), uniform(0.0, 1.0)],
+        theta in uniform(0.0, std::f32::consts::PI),
+        phi in uniform(0.0, std::f32::consts::TAU),
+        spin in uniform(0.0, std::f32::consts::TAU),
+        log_lambda in uniform(-6.9, 6.9),
         negative in any::<bool>(),
-        rho in -1.0f32..1.0,
-        explicit in proptest::option::of([1e-4f32..1.0, 1e-4f32..1.0]),
+        rho in uniform(-1.0, 1.0),
+        explicit in proptest::option::of([uniform(1e-4, 1.0), uniform(1e-4, 1.0)]),
     ) -> DpNode {
         let position = Vec3::from(std::array::from_fn(|i| BOX_MIN[i] + t[i] * (BOX_MAX[i] - BOX_MIN[i])));
         let normal = unit(theta, phi);

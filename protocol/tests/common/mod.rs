@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use glam::{DVec3, Vec3};
+use proptest::prelude::*;
 
 /// The frame with f³ at polar angles (θ, φ) and f¹ at angle ψ from x̂′, evaluated in f64
 /// directly from the definition (rotation by θ about â = ẑ × f³), independent of the codec's
@@ -52,4 +53,19 @@ pub fn shared_data() -> Option<std::path::PathBuf> {
         println!("shared data not found at {}; skipping", dir.display());
         None
     }
+}
+
+/// Steps of the float strategies below: 2^24 evenly spaced values per range.
+const FLOAT_STEPS: u32 = 1 << 24;
+
+/// A float uniform on [lo, hi], drawn through an integer. proptest's own float range sampler
+/// (1.12) can trip its internal assertion `self.low - result < initial.step` for some seeds, so
+/// the tests do not use it.
+pub fn uniform_f64(lo: f64, hi: f64) -> impl Strategy<Value = f64> + Clone {
+    (0..=FLOAT_STEPS).prop_map(move |i| lo + (hi - lo) * (f64::from(i) / f64::from(FLOAT_STEPS)))
+}
+
+/// [`uniform_f64`] in f32, clamped so rounding never leaves [lo, hi].
+pub fn uniform_f32(lo: f32, hi: f32) -> impl Strategy<Value = f32> + Clone {
+    uniform_f64(f64::from(lo), f64::from(hi)).prop_map(move |x| (x as f32).clamp(lo, hi))
 }
