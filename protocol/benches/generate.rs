@@ -84,6 +84,7 @@ fn bench_generate(c: &mut Criterion) {
 fn bench_decode(c: &mut Criterion) {
     let nodes = nodes();
     let model = ModelCodec {
+        dp: None,
         kind: ModelKind::Statistical,
         quant: QuantParams {
             offset: [0.0; 3],

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::codebook::Codebooks;
+use crate::dp::DpCodecParams;
 
 /// Kind of samples a model holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -29,6 +30,9 @@ pub struct ModelCodec {
     pub kind: ModelKind,
     pub quant: QuantParams,
     pub codebooks: Codebooks,
-    /// Whether each SP node carries the 4 colour bytes.
+    /// Whether each node carries colour (SP: 4 bytes per node; DP: 3 bytes per colour group).
     pub has_color: bool,
+    /// Differential models: ε, δ and the log ranges their records are quantized over
+    /// (`None` for statistical models, whose codebooks are in `codebooks`).
+    pub dp: Option<DpCodecParams>,
 }

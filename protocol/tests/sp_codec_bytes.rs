@@ -15,6 +15,7 @@ const IDENTITY: [Vec3; 3] = [Vec3::X, Vec3::Y, Vec3::Z];
 /// Box 4 × 1 × 2 (10 bits on y), no colour.
 fn model_a() -> ModelCodec {
     ModelCodec {
+        dp: None,
         kind: ModelKind::Statistical,
         quant: QuantParams {
             offset: [0.0; 3],
@@ -33,6 +34,7 @@ fn model_a() -> ModelCodec {
 /// Cube [−1, 1]³ (tie: 10 bits on x), with colour.
 fn model_b() -> ModelCodec {
     ModelCodec {
+        dp: None,
         kind: ModelKind::Statistical,
         quant: QuantParams {
             offset: [0.0; 3],

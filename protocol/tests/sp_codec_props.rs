@@ -42,6 +42,7 @@ fn codec(has_color: bool) -> impl Strategy<Value = ModelCodec> {
         proptest::collection::vec(descending::<3>(-8.0, 0.0), 1..64),
     )
         .prop_map(move |(min, extent, sigma_p, sigma_n, sigma_c)| ModelCodec {
+            dp: None,
             kind: ModelKind::Statistical,
             quant: QuantParams {
                 offset: [0.0; 3],

@@ -54,6 +54,7 @@ fn bunny_faces_round_trip_within_bounds() {
             (lo.min(*v), hi.max(*v))
         });
     let model = ModelCodec {
+        dp: None,
         kind: ModelKind::Statistical,
         quant: QuantParams {
             offset: [0.0; 3],

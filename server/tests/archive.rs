@@ -33,6 +33,7 @@ fn synthetic_parts(n_points: u32, color: bool) -> ArchiveParts {
     let point_map = (0..n_points).map(|p| (p * 7919) % n_points).collect();
     ArchiveParts {
         codec: ModelCodec {
+            dp: None,
             kind: ModelKind::Statistical,
             quant: QuantParams {
                 offset: [637_000.25, 851_000.5, -12.125],

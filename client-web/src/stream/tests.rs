@@ -68,6 +68,7 @@ fn info() -> ModelInfo {
     ModelInfo {
         name: "plane".into(),
         codec: ModelCodec {
+            dp: None,
             kind: ModelKind::Statistical,
             quant: QuantParams {
                 offset: [0.0; 3],

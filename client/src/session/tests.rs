@@ -11,6 +11,7 @@ fn info() -> ModelInfo {
     ModelInfo {
         name: "test".into(),
         codec: ModelCodec {
+            dp: None,
             kind: ModelKind::Statistical,
             quant: QuantParams {
                 offset: [0.0; 3],

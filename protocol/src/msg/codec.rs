@@ -103,6 +103,7 @@ mod tests {
 
     fn server_msgs() -> Vec<ServerMsg> {
         let codec = ModelCodec {
+            dp: None,
             kind: ModelKind::Statistical,
             quant: QuantParams {
                 offset: [1e6, 2.5, -3.0],

@@ -17,4 +17,4 @@ pub use digest::{cut_digest, cut_digest_term, splitmix64};
 pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, Update};
 
 /// Version both ends put in Hello/Welcome; a mismatch is answered with [`ErrorCode::BadVersion`].
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;

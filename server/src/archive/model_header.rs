@@ -158,6 +158,7 @@ impl ModelHeader {
             record_len,
             leaf_size,
             codec: ModelCodec {
+                dp: None,
                 kind,
                 quant: QuantParams {
                     offset,

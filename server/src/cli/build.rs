@@ -174,6 +174,7 @@ pub fn build_archive(
     });
     let has_color = tree.nodes.first().is_some_and(|n| n.color.is_some());
     let codec = ModelCodec {
+        dp: None,
         kind: ModelKind::Statistical,
         quant: quant_params(&cloud, &tree),
         codebooks,

@@ -51,6 +51,7 @@ pub fn plane_model(
         ]
     };
     let codec = ModelCodec {
+        dp: None,
         kind: ModelKind::Statistical,
         quant: QuantParams {
             offset: [0.0; 3],

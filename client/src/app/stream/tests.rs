@@ -23,6 +23,7 @@ fn info(kind: ModelKind) -> ModelInfo {
     ModelInfo {
         name: "fake".into(),
         codec: ModelCodec {
+            dp: None,
             kind,
             quant: QuantParams {
                 offset: [0.0; 3],
