@@ -40,18 +40,24 @@ pub const PULL: &str = concat!(
     include_str!("../wgsl/pull.wgsl"),
 );
 
+/// Differential points (§5.1) and the §6.1 splatting primitives: vertex pulling from the DP
+/// buffer, the per-pixel normal of eq. 5.3, several lights. Self-contained (its own uniforms).
+pub const DP: &str = include_str!("../wgsl/dp.wgsl");
+
 /// Every assembled module with its name, for validation and labels.
 pub const MODULES: &[(&str, &str)] = &[
     ("generate", GENERATE),
     ("points", POINTS),
     ("nodes", NODES),
     ("pull", PULL),
+    ("dp", DP),
 ];
 
 /// Every WGSL source file in the crate, so a test can check none is left out of [`MODULES`].
 pub const FILES: &[&str] = &[
     "common.wgsl",
     "cull.wgsl",
+    "dp.wgsl",
     "generate.wgsl",
     "nodes.wgsl",
     "points.wgsl",

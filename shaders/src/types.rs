@@ -114,6 +114,76 @@ impl Default for Tables {
 /// position (3), normal (2), colour (3) unit Gaussian components, read as two vec4.
 pub type QuasiSample = [f32; 8];
 
+/// `DpFrame` in dp.wgsl: the per-frame uniforms of the differential point renderer.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct DpFrameUniforms {
+    pub clip_from_model: [[f32; 4]; 4],
+    pub view_from_model: [[f32; 4]; 4],
+    /// xyz eye (model space), w ambient.
+    pub eye: [f32; 4],
+    /// xyz camera right (model space), w diffuse.
+    pub right: [f32; 4],
+    /// xyz camera up (model space), w specular.
+    pub up: [f32; 4],
+    /// xyz unit view direction (model space), w shininess.
+    pub forward: [f32; 4],
+    /// rgb default albedo, w number of lights.
+    pub albedo: [f32; 4],
+    /// Per light, view space: xyz direction towards the light (w 0) or its position (w 1).
+    pub lights: [[f32; 4]; DP_MAX_LIGHTS],
+    /// Per light: rgb intensity, w unused.
+    pub light_colors: [[f32; 4]; DP_MAX_LIGHTS],
+    /// slot count, primitive (`DP_PRIM_*`), output (`DP_OUT_*`), flags (`DP_FLAG_*`).
+    pub params: [u32; 4],
+}
+
+/// Lights `DpFrameUniforms` carries.
+pub const DP_MAX_LIGHTS: usize = 4;
+
+/// `DpFrameUniforms::params[1]`: what each DP is drawn as.
+pub const DP_PRIM_DIFFERENTIAL: u32 = 0;
+pub const DP_PRIM_SQUARE: u32 = 1;
+pub const DP_PRIM_RECTANGLE: u32 = 2;
+pub const DP_PRIM_ELLIPSE: u32 = 3;
+pub const DP_PRIM_FLAT_RECTANGLE: u32 = 4;
+
+/// `DpFrameUniforms::params[2]`: what a fragment writes.
+pub const DP_OUT_SHADED: u32 = 0;
+pub const DP_OUT_NORMALS: u32 = 1;
+pub const DP_OUT_IDS: u32 = 2;
+
+/// `DpFrameUniforms::params[3]` bits.
+pub const DP_FLAG_LIT: u32 = 1;
+pub const DP_FLAG_TWO_SIDED: u32 = 2;
+pub const DP_FLAG_BACKFACE_CULL: u32 = 4;
+
+/// `DpDraw::flags` bits.
+pub const DP_OCCUPIED: u32 = 1;
+pub const DP_HAS_COLOR: u32 = 2;
+
+/// `DpDraw` in dp.wgsl: one differential point in a slot of the DP storage buffer (64 B).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct DpDraw {
+    /// x_p, model-local.
+    pub position: [f32; 3],
+    pub lambda_u: f32,
+    /// û_p.
+    pub dir_u: [f32; 3],
+    /// ρ = λ_v / λ_u.
+    pub rho: f32,
+    /// v̂_p.
+    pub dir_v: [f32; 3],
+    /// RGBA8 as `pack4x8unorm` (r in the low byte); used when `DP_HAS_COLOR` is set.
+    pub color: u32,
+    /// Half extents (a, b) of r_p along û_p, v̂_p.
+    pub half_extent: [f32; 2],
+    /// `DP_OCCUPIED` | `DP_HAS_COLOR`; 0 is an empty slot.
+    pub flags: u32,
+    pub pad: u32,
+}
+
 const _: () = assert!(std::mem::size_of::<FrameUniforms>() == 336);
 const _: () = assert!(std::mem::size_of::<GpuNode>() == 192);
 const _: () = assert!(std::mem::size_of::<GpuPoint>() == 32);
@@ -121,3 +191,5 @@ const _: () = assert!(std::mem::size_of::<NodeDraw>() == 8);
 const _: () = assert!(std::mem::size_of::<DrawState>() == 32);
 const _: () = assert!(std::mem::size_of::<Tables>() == 256);
 const _: () = assert!(std::mem::size_of::<QuasiSample>() == 32);
+const _: () = assert!(std::mem::size_of::<DpFrameUniforms>() == 352);
+const _: () = assert!(std::mem::size_of::<DpDraw>() == 64);

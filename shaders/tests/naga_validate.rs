@@ -50,6 +50,8 @@ fn host_mirrors_match_wgsl_layouts() {
         ("NodeDraw", size_of::<NodeDraw>()),
         ("DrawState", size_of::<DrawState>()),
         ("Tables", size_of::<Tables>()),
+        ("DpFrame", size_of::<DpFrameUniforms>()),
+        ("DpDraw", size_of::<DpDraw>()),
     ];
     let mut found = std::collections::HashSet::new();
     for (_, source) in cas_shaders::MODULES {

@@ -2,9 +2,10 @@
 //! network: a [`NodeStore`] of decoded nodes, the wgpu [`Renderer`] (GPU point generation,
 //! CPU generation + upload, node inspection views), an offscreen target with read-back, and
 //! a pure software rasteriser for machines without any GPU adapter, so an image is always
-//! produced.
+//! produced. [`dp`] draws differential points (§5.1) the same two ways.
 
 pub mod cpu_gen;
+pub mod dp;
 mod gpu;
 pub mod gpu_node;
 #[cfg(not(target_arch = "wasm32"))]
