@@ -92,6 +92,31 @@ impl NodeBounds {
         }
     }
 
+    /// Culling data of a bounding sphere and a normal cone (differential points: the sphere
+    /// and cone of a node's whole subtree on the server, of its own patch on a client). Screen
+    /// size is then the sphere's: all three extents are `radius`.
+    pub fn from_sphere_cone(center: Vec3, radius: f32, axis: Vec3, half_angle: f32) -> Self {
+        let (cone_sin, cone_cos) =
+            if half_angle.is_finite() && half_angle < std::f32::consts::FRAC_PI_2 {
+                half_angle.max(0.0).sin_cos()
+            } else {
+                (1.0, 0.0)
+            };
+        NodeBounds {
+            center,
+            gamma_sigma_p: Vec3::splat(radius),
+            normal_axis: axis,
+            cone_sin,
+            cone_cos,
+        }
+    }
+
+    /// Culling data of one DP's own patch ([`crate::dp::DpNode::patch_reach`]).
+    pub fn from_dp(node: &crate::dp::DpNode) -> Self {
+        let (radius, spread) = node.patch_reach();
+        Self::from_sphere_cone(node.position, radius, node.normal(), spread)
+    }
+
     /// Radius of the bounding sphere, γσ_p¹.
     pub fn radius(&self) -> f32 {
         self.gamma_sigma_p.x

@@ -4,14 +4,15 @@
 use std::io::{IsTerminal, Write};
 
 use anyhow::Context;
-use cas_server::cli::build::{BuildArgs, BuildOptions, build_archive};
+use cas_server::cli::build::{BuildArgs, run_build};
 use cas_server::cli::eval::EvalArgs;
 use cas_server::cli::inspect::InspectArgs;
 use cas_server::cli::progress::Bars;
 use clap::{Parser, Subcommand};
 use tracing_subscriber::EnvFilter;
 
-/// Context-aware samples: build statistical point archives from scans, inspect and evaluate them.
+/// Context-aware samples: build statistical or differential point archives from scans, meshes
+/// and patches, inspect, evaluate and serve them.
 #[derive(Parser, Debug)]
 #[command(name = "cas-server", version, about)]
 struct Cli {
@@ -64,13 +65,8 @@ fn main() -> anyhow::Result<()> {
     init_logging(&cli);
     match &cli.command {
         Command::Build(args) => {
-            let summary = build_archive(
-                &args.inputs,
-                &BuildOptions::from(args),
-                &args.output,
-                &Bars::new(),
-            )
-            .with_context(|| format!("building {}", args.output.display()))?;
+            let summary = run_build(args, &Bars::new())
+                .with_context(|| format!("building {}", args.output.display()))?;
             print(&cas_server::cli::build::describe(&summary, &args.output))
         }
         Command::Inspect(args) => {

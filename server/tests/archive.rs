@@ -58,6 +58,7 @@ fn synthetic_parts(n_points: u32, color: bool) -> ArchiveParts {
         records,
         record_len,
         point_map: Some(point_map),
+        dp_build: None,
     }
 }
 
@@ -239,9 +240,9 @@ fn wrong_magic_version_or_kind_is_refused() {
         "{err}"
     );
     assert!(err.to_string().contains("version 2"), "{err}");
-    let err = open_patched(12, &1u32.to_le_bytes());
+    let err = open_patched(12, &7u32.to_le_bytes());
     assert!(
-        matches!(err, ArchiveError::UnsupportedKind { found: 1, .. }),
+        matches!(err, ArchiveError::UnsupportedKind { found: 7, .. }),
         "{err}"
     );
     std::fs::write(&patched, b"hello").unwrap();

@@ -240,3 +240,45 @@ fn build_inspect_eval_on_bunny() {
     let text = run(&["-q", "eval", small, "--against", input]);
     assert!(String::from_utf8_lossy(&text.stdout).contains("no point map"));
 }
+
+#[test]
+fn differential_build_and_inspect() {
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bunny-dp.cas");
+    let out_s = out.to_str().unwrap();
+    let built = run(&[
+        "build",
+        "--kind",
+        "differential",
+        input.to_str().unwrap(),
+        "-o",
+        out_s,
+        "--epsilon",
+        "0.02",
+    ]);
+    assert!(built.status.success(), "{}", stderr(&built));
+    let text = String::from_utf8_lossy(&built.stdout);
+    assert!(text.contains("differential points sampled"), "{text}");
+    let v = json(&run(&["inspect", "--json", out_s]));
+    let dp = v.get("dp").unwrap();
+    let (sampled, kept) = (num(dp, "sampled"), num(dp, "simplified"));
+    assert!(kept > 1000.0 && kept < sampled, "{dp}");
+    assert!((num(dp, "epsilon") - 0.02).abs() < 1e-6);
+    assert!((14.0..15.5).contains(&num(dp, "bytes_per_dp")), "{dp}");
+    let text = String::from_utf8_lossy(&run(&["inspect", out_s]).stdout).into_owned();
+    assert!(text.contains("after simplification"), "{text}");
+    // Bad DP parameters are clean errors.
+    for bad in [&["--epsilon", "0"][..], &["--delta=-1"]] {
+        let mut args = vec!["build", "--kind", "differential", input.to_str().unwrap()];
+        args.extend_from_slice(&["-o", out_s]);
+        args.extend_from_slice(bad);
+        let out = run(&args);
+        assert!(!out.status.success());
+        assert!(
+            stderr(&out).contains("must be"),
+            "{bad:?}: {}",
+            stderr(&out)
+        );
+    }
+}

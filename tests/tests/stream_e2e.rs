@@ -21,7 +21,7 @@ use cas_protocol::msg::{
 };
 use cas_server::cut::{CutMirror, ServedModel};
 use cas_server::net::{self, Limits, Listeners, ModelEntry, ServerState};
-use common::{BUNNY, LION, Model, check_update, sequence, served, view};
+use common::{BUNNY, BUNNY_DP, LION, Model, TEAPOT_DP, check_update, sequence, served, view};
 use tokio::net::TcpListener;
 use tokio::sync::oneshot;
 use tokio::time::timeout;
@@ -121,7 +121,7 @@ async fn fly(
     served: &Arc<ServedModel>,
     mode: ViewMode,
     budget: Option<u32>,
-) {
+) -> usize {
     let mut conn = hello(url).await;
     conn.send(&ClientMsg::OpenModel {
         name: model.name.into(),
@@ -137,6 +137,7 @@ async fn fly(
     let first = recv_update(&mut conn).await;
     assert_eq!(first, expected_first);
     session.apply(&first).unwrap();
+    let mut largest_cut = 0;
     for (i, camera) in sequence(model, served, 10).into_iter().enumerate() {
         let v = view(i as u32 + 1, camera, mode, budget);
         conn.send(&ClientMsg::View(v)).await.unwrap();
@@ -149,8 +150,51 @@ async fn fly(
         assert_eq!(update.view_seq, v.seq);
         session.apply(&update).unwrap();
         check_update(&shadow, &session, &update, &v);
+        largest_cut = largest_cut.max(session.cut_len());
     }
     conn.send(&ClientMsg::Bye).await.unwrap();
+    largest_cut
+}
+
+/// Differential points stream the same way: the same mirror, view-dependent and on-demand
+/// refinement, budgets, and the client's cut decodes to DPs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn differential_bunny_and_teapot_over_tcp_and_websocket() {
+    let models: Vec<(Model, Arc<ServedModel>)> = [BUNNY_DP, TEAPOT_DP]
+        .into_iter()
+        .filter_map(|m| served(&m).map(|s| (m, s)))
+        .collect();
+    if models.is_empty() {
+        return;
+    }
+    let all: Vec<_> = models.iter().map(|(_, s)| Arc::clone(s)).collect();
+    let server = Server::start(&all).await;
+    for (model, served) in &models {
+        assert_eq!(
+            served.info().codec.kind,
+            cas_protocol::quant::ModelKind::Differential
+        );
+        let leaves = served.info().input_points as usize;
+        let cut = fly(
+            &server.url(false),
+            model,
+            served,
+            ViewMode::ViewDependent,
+            None,
+        )
+        .await;
+        // Close up, most visible DPs are refined to their leaves.
+        assert!(
+            cut > leaves / 4,
+            "{}: cut of {cut} for {leaves} DPs",
+            model.name
+        );
+        let window = ViewMode::OnDemand {
+            window_px: [256, 256, 768, 768],
+        };
+        let cut = fly(&server.url(true), model, served, window, Some(4_000)).await;
+        assert!(cut > 100, "{}: on-demand cut of {cut}", model.name);
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -20,9 +20,17 @@ impl ClientSession {
         for (op, delta) in update.ops.iter().enumerate() {
             match delta {
                 DeltaOp::Root { record } => {
-                    let bounds = self.check_record(record, seq, op)?;
+                    let mut parsed = self.codec.parse(record, 1, seq, op)?;
+                    let Some((slot, bounds)) = parsed.pop() else {
+                        return Err(SessionError::WrongNodeCount {
+                            seq,
+                            op,
+                            expected: 1,
+                            got: 0,
+                        });
+                    };
                     self.held.clear();
-                    self.held.insert(NodeId::ROOT, record);
+                    self.held.insert(NodeId::ROOT, &slot);
                     self.held.enter_cut(NodeId::ROOT, bounds);
                     stats.payload_bytes += record.len();
                 }
@@ -56,21 +64,14 @@ impl ClientSession {
         Ok(stats)
     }
 
-    /// Length and decodability of one record; its culling data when it is good.
-    fn check_record(&self, record: &[u8], seq: u64, op: usize) -> Result<NodeBounds, SessionError> {
-        if record.len() != self.record_len {
-            return Err(SessionError::WrongRecordLength {
+    /// Culling data of a held node's slot (checked when it arrived).
+    fn held_bounds(&self, slot: &[u8], seq: u64, op: usize) -> Result<NodeBounds, SessionError> {
+        self.codec
+            .slot_bounds(slot)
+            .ok_or_else(|| SessionError::UnusableCodec {
                 seq,
-                op,
-                expected: self.record_len,
-                got: record.len(),
-            });
-        }
-        let node = self
-            .decoder
-            .decode(record)
-            .map_err(|source| SessionError::BadRecord { seq, op, source })?;
-        Ok(NodeBounds::from_node(&node))
+                message: format!("op {op}: a held node no longer decodes"),
+            })
     }
 
     /// The children ids of `node`, if the model can have them.
@@ -107,26 +108,23 @@ impl ClientSession {
                 });
             }
         }
-        if children.len() != 2 * self.record_len {
-            return Err(SessionError::WrongRecordLength {
-                seq,
-                op,
-                expected: 2 * self.record_len,
-                got: children.len(),
-            });
-        }
         if self.held.len() as u64 + 2 > self.info.nodes {
             return Err(SessionError::TooManyNodes {
                 seq,
                 nodes: self.info.nodes,
             });
         }
-        let (left_record, right_record) = children.split_at(self.record_len);
-        let left_bounds = self.check_record(left_record, seq, op)?;
-        let right_bounds = self.check_record(right_record, seq, op)?;
+        let parsed = self.codec.parse(children, 2, seq, op)?;
+        let [(left_record, left_bounds), (right_record, right_bounds)] = <[_; 2]>::try_from(parsed)
+            .map_err(|p: Vec<_>| SessionError::WrongNodeCount {
+                seq,
+                op,
+                expected: 2,
+                got: p.len(),
+            })?;
         self.held.leave_cut(node);
-        self.held.insert(left, left_record);
-        self.held.insert(right, right_record);
+        self.held.insert(left, &left_record);
+        self.held.insert(right, &right_record);
         self.held.enter_cut(left, left_bounds);
         self.held.enter_cut(right, right_bounds);
         Ok(())
@@ -144,7 +142,7 @@ impl ClientSession {
             return Err(SessionError::MergeChildrenNotInCut { seq, op, node });
         }
         // Held records were checked on arrival.
-        let bounds = self.check_record(record, seq, op)?;
+        let bounds = self.held_bounds(record, seq, op)?;
         for child in [left, right] {
             self.held.leave_cut(child);
             self.held.remove(child);

@@ -10,7 +10,9 @@
 
 mod apply;
 mod held;
+mod payload;
 
+use cas_protocol::dp::{DpCodecError, DpNode};
 use cas_protocol::msg::{Camera, ClientMsg, ModelInfo};
 use cas_protocol::sp::{CodecError, SpDecoder};
 use cas_protocol::view::ViewGeometry;
@@ -18,6 +20,8 @@ use cas_protocol::{NodeId, SpNode};
 use thiserror::Error;
 
 use held::HeldSet;
+pub use payload::DP_SLOT_BYTES;
+use payload::NodeCodec;
 
 /// Why an Update was refused. The ops before the offending one have been applied.
 #[derive(Debug, Error, PartialEq)]
@@ -45,6 +49,21 @@ pub enum SessionError {
         op: usize,
         source: CodecError,
     },
+    #[error("update {seq}: op {op}: bad differential point block: {source}")]
+    BadDpPayload {
+        seq: u64,
+        op: usize,
+        source: DpCodecError,
+    },
+    #[error("update {seq}: op {op}: payload holds {got} nodes, expected {expected}")]
+    WrongNodeCount {
+        seq: u64,
+        op: usize,
+        expected: usize,
+        got: usize,
+    },
+    #[error("update {seq}: the model's codec cannot decode nodes: {message}")]
+    UnusableCodec { seq: u64, message: String },
     #[error("update {seq}: op {op}: a split or merge before the session has a root")]
     NoRoot { seq: u64, op: usize },
     #[error("update {seq}: the held set would exceed the model's {nodes} nodes")]
@@ -84,11 +103,20 @@ pub struct VisibleSet {
     pub culled: usize,
 }
 
+/// A visible differential point of the cut.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VisibleDp {
+    pub id: NodeId,
+    pub node: DpNode,
+    pub color: Option<[u8; 3]>,
+}
+
 /// One model's session state on the client.
 #[derive(Debug)]
 pub struct ClientSession {
     info: ModelInfo,
     decoder: SpDecoder,
+    codec: NodeCodec,
     record_len: usize,
     held: HeldSet,
     updates: u64,
@@ -96,26 +124,67 @@ pub struct ClientSession {
 
 impl ClientSession {
     /// A session for the model the server described; empty until the first Update's Root.
+    /// Statistical and differential models alike; a differential model whose codec cannot
+    /// decode makes every Update fail with [`SessionError::UnusableCodec`].
     pub fn new(info: ModelInfo) -> Self {
         let decoder = SpDecoder::new(&info.codec);
-        let record_len = decoder.record_len();
+        let codec = NodeCodec::new(&info.codec);
+        let record_len = codec.slot_len();
         ClientSession {
             info,
             decoder,
+            codec,
             record_len,
             held: HeldSet::new(record_len),
             updates: 0,
         }
     }
 
+    /// Whether the model holds differential points.
+    pub fn is_differential(&self) -> bool {
+        self.info.codec.kind == cas_protocol::quant::ModelKind::Differential
+    }
+
+    /// The cut's differential points with their colours (empty for a statistical model).
+    pub fn cut_dps(&self) -> impl Iterator<Item = VisibleDp> + '_ {
+        self.held.cut.iter().filter_map(|c| {
+            let (node, color) = self.codec.slot_dp(self.held.slot_record(c.slot))?;
+            Some(VisibleDp {
+                id: c.id,
+                node,
+                color,
+            })
+        })
+    }
+
+    /// The cut's differential points that survive frustum and back-face culling.
+    pub fn visible_dps(&self, camera: &Camera, viewport_px: [u32; 2]) -> Vec<VisibleDp> {
+        let g = ViewGeometry::new(camera, viewport_px);
+        self.held
+            .cut
+            .iter()
+            .filter(|c| g.visibility(&c.bounds).is_visible())
+            .filter_map(|c| {
+                let (node, color) = self.codec.slot_dp(self.held.slot_record(c.slot))?;
+                Some(VisibleDp {
+                    id: c.id,
+                    node,
+                    color,
+                })
+            })
+            .collect()
+    }
+
     pub fn info(&self) -> &ModelInfo {
         &self.info
     }
 
+    /// The statistical decoder (meaningless for a differential model: use [`Self::cut_dps`]).
     pub fn decoder(&self) -> &SpDecoder {
         &self.decoder
     }
 
+    /// Bytes of one held slot: the SP record length, or [`DP_SLOT_BYTES`].
     pub fn record_len(&self) -> usize {
         self.record_len
     }
@@ -148,7 +217,7 @@ impl ClientSession {
         self.held.record(id)
     }
 
-    /// The cut's nodes and records (in no particular order).
+    /// The cut's nodes and held slots (in no particular order): SP records, or DP slots.
     pub fn cut(&self) -> impl Iterator<Item = (NodeId, &[u8])> + '_ {
         self.held
             .cut

@@ -51,6 +51,17 @@ impl DpNode {
         self.position + self.dir_u * u + self.dir_v * v
     }
 
+    /// Reach of the surface patch this DP stands for: the radius of a sphere around
+    /// `position` holding r_p lifted onto its quadric (half diagonal plus the sagitta
+    /// ½|λ_u|r², capped at r), and the largest angle (radians) its normals turn away from n̂
+    /// over r_p (atan |λ_u| r). Conservative: |λ_v| ≤ |λ_u|.
+    pub fn patch_reach(&self) -> (f32, f32) {
+        let [a, b] = self.half_extent;
+        let r = (a * a + b * b).sqrt();
+        let sagitta = (0.5 * self.lambda_u.abs() * r * r).min(r);
+        (r + sagitta, (self.lambda_u.abs() * r).atan())
+    }
+
     /// The four corners of r_p, counter-clockwise in (u, v): (+,+), (−,+), (−,−), (+,−).
     pub fn corners(&self) -> [Vec3; 4] {
         let [a, b] = self.half_extent;

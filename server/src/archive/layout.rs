@@ -18,7 +18,7 @@ pub const MAX_SECTIONS: u32 = 64;
 pub enum ArchiveKind {
     /// Statistical point hierarchy (13/17-byte nodes).
     Statistical,
-    /// Differential points (reserved: written by the DP builder of a later version).
+    /// Differential points (13 B + rectangle bytes per node, colour per group).
     Differential,
 }
 
@@ -53,6 +53,8 @@ pub mod section {
     pub const POINT_COUNTS: u32 = 3;
     pub const NODE_RECORDS: u32 = 4;
     pub const POINT_MAP: u32 = 5;
+    pub const DP_CODEC: u32 = 6;
+    pub const DP_BUILD: u32 = 7;
 
     /// Human name of a section id, for messages and `inspect`.
     pub fn name(id: u32) -> &'static str {
@@ -62,6 +64,8 @@ pub mod section {
             POINT_COUNTS => "point counts",
             NODE_RECORDS => "node records",
             POINT_MAP => "point map",
+            DP_CODEC => "DP codec parameters",
+            DP_BUILD => "DP build summary",
             _ => "unknown",
         }
     }

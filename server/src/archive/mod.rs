@@ -9,7 +9,7 @@
 //! header, 32 bytes
 //!   0   magic            8 B   "CAS\0ARCH"
 //!   8   format version   u32   1
-//!   12  kind             u32   0 statistical, 1 differential (reserved; refused by version 1)
+//!   12  kind             u32   0 statistical, 1 differential
 //!   16  section count    u32   ≤ 64
 //!   20  header crc32     u32   over bytes 0..20, 24..32 and the section table
 //!   24  file length      u64   total bytes; a shorter file is reported as truncated
@@ -24,7 +24,16 @@
 //! | 2 | topology | first child u32 per node, breadth-first order, 0 for a leaf |
 //! | 3 | point counts | input points u32 per node |
 //! | 4 | node records | record length × nodes bytes (13, or 17 with colour: `cas_protocol::sp` codec) |
+//! | 6 | DP codec parameters (differential only) | `cas_protocol::dp::DpCodecParams::to_bytes`, 24 B: ε, δ, λ_u and explicit-extent log ranges |
+//! | 7 | DP build summary (differential, optional) | sampled, simplified, umbilics, enlarged, flipped patches, skipped vertices, degenerate faces 7×u64 · ε, δ 2×f32 · sampling, simplification, tree seconds 3×f64 |
 //! | 5 | point map (optional) | u32 per input point: node `i` owns slots `start(i) .. start(i) + count(i)`, where `start(root) = 0`, a first child starts at its parent's start and a second child right after its sibling |
+//!
+//! A differential archive (kind 1) holds the DP tree of `crate::dp` the same way: codec kind 1,
+//! record length 0 (records are 14 or 15 bytes) and empty codebooks in the model header;
+//! point counts are the leaf DPs under each node; the node records section is one
+//! colour-grouped block (`cas_protocol::dp::group`) of every node's record in breadth-first
+//! order, which the reader decodes whole (that check also yields each record's offset), and
+//! section 6 is required.
 //!
 //! Sections 1–4 are required; readers skip ids they do not know, so a later version may add
 //! sections without breaking older readers of the same format version. The topology must list
@@ -32,6 +41,7 @@
 //! node but the root has one earlier parent, and heap ids ([`NodeId`], root 1) follow from it.
 //! The reader derives parents and ids in O(n) and refuses any file whose sections disagree.
 
+pub mod dp_sections;
 mod error;
 mod layout;
 mod model_header;
@@ -45,6 +55,7 @@ use std::path::{Path, PathBuf};
 
 use cas_protocol::{ModelCodec, NodeId};
 
+pub use dp_sections::{DpBuildSummary, DpContents};
 pub use error::ArchiveError;
 pub use layout::{ArchiveKind, FORMAT_VERSION, MAGIC, SectionEntry, section};
 pub use model_header::ModelHeader;
@@ -64,6 +75,8 @@ pub struct Archive {
     point_count: Vec<u32>,
     records: Vec<u8>,
     point_map_entry: Option<SectionEntry>,
+    /// Differential archives: the decoded records and their offsets.
+    dp: Option<DpContents>,
 }
 
 impl Archive {
@@ -77,7 +90,16 @@ impl Archive {
     }
 
     pub fn kind(&self) -> ArchiveKind {
-        ArchiveKind::Statistical
+        if self.dp.is_some() {
+            ArchiveKind::Differential
+        } else {
+            ArchiveKind::Statistical
+        }
+    }
+
+    /// The decoded DPs of a differential archive.
+    pub fn dp(&self) -> Option<&DpContents> {
+        self.dp.as_ref()
     }
 
     pub fn header(&self) -> &ModelHeader {
@@ -104,6 +126,8 @@ impl Archive {
         self.header.max_depth
     }
 
+    /// Bytes per node record; 0 for differential archives (14 or 15 bytes each, see
+    /// [`Self::record`]).
     pub fn record_len(&self) -> usize {
         self.header.record_len as usize
     }
@@ -128,18 +152,26 @@ impl Archive {
     /// The encoded record of node `index`. Panics on an index ≥ [`Self::node_count`], like
     /// slice indexing: indices come from this archive's own lookups.
     pub fn record(&self, index: usize) -> &[u8] {
-        let len = self.record_len();
-        &self.records[index * len..(index + 1) * len]
+        match self.get_record(index) {
+            Some(record) => record,
+            None => panic!("node index {index} outside the tree"),
+        }
     }
 
     /// The record of node `index`, `None` outside the tree.
     pub fn get_record(&self, index: usize) -> Option<&[u8]> {
+        if let Some(dp) = &self.dp {
+            let start = *dp.record_offsets.get(index)? as usize;
+            let len = usize::from(*dp.record_lens.get(index)?);
+            return self.records.get(start..start + len);
+        }
         let len = self.record_len();
         self.records
             .get(index.checked_mul(len)?..index.checked_add(1)?.checked_mul(len)?)
     }
 
-    /// All records, node after node.
+    /// All records: node after node (statistical), or one colour-grouped block
+    /// (differential).
     pub fn records(&self) -> &[u8] {
         &self.records
     }

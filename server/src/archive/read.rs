@@ -14,7 +14,7 @@ use super::layout::{
     TABLE_ENTRY_BYTES, section,
 };
 use super::model_header::ModelHeader;
-use super::{Archive, ArchiveError, topology};
+use super::{Archive, ArchiveError, dp_sections, topology};
 
 /// Reads the byte range of `entry` and checks its crc32.
 pub(super) fn read_section(
@@ -41,7 +41,10 @@ pub(super) fn read_section(
 }
 
 /// Reads and checks the header and section table.
-fn read_frame(file: &mut File, path: &Path) -> Result<(Vec<SectionEntry>, u64), ArchiveError> {
+fn read_frame(
+    file: &mut File,
+    path: &Path,
+) -> Result<(Vec<SectionEntry>, u64, ArchiveKind), ArchiveError> {
     let io = |e| ArchiveError::io(path, e);
     let len = file.metadata().map_err(io)?.len();
     let truncated = |section: &'static str, needed: u64| ArchiveError::Truncated {
@@ -55,7 +58,9 @@ fn read_frame(file: &mut File, path: &Path) -> Result<(Vec<SectionEntry>, u64), 
         // Tell a short non-archive from a short archive by whatever magic is there.
         let mut start = vec![0u8; len as usize];
         file.read_exact(&mut start).map_err(io)?;
-        if !MAGIC.starts_with(&start) || start.is_empty() {
+        // A prefix of the magic, or the magic followed by part of the header.
+        let magic_ok = start.starts_with(&MAGIC) || MAGIC.starts_with(&start);
+        if !magic_ok || start.is_empty() {
             return Err(bad_magic(path, &start));
         }
         return Err(truncated("header", HEADER_BYTES as u64));
@@ -73,22 +78,12 @@ fn read_frame(file: &mut File, path: &Path) -> Result<(Vec<SectionEntry>, u64), 
             supported: FORMAT_VERSION,
         });
     }
-    match ArchiveKind::from_code(header.kind_code) {
-        Some(ArchiveKind::Statistical) => {}
-        Some(kind @ ArchiveKind::Differential) => {
-            return Err(ArchiveError::UnsupportedKind {
-                path: path.to_path_buf(),
-                found: header.kind_code,
-                name: kind.name(),
-            });
-        }
-        None => {
-            return Err(ArchiveError::UnsupportedKind {
-                path: path.to_path_buf(),
-                found: header.kind_code,
-                name: "unknown",
-            });
-        }
+    if ArchiveKind::from_code(header.kind_code).is_none() {
+        return Err(ArchiveError::UnsupportedKind {
+            path: path.to_path_buf(),
+            found: header.kind_code,
+            name: "unknown",
+        });
     }
     if header.section_count > MAX_SECTIONS {
         return Err(ArchiveError::malformed(
@@ -146,7 +141,8 @@ fn read_frame(file: &mut File, path: &Path) -> Result<(Vec<SectionEntry>, u64), 
         }
         entries.push(entry);
     }
-    Ok((entries, len))
+    let kind = ArchiveKind::from_code(header.kind_code).unwrap_or(ArchiveKind::Statistical);
+    Ok((entries, len, kind))
 }
 
 fn bad_magic(path: &Path, found: &[u8]) -> ArchiveError {
@@ -191,22 +187,30 @@ fn u32_section(
 
 pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
     let mut file = File::open(path).map_err(|e| ArchiveError::io(path, e))?;
-    let (entries, file_bytes) = read_frame(&mut file, path)?;
+    let (entries, file_bytes, kind) = read_frame(&mut file, path)?;
     let model_entry = find(&entries, section::MODEL_HEADER, path)?;
     let model_bytes = read_section(&mut file, path, &model_entry)?;
-    let header = ModelHeader::from_bytes(&model_bytes)
+    let mut header = ModelHeader::from_bytes(&model_bytes)
         .map_err(|m| ArchiveError::malformed(path, "model header", m))?;
     let malformed = |section, m: String| ArchiveError::malformed(path, section, m);
-    if header.codec.kind != ModelKind::Statistical {
+    let kind_matches = match kind {
+        ArchiveKind::Statistical => header.codec.kind == ModelKind::Statistical,
+        ArchiveKind::Differential => header.codec.kind == ModelKind::Differential,
+    };
+    if !kind_matches {
         return Err(malformed(
             "model header",
-            "codec kind is not statistical".into(),
+            format!(
+                "codec kind {:?} in a {} archive",
+                header.codec.kind,
+                kind.name()
+            ),
         ));
     }
-    let expected_len = if header.codec.has_color {
-        SP_NODE_BYTES + SP_COLOR_BYTES
-    } else {
-        SP_NODE_BYTES
+    let expected_len = match kind {
+        ArchiveKind::Differential => 0,
+        ArchiveKind::Statistical if header.codec.has_color => SP_NODE_BYTES + SP_COLOR_BYTES,
+        ArchiveKind::Statistical => SP_NODE_BYTES,
     };
     if header.record_len as usize != expected_len {
         return Err(malformed(
@@ -217,6 +221,25 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
             ),
         ));
     }
+    let dp_build = if kind == ArchiveKind::Differential {
+        let entry = find(&entries, section::DP_CODEC, path)?;
+        let bytes = read_section(&mut file, path, &entry)?;
+        let params = dp_sections::codec_params_from_bytes(&bytes)
+            .map_err(|m| malformed("DP codec parameters", m))?;
+        header.codec.dp = Some(params);
+        match entries.iter().find(|e| e.id == section::DP_BUILD) {
+            Some(entry) => {
+                let bytes = read_section(&mut file, path, entry)?;
+                Some(
+                    dp_sections::DpBuildSummary::from_bytes(&bytes)
+                        .map_err(|m| malformed("DP build summary", m))?,
+                )
+            }
+            None => None,
+        }
+    } else {
+        None
+    };
     let nodes = u64::from(header.node_count);
     let first_child = u32_section(
         &mut file,
@@ -239,7 +262,9 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
     topology::check_counts(&first_child, &point_count, header.input_points)
         .map_err(|e| malformed(e.section, e.message))?;
     let records_entry = find(&entries, section::NODE_RECORDS, path)?;
-    if records_entry.length != nodes * u64::from(header.record_len) {
+    if kind == ArchiveKind::Statistical
+        && records_entry.length != nodes * u64::from(header.record_len)
+    {
         return Err(malformed(
             "node records",
             format!(
@@ -249,6 +274,16 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
         ));
     }
     let records = read_section(&mut file, path, &records_entry)?;
+    let dp = match kind {
+        ArchiveKind::Differential => {
+            let mut contents =
+                dp_sections::decode_records(&header.codec, &records, first_child.len())
+                    .map_err(|m| malformed("node records", m))?;
+            contents.build = dp_build;
+            Some(contents)
+        }
+        ArchiveKind::Statistical => None,
+    };
     let point_map_entry = entries.iter().copied().find(|e| e.id == section::POINT_MAP);
     if let Some(entry) = point_map_entry
         && entry.length != header.input_points * 4
@@ -272,5 +307,6 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
         point_count,
         records,
         point_map_entry,
+        dp,
     })
 }

@@ -42,6 +42,30 @@ pub struct ArchiveStats {
     pub codebook_sigma_c: usize,
     pub codebook_bytes: u64,
     pub sections: Vec<SectionSize>,
+    /// Differential archives only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dp: Option<DpStatsReport>,
+}
+
+/// What `inspect` adds for a differential archive (Table 6.1 figures).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DpStatsReport {
+    /// DPs sampled before simplification (from the build summary; 0 when absent).
+    pub sampled: u64,
+    /// DPs kept: the tree's leaves.
+    pub simplified: u64,
+    /// Mean record bytes per node, colour group headers included.
+    pub bytes_per_dp: f64,
+    /// Leaves whose rectangle is written explicitly (2 extra bytes) rather than derived
+    /// from the curvatures (1 zero byte).
+    pub explicit_rectangles: u64,
+    pub epsilon: f32,
+    pub delta: f32,
+    pub umbilics: u64,
+    pub enlarged: u64,
+    pub sampling_s: f64,
+    pub simplify_s: f64,
+    pub tree_s: f64,
 }
 
 /// A decode failure while computing σAPR.
@@ -71,6 +95,30 @@ pub fn partition_ratio(first_child: &[u32], value: impl Fn(usize) -> f64) -> f64
 impl ArchiveStats {
     /// Computes the figures; decodes every node once (in parallel) for σAPR.
     pub fn compute(archive: &Archive) -> Result<Self, StatsError> {
+        if let Some(dp) = archive.dp() {
+            // The DP analogue of σ_p¹: the half diagonal of each node's rectangle.
+            let size: Vec<f32> = dp
+                .nodes
+                .iter()
+                .map(|n| n.half_extent[0].hypot(n.half_extent[1]))
+                .collect();
+            let build = dp.build.unwrap_or_default();
+            let nodes = archive.node_count().max(1) as f64;
+            let report = DpStatsReport {
+                sampled: build.sampled,
+                simplified: archive.leaf_count() as u64,
+                bytes_per_dp: archive.records().len() as f64 / nodes,
+                explicit_rectangles: dp.record_lens.iter().filter(|&&l| l > 14).count() as u64,
+                epsilon: build.epsilon,
+                delta: build.delta,
+                umbilics: build.umbilics,
+                enlarged: build.enlarged,
+                sampling_s: build.sampling_s,
+                simplify_s: build.simplify_s,
+                tree_s: build.tree_s,
+            };
+            return Ok(Self::assemble(archive, size, Some(report)));
+        }
         let decoder = SpDecoder::new(archive.codec());
         let sigma1: Vec<f32> = (0..archive.node_count())
             .into_par_iter()
@@ -85,12 +133,17 @@ impl ArchiveStats {
                     })
             })
             .collect::<Result<_, _>>()?;
+        Ok(Self::assemble(archive, sigma1, None))
+    }
+
+    /// The figures common to both kinds; `sigma1` is each node's size measure for σAPR.
+    fn assemble(archive: &Archive, sigma1: Vec<f32>, dp: Option<DpStatsReport>) -> Self {
         let first_child = archive.first_child_array();
         let counts = archive.point_counts();
         let apr = partition_ratio(first_child, |i| f64::from(counts[i]));
         let sigma_apr = partition_ratio(first_child, |i| f64::from(sigma1[i]));
         let input_points = archive.input_points().max(1) as f64;
-        let node_bytes = (archive.node_count() * archive.record_len()) as u64;
+        let node_bytes = archive.records().len() as u64;
         let point_map_bytes = archive.point_map_bytes();
         let books = &archive.codec().codebooks;
         let sections = archive
@@ -101,7 +154,7 @@ impl ArchiveStats {
                 bytes: e.length,
             })
             .collect();
-        Ok(Self {
+        Self {
             input_points: archive.input_points(),
             nodes: archive.node_count(),
             leaves: archive.leaf_count(),
@@ -123,7 +176,8 @@ impl ArchiveStats {
             codebook_sigma_c: books.sigma_c.len(),
             codebook_bytes: archive.codebook_bytes(),
             sections,
-        })
+            dp,
+        }
     }
 }
 

@@ -12,6 +12,7 @@ use cas_protocol::quant::ModelKind;
 use cas_protocol::sp::{SP_COLOR_BYTES, SP_NODE_BYTES};
 
 use super::ArchiveError;
+use super::dp_sections::{self, DpBuildSummary};
 use super::layout::{
     self, ArchiveKind, FORMAT_VERSION, FileHeader, HEADER_BYTES, SectionEntry, TABLE_ENTRY_BYTES,
     section,
@@ -32,9 +33,12 @@ pub struct ArchiveParts {
     pub first_child: Vec<u32>,
     /// Per node: input points it represents.
     pub point_count: Vec<u32>,
-    /// `record_len` bytes per node, as the node codec wrote them.
+    /// `record_len` bytes per node, as the node codec wrote them (statistical), or one
+    /// colour-grouped block of every node's record (differential, `record_len` 0).
     pub records: Vec<u8>,
     pub record_len: usize,
+    /// Differential archives: the build summary `inspect` reports.
+    pub dp_build: Option<DpBuildSummary>,
     /// Input point index per slot, node `i` owning the slots from its derived start
     /// (see [`topology::point_starts`]); `None` leaves the section out.
     pub point_map: Option<Vec<u32>>,
@@ -83,6 +87,7 @@ impl ArchiveParts {
             records,
             record_len,
             point_map,
+            dp_build: None,
         }
     }
 
@@ -92,15 +97,10 @@ impl ArchiveParts {
             path: path.to_path_buf(),
             message,
         };
-        if self.codec.kind != ModelKind::Statistical {
-            return Err(invalid(
-                "only statistical archives can be written by this version".into(),
-            ));
-        }
-        let expected_len = if self.codec.has_color {
-            SP_NODE_BYTES + SP_COLOR_BYTES
-        } else {
-            SP_NODE_BYTES
+        let expected_len = match self.codec.kind {
+            ModelKind::Differential => 0,
+            ModelKind::Statistical if self.codec.has_color => SP_NODE_BYTES + SP_COLOR_BYTES,
+            ModelKind::Statistical => SP_NODE_BYTES,
         };
         if self.record_len != expected_len {
             return Err(invalid(format!(
@@ -121,13 +121,21 @@ impl ArchiveParts {
             .map_err(|e| invalid(format!("{}: {}", e.section, e.message)))?;
         topology::check_counts(&self.first_child, &self.point_count, self.input_points)
             .map_err(|e| invalid(format!("{}: {}", e.section, e.message)))?;
-        if self.records.len() != self.record_len * self.first_child.len() {
-            return Err(invalid(format!(
-                "{} record bytes for {} nodes of {} bytes",
-                self.records.len(),
-                self.first_child.len(),
-                self.record_len
-            )));
+        match self.codec.kind {
+            ModelKind::Differential => {
+                dp_sections::decode_records(&self.codec, &self.records, self.first_child.len())
+                    .map_err(|m| invalid(format!("node records: {m}")))?;
+            }
+            ModelKind::Statistical => {
+                if self.records.len() != self.record_len * self.first_child.len() {
+                    return Err(invalid(format!(
+                        "{} record bytes for {} nodes of {} bytes",
+                        self.records.len(),
+                        self.first_child.len(),
+                        self.record_len
+                    )));
+                }
+            }
         }
         if let Some(map) = &self.point_map {
             if map.len() as u64 != self.input_points {
@@ -165,6 +173,20 @@ pub fn write_archive(path: &Path, parts: &ArchiveParts) -> Result<u64, ArchiveEr
     if let Some(map) = &parts.point_map {
         sections.push((section::POINT_MAP, SectionData::U32s(map)));
     }
+    let dp_codec = parts.codec.dp.map(|p| p.to_bytes());
+    let dp_build = parts.dp_build.map(|b| b.to_bytes());
+    let kind = match parts.codec.kind {
+        ModelKind::Statistical => ArchiveKind::Statistical,
+        ModelKind::Differential => ArchiveKind::Differential,
+    };
+    if kind == ArchiveKind::Differential {
+        if let Some(bytes) = &dp_codec {
+            sections.push((section::DP_CODEC, SectionData::Bytes(bytes)));
+        }
+        if let Some(bytes) = &dp_build {
+            sections.push((section::DP_BUILD, SectionData::Bytes(bytes)));
+        }
+    }
 
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
@@ -198,7 +220,7 @@ pub fn write_archive(path: &Path, parts: &ArchiveParts) -> Result<u64, ArchiveEr
     let table: Vec<u8> = entries.iter().flat_map(|e| e.to_bytes()).collect();
     let mut file_header = FileHeader {
         version: FORMAT_VERSION,
-        kind_code: ArchiveKind::Statistical.code(),
+        kind_code: kind.code(),
         section_count: entries.len() as u32,
         header_crc: 0,
         file_bytes: pos,

@@ -42,6 +42,43 @@ pub struct BuildArgs {
     /// Leave out the node → input point map (only `eval` uses it; smaller file).
     #[arg(long)]
     pub no_point_map: bool,
+    /// Samples to build: statistical points (scans, point clouds) or differential points
+    /// (triangle meshes, or one .bpt file of bicubic Bezier patches).
+    #[arg(long, value_enum, default_value_t = SampleKind::Statistical)]
+    pub kind: SampleKind,
+    /// Differential points: maximum principal error ε, 0 < ε ≤ 1 (§2.2).
+    #[arg(long, default_value_t = 0.01, value_name = "E")]
+    pub epsilon: f32,
+    /// Differential points: maximum principal width δ in model units [default: 1 % of the
+    /// bounding-box diagonal].
+    #[arg(long, value_name = "D")]
+    pub delta: Option<f32>,
+    /// Differential points: keep every sample (skip the greedy simplification of §3.1.3).
+    #[arg(long)]
+    pub no_simplify: bool,
+    /// Differential points from patches: samples per side of each patch's (u, v) grid.
+    #[arg(long, default_value_t = 70, value_name = "N")]
+    pub patch_samples: u32,
+}
+
+/// What `build` makes.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleKind {
+    Statistical,
+    Differential,
+}
+
+impl BuildArgs {
+    /// The DP builder settings these arguments give.
+    pub fn dp_params(&self) -> crate::dp::DpParams {
+        crate::dp::DpParams {
+            epsilon: self.epsilon,
+            delta: self.delta,
+            patch_samples: self.patch_samples,
+            simplify: !self.no_simplify,
+            ..crate::dp::DpParams::default()
+        }
+    }
 }
 
 /// Parses `P,N,C`.
@@ -85,6 +122,8 @@ pub enum PipelineError {
     Build(#[from] BuildError),
     #[error(transparent)]
     Archive(#[from] ArchiveError),
+    #[error("differential points: {0}")]
+    Dp(#[from] crate::dp::DpError),
 }
 
 /// Seconds spent in one phase.
@@ -102,6 +141,10 @@ pub struct BuildSummary {
     pub has_color: bool,
     pub archive_bytes: u64,
     pub phases: Vec<PhaseTime>,
+    /// Differential builds: DPs kept by the simplification (`input_points` are the DPs
+    /// sampled).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dp_kept: Option<u64>,
 }
 
 /// Runs a phase, timing it and telling `progress`.
@@ -119,6 +162,27 @@ fn phase<T>(
     tracing::info!(phase = name, secs = format!("{secs:.2}"), "done");
     times.push(PhaseTime { phase: name, secs });
     out
+}
+
+/// `cas-server build`: the statistical or the differential pipeline, as `args.kind` asks.
+pub fn run_build(
+    args: &BuildArgs,
+    progress: &dyn PhaseProgress,
+) -> Result<BuildSummary, PipelineError> {
+    match args.kind {
+        SampleKind::Statistical => build_archive(
+            &args.inputs,
+            &BuildOptions::from(args),
+            &args.output,
+            progress,
+        ),
+        SampleKind::Differential => super::build_dp::build_dp_archive(
+            &args.inputs,
+            &args.dp_params(),
+            &args.output,
+            progress,
+        ),
+    }
 }
 
 /// Imports `inputs`, builds, classifies, encodes and writes the archive to `output`.
@@ -203,6 +267,7 @@ pub fn build_archive(
         has_color,
         archive_bytes,
         phases: times,
+        dp_kept: None,
     })
 }
 
@@ -231,6 +296,17 @@ pub fn describe(summary: &BuildSummary, output: &Path) -> String {
         .iter()
         .map(|p| format!("{} {:.1} s", p.phase, p.secs))
         .collect();
+    if let Some(kept) = summary.dp_kept {
+        return format!(
+            "wrote {} ({} bytes): {} differential points sampled, {kept} kept, {} nodes, {} colour\nphases: {} (total {total:.1} s)\n",
+            output.display(),
+            summary.archive_bytes,
+            summary.input_points,
+            summary.nodes,
+            if summary.has_color { "with" } else { "no" },
+            phases.join(", "),
+        );
+    }
     format!(
         "wrote {} ({} bytes): {} input points, {} nodes, {} colour\nphases: {} (total {total:.1} s)\n",
         output.display(),

@@ -52,7 +52,9 @@ fn describe(archive: &Archive, s: &ArchiveStats) -> String {
             archive.kind().name()
         ),
     );
-    line("input points", s.input_points.to_string());
+    if s.dp.is_none() {
+        line("input points", s.input_points.to_string());
+    }
     line(
         "nodes",
         format!(
@@ -60,11 +62,15 @@ fn describe(archive: &Archive, s: &ArchiveStats) -> String {
             s.nodes, s.leaves, s.max_depth
         ),
     );
+    let record = if s.dp.is_some() {
+        "14 or 15 bytes per DP".to_string()
+    } else {
+        format!("{} bytes", s.bytes_per_node)
+    };
     line(
         "node record",
         format!(
-            "{} bytes ({})",
-            s.bytes_per_node,
+            "{record} ({})",
             if s.has_color {
                 "with colour"
             } else {
@@ -74,6 +80,29 @@ fn describe(archive: &Archive, s: &ArchiveStats) -> String {
     );
     if s.leaf_size > 0 {
         line("leaf size", s.leaf_size.to_string());
+    }
+    if let Some(dp) = &s.dp {
+        line(
+            "DPs",
+            format!(
+                "{} sampled → {} after simplification (ε {}, δ {:.4e})",
+                dp.sampled, dp.simplified, dp.epsilon, dp.delta
+            ),
+        );
+        line(
+            "DP records",
+            format!(
+                "{:.2} bytes per node with colour groups; {} explicit rectangles",
+                dp.bytes_per_dp, dp.explicit_rectangles
+            ),
+        );
+        line(
+            "DP build",
+            format!(
+                "sampling {:.2} s, simplification {:.2} s, tree {:.2} s; {} umbilics, {} enlarged",
+                dp.sampling_s, dp.simplify_s, dp.tree_s, dp.umbilics, dp.enlarged
+            ),
+        );
     }
     line(
         "APR",
@@ -97,14 +126,16 @@ fn describe(archive: &Archive, s: &ArchiveStats) -> String {
             format!("{} bytes", section.bytes),
         );
     }
-    line(
-        "bits / input point",
-        format!(
-            "{:.3} (archive without point map), {:.3} (node records only)",
-            s.bits_per_input_point, s.node_bits_per_input_point
-        ),
-    );
-    if !s.has_point_map {
+    if s.dp.is_none() {
+        line(
+            "bits / input point",
+            format!(
+                "{:.3} (archive without point map), {:.3} (node records only)",
+                s.bits_per_input_point, s.node_bits_per_input_point
+            ),
+        );
+    }
+    if !s.has_point_map && s.dp.is_none() {
         line(
             "point map",
             "absent: eval matches against the whole model".into(),

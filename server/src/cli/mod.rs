@@ -3,6 +3,7 @@
 //! a process and the binary only parses, sets up logging and adds error context.
 
 pub mod build;
+pub mod build_dp;
 pub mod eval;
 pub mod inspect;
 pub mod progress;

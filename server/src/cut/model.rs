@@ -13,11 +13,16 @@ use thiserror::Error;
 
 use crate::archive::{Archive, topology};
 
+#[path = "dp_model.rs"]
+mod dp_model;
+
 /// Why a model cannot be served.
 #[derive(Debug, Error, PartialEq)]
 pub enum ModelError {
-    #[error("model {model}: only statistical point models can be streamed")]
+    #[error("model {model}: a differential model is served from its archive (Model::from_archive)")]
     NotStatistical { model: String },
+    #[error("model {model}: differential records: {message}")]
+    DpRecords { model: String, message: String },
     #[error("model {model}: {message}")]
     Topology { model: String, message: String },
     #[error("model {model}: {got} record bytes for {nodes} nodes of {record_len} bytes")]
@@ -41,13 +46,23 @@ pub enum ModelError {
     },
 }
 
+/// The bytes a Root or Split op carries, per node.
+#[derive(Debug)]
+enum Payloads {
+    /// Statistical: fixed-length records, node after node, so siblings' records are adjacent.
+    Fixed { records: Vec<u8>, record_len: usize },
+    /// Differential: one colour-grouped block per op, prepared once: entry 0 holds the root
+    /// alone, the entry of a first child holds that child and its sibling; bytes
+    /// `start[i]..start[i + 1]`, empty for the other nodes.
+    Blocks { bytes: Vec<u8>, start: Vec<u32> },
+}
+
 /// One streamable model. Node indices are breadth-first positions (root 0).
 #[derive(Debug)]
 pub struct ServedModel {
     name: String,
     codec: ModelCodec,
-    record_len: usize,
-    records: Vec<u8>,
+    payloads: Payloads,
     /// 0 for a leaf; children are `first_child[i]` and `first_child[i] + 1`.
     first_child: Vec<u32>,
     /// `u32::MAX` for the root.
@@ -62,6 +77,9 @@ pub struct ServedModel {
 impl ServedModel {
     /// Builds the served form of an opened (already checked) archive.
     pub fn from_archive(name: &str, archive: &Archive) -> Result<Self, ModelError> {
+        if let Some(dp) = archive.dp() {
+            return dp_model::from_dp_archive(name, archive, dp);
+        }
         Self::from_parts(
             name,
             archive.codec().clone(),
@@ -115,9 +133,37 @@ impl ServedModel {
         bounds: Vec<NodeBounds>,
         input_points: u64,
     ) -> Result<Self, ModelError> {
+        if codec.kind != ModelKind::Statistical {
+            return Err(ModelError::NotStatistical {
+                model: name.to_owned(),
+            });
+        }
         let record_len = SpDecoder::new(&codec).record_len();
         let nodes = first_child.len();
         check_record_bytes(name, &records, nodes, record_len)?;
+        Self::assemble(
+            name,
+            codec,
+            first_child,
+            Payloads::Fixed {
+                records,
+                record_len,
+            },
+            bounds,
+            input_points,
+        )
+    }
+
+    /// The shared tail of every constructor: topology checks and lookups.
+    fn assemble(
+        name: &str,
+        codec: ModelCodec,
+        first_child: Vec<u32>,
+        payloads: Payloads,
+        bounds: Vec<NodeBounds>,
+        input_points: u64,
+    ) -> Result<Self, ModelError> {
+        let nodes = first_child.len();
         if bounds.len() != nodes {
             return Err(ModelError::BoundsCount {
                 model: name.to_owned(),
@@ -132,8 +178,7 @@ impl ServedModel {
         Ok(ServedModel {
             name: name.to_owned(),
             codec,
-            record_len,
-            records,
+            payloads,
             first_child,
             parent: topo.parent,
             node_ids: topo.node_ids,
@@ -184,25 +229,55 @@ impl ServedModel {
         self.input_points
     }
 
-    /// Bytes of one node record (13, or 17 with colour).
+    /// Bytes of one node record (13, or 17 with colour); 0 for a differential model, whose
+    /// records are 14 or 15 bytes and grouped by colour.
     pub fn record_len(&self) -> usize {
-        self.record_len
+        match &self.payloads {
+            Payloads::Fixed { record_len, .. } => *record_len,
+            Payloads::Blocks { .. } => 0,
+        }
     }
 
-    /// Record of node `index` (empty outside the tree).
+    /// Payload of a Root op: the root's record (a one-record block for DPs). Empty for a
+    /// statistical index outside the tree.
     pub fn record(&self, index: u32) -> &[u8] {
-        let start = index as usize * self.record_len;
-        self.records
-            .get(start..start + self.record_len)
-            .unwrap_or(&[])
+        match &self.payloads {
+            Payloads::Fixed {
+                records,
+                record_len,
+            } => {
+                let start = index as usize * record_len;
+                records.get(start..start + record_len).unwrap_or(&[])
+            }
+            Payloads::Blocks { .. } if index == 0 => self.block(0),
+            Payloads::Blocks { .. } => &[],
+        }
     }
 
-    /// The two children's records, adjacent in storage because siblings are.
-    pub(crate) fn sibling_records(&self, first_child: u32) -> &[u8] {
-        let start = first_child as usize * self.record_len;
-        self.records
-            .get(start..start + 2 * self.record_len)
-            .unwrap_or(&[])
+    /// Payload of a Split op: the two children's records, adjacent in storage because
+    /// siblings are (a two-record block for DPs).
+    pub fn sibling_records(&self, first_child: u32) -> &[u8] {
+        match &self.payloads {
+            Payloads::Fixed {
+                records,
+                record_len,
+            } => {
+                let start = first_child as usize * record_len;
+                records.get(start..start + 2 * record_len).unwrap_or(&[])
+            }
+            Payloads::Blocks { .. } => self.block(first_child),
+        }
+    }
+
+    fn block(&self, index: u32) -> &[u8] {
+        let Payloads::Blocks { bytes, start } = &self.payloads else {
+            return &[];
+        };
+        let i = index as usize;
+        match (start.get(i), start.get(i + 1)) {
+            (Some(&a), Some(&b)) => bytes.get(a as usize..b as usize).unwrap_or(&[]),
+            _ => &[],
+        }
     }
 
     /// Index of the first child, `None` for a leaf.
@@ -245,7 +320,11 @@ impl ServedModel {
 
     /// Heap bytes held (shared by every session serving this model).
     pub fn memory_bytes(&self) -> usize {
-        self.records.capacity()
+        let payloads = match &self.payloads {
+            Payloads::Fixed { records, .. } => records.capacity(),
+            Payloads::Blocks { bytes, start } => bytes.capacity() + start.capacity() * 4,
+        };
+        payloads
             + self.first_child.capacity() * 4
             + self.parent.capacity() * 4
             + self.node_ids.capacity() * size_of::<NodeId>()

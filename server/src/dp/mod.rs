@@ -17,16 +17,14 @@
 //!
 //! # Storing a [`DpSet`] in a `.cas` archive (kind differential)
 //!
-//! The tree has the archive's topology rule (breadth-first, first children 1, 3, 5, …), so:
-//! model header with `ModelKind::Differential`, empty codebooks and `record_len` 0 (variable);
-//! topology = `tree.first_child`; point counts = `tree.leaf_count`; node records = the
-//! colour-grouped block of every node (`cas_protocol::dp::encode_block`, the tail of
-//! [`encode_dp_set`] from [`DecodedDpSet::block_start`]); plus a section with
-//! `DpCodecParams::to_bytes` (24 B) and, for O(1) access, the record offsets (u32 per node,
-//! as [`DecodedDpSet::record_offsets`]). A server forwards record bytes unchanged through
-//! `cas_protocol::dp::GroupWriter` (one block per message, grouped by colour); bounds and
-//! cones come from [`tree::compute_bounds`] on the decoded nodes.
+//! [`archive_parts`] gives the parts (format in `crate::archive`): the tree has the archive's
+//! topology rule (breadth-first, first children 1, 3, 5, …); point counts are leaf DPs per
+//! node; the node records are every node's record in one colour-grouped block. A server
+//! forwards record bytes unchanged through `cas_protocol::dp::GroupWriter` (one block per
+//! delta op, grouped by colour); bounds and cones come from [`tree::compute_bounds`] on the
+//! decoded nodes.
 
+mod archive_parts;
 pub mod bezier;
 pub mod bpt;
 mod error;
@@ -47,6 +45,7 @@ use cas_protocol::QuantParams;
 use cas_protocol::dp::DpCodecParams;
 use glam::Vec3;
 
+pub use archive_parts::archive_parts;
 pub use bpt::{PatchSet, parse_bpt, read_bpt};
 pub use error::DpError;
 pub use set_codec::{DecodedDpSet, FLOAT_DP_BYTES, decode_dp_set, encode_dp_set};

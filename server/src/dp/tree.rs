@@ -19,7 +19,6 @@ use glam::{DVec3, Vec3};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 use super::frame::principal_from_tensor;
-use super::rect::rect_radius;
 
 /// The DP hierarchy in breadth-first order (index 0 = root).
 #[derive(Clone, Debug, Default)]
@@ -219,15 +218,8 @@ fn mean_color(order: &[u32], leaves: &[DpNode], colors: &[[u8; 3]]) -> [u8; 3] {
     sum.map(|s| (s / total).round().clamp(0.0, 255.0) as u8)
 }
 
-/// Surface extent of one DP's patch: rectangle half diagonal plus the quadric's height there.
-fn leaf_reach(node: &DpNode) -> (f32, f32) {
-    let r = rect_radius(node.half_extent);
-    let sagitta = (0.5 * node.lambda_u.abs() * r * r).min(r);
-    let spread = (node.lambda_u.abs() * r).atan();
-    (r + sagitta, spread)
-}
-
-/// Fills `leaf_count`, `bound_radius` and `cone_half_angle` from `nodes` and the topology
+/// Fills `leaf_count`, `bound_radius` and `cone_half_angle` (covering the node's own patch
+/// and every leaf patch below it) from `nodes` and the topology
 /// (bottom-up, so it also works on a decoded tree).
 pub fn compute_bounds(tree: &mut DpTree) {
     let n = tree.nodes.len();
@@ -247,10 +239,12 @@ pub fn compute_bounds(tree: &mut DpTree) {
         };
         let node = tree.nodes[i];
         let normal: Vec3 = node.normal();
-        let (mut radius, mut cone) = (0.0f32, 0.0f32);
+        // The node's own patch too: a coarse DP's rectangle and curvature may reach beyond its
+        // leaves', and a client culls the DP it draws by its own patch.
+        let (mut radius, mut cone) = node.patch_reach();
         for &l in &list {
             let leaf = &tree.nodes[l as usize];
-            let (reach, spread) = leaf_reach(leaf);
+            let (reach, spread) = leaf.patch_reach();
             radius = radius.max(leaf.position.distance(node.position) + reach);
             cone = cone.max(normal.dot(leaf.normal()).clamp(-1.0, 1.0).acos() + spread);
         }

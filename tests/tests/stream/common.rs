@@ -28,6 +28,9 @@ pub struct Model {
     pub shared: &'static str,
     /// `axis=z` for z-up scans.
     pub axis: &'static str,
+    /// `Some(samples per patch side)` builds differential points (patch files use the
+    /// count; meshes ignore it) instead of statistical points.
+    pub differential: Option<u32>,
 }
 
 pub const BUNNY: Model = Model {
@@ -35,12 +38,31 @@ pub const BUNNY: Model = Model {
     local: Some("bunny.obj"),
     shared: "meshes/bunny.obj",
     axis: "",
+    differential: None,
 };
 pub const LION: Model = Model {
     name: "lion-takanawa",
     local: None,
     shared: "lidar/lion-takanawa.copc.laz",
     axis: ",axis=z",
+    differential: None,
+};
+/// Differential points of the bunny mesh.
+pub const BUNNY_DP: Model = Model {
+    name: "bunny-dp",
+    local: Some("bunny.obj"),
+    shared: "meshes/bunny.obj",
+    axis: "",
+    differential: Some(0),
+};
+/// Differential points of the Utah teapot's patches, 24 × 24 samples per patch (the thesis
+/// uses 70 × 70; fewer keeps the debug-build simplification of the tests short).
+pub const TEAPOT_DP: Model = Model {
+    name: "teapot-dp",
+    local: None,
+    shared: "patches/teapot.bpt",
+    axis: ",axis=z",
+    differential: Some(24),
 };
 
 pub const VIEWPORT: [u32; 2] = [1024, 1024];
@@ -79,6 +101,16 @@ pub fn archive_path(model: &Model) -> Option<PathBuf> {
         return None;
     };
     let out = archive_dir().join(format!("{}.cas", model.name));
+    if let Some(patch_samples) = model.differential {
+        let params = cas_server::dp::DpParams {
+            patch_samples,
+            ..cas_server::dp::DpParams::default()
+        };
+        cas_server::cli::build_dp::build_dp_archive(&[input], &params, &out, &NoProgress)
+            .expect("build DP archive");
+        built.push((model.name, out.clone()));
+        return Some(out);
+    }
     let options = BuildOptions {
         params: cas_server::sp::BuildParams::default(),
         import: cas_server::import::ImportOptions::default(),
@@ -148,25 +180,41 @@ pub fn check_update(mirror: &CutMirror, session: &ClientSession, update: &Update
     );
 
     let g = ViewGeometry::new(&view.camera, view.viewport_px);
-    let drawn = session.visible_nodes(&view.camera, view.viewport_px);
     let server_visible = server
         .iter()
         .filter(|id| g.visibility(model.bounds(index(model, **id))).is_visible())
         .count();
-    for n in &drawn.nodes {
-        assert!(
-            g.visibility(model.bounds(index(model, n.id))).is_visible(),
-            "drawn {:?} is culled",
-            n.id
+    let split_bytes = if session.is_differential() {
+        // A DP is drawn if its own patch is visible, a subset of its subtree's bounds, which
+        // is what the server culls by.
+        let drawn = session.visible_dps(&view.camera, view.viewport_px);
+        for n in &drawn {
+            assert!(
+                g.visibility(model.bounds(index(model, n.id))).is_visible(),
+                "drawn {:?} is culled by the server",
+                n.id
+            );
+        }
+        assert!(drawn.len() <= server_visible);
+        assert_eq!(session.cut_dps().count(), server.len(), "every DP decodes");
+        // Two 15-byte records, each in its own group with a count byte and colour.
+        2 * (cas_protocol::dp::DP_MAX_RECORD_BYTES + 4)
+    } else {
+        let drawn = session.visible_nodes(&view.camera, view.viewport_px);
+        for n in &drawn.nodes {
+            assert!(
+                g.visibility(model.bounds(index(model, n.id))).is_visible(),
+                "drawn {:?} is culled",
+                n.id
+            );
+        }
+        assert_eq!(
+            drawn.nodes.len(),
+            server_visible,
+            "client and server disagree on visibility"
         );
-    }
-    assert_eq!(
-        drawn.nodes.len(),
-        server_visible,
-        "client and server disagree on visibility"
-    );
-
-    let split_bytes = 2 * model.record_len();
+        2 * model.record_len()
+    };
     if let Some(budget) = view.budget_bytes {
         assert!(
             update.payload_bytes() <= budget as usize + split_bytes,
