@@ -36,7 +36,7 @@ pub enum ModeArg {
 /// Render a model offscreen once its cut has converged, and write a PNG.
 #[derive(Args, Debug, Clone)]
 pub struct RenderArgs {
-    /// Server address: tcp://HOST:PORT or HOST:PORT.
+    /// Server address: tcp://HOST:PORT, HOST:PORT or ws://HOST:PORT/ws.
     #[arg(long)]
     pub server: String,
     /// Model name (as listed in Welcome).

@@ -11,7 +11,7 @@ use clap::Args;
 /// Open the viewer window.
 #[derive(Args, Debug, Clone)]
 pub struct ViewArgs {
-    /// Server to connect to at start: tcp://HOST:PORT.
+    /// Server to connect to at start: tcp://HOST:PORT, HOST:PORT or ws://HOST:PORT/ws.
     #[arg(long)]
     pub server: Option<String>,
     /// Model to open at start.

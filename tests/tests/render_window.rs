@@ -1,5 +1,5 @@
-//! The viewer window under Xvfb: `cas-desktop view` opens, connects to an in-process server,
-//! streams the bunny, and both its own screenshot and an X screenshot of the root window show
+//! The viewer window under Xvfb: `cas-desktop view` opens, connects to an in-process server
+//! over WebSocket (`ws://…/ws`; the blocking render tests cover raw TCP), streams the bunny, and both its own screenshot and an X screenshot of the root window show
 //! the model (not a blank view). Needs Xvfb, ImageMagick's `import` and the built
 //! `cas-desktop` binary next to this test's target directory (`cargo build -p cas-desktop`);
 //! without them it says so and returns.
@@ -78,7 +78,7 @@ fn viewer_window_connects_and_shows_the_model() {
         .args([
             "view",
             "--server",
-            &server.url(),
+            &server.ws_url(),
             "--model",
             "bunny",
             "--exit-after-s",

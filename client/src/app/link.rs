@@ -1,179 +1,233 @@
-//! A blocking TCP link to the streaming server for the desktop viewer and headless tools:
-//! length-prefixed frames (`cas_protocol::frame`) carrying bincode messages. A reader thread
-//! decodes server messages into a channel, so the UI thread never blocks on the socket and
-//! headless code can wait with a timeout. Byte counters cover framing overhead.
+//! The viewer's link to the streaming server: a thin adapter that runs [`Connection`] (TCP or
+//! WebSocket, the same async transport the probe uses) on a small tokio runtime of its own, on
+//! a background thread, and talks to it through channels. The UI thread never blocks: opening
+//! returns at once (connecting happens on the thread), sends are queued (those made while
+//! connecting go out once the socket is open), and received messages wait in an inbox drained
+//! with [`Link::try_recv`]; headless code waits with [`Link::recv_timeout`]. Dropping the link
+//! cancels a connect in progress, or sends Bye and closes. Byte counters are the connection's
+//! own, framing and handshake included.
 
-use std::io::{Read, Write};
-use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, TryRecvError};
 use std::time::Duration;
 
-use cas_protocol::frame;
-use cas_protocol::msg::{ClientMsg, ServerMsg, decode_server, encode_client};
+use cas_protocol::msg::{ClientMsg, ServerMsg};
 use thiserror::Error;
+use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender, unbounded_channel};
+use tokio::sync::oneshot;
+
+use crate::connection::{ByteCounters, ConnError, Connection, Endpoint};
+
+/// How long opening the socket (and the WebSocket upgrade) may take.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
 #[derive(Debug, Error)]
 pub enum LinkError {
-    #[error("bad server address {0:?} (expected host:port or tcp://host:port)")]
-    BadUrl(String),
-    #[error("connecting to {addr}: {source}")]
-    Connect {
-        addr: String,
-        source: std::io::Error,
-    },
-    #[error("socket: {0}")]
-    Io(#[from] std::io::Error),
-    #[error("encoding a message: {0}")]
-    Encode(String),
-    #[error("the server sent an undecodable frame: {0}")]
-    Decode(String),
+    /// A malformed address, reported before anything is started.
+    #[error(transparent)]
+    BadUrl(ConnError),
+    /// `reason` is in the message and deliberately not an error source, so error chains
+    /// (anyhow's `{:#}`) do not print it twice.
+    #[error("connecting to {addr}: {reason}")]
+    Connect { addr: String, reason: ConnError },
+    #[error("connecting to {addr}: no answer within {timeout:?}")]
+    ConnectTimeout { addr: String, timeout: Duration },
+    #[error("starting the network thread: {0}")]
+    Thread(std::io::Error),
+    #[error(transparent)]
+    Conn(#[from] ConnError),
     #[error("the connection is closed")]
     Closed,
 }
 
-/// Bytes sent and received, framing included.
-#[derive(Debug, Default)]
-pub struct LinkCounters {
-    pub bytes_in: AtomicU64,
-    pub bytes_out: AtomicU64,
-    pub messages_in: AtomicU64,
+/// What the network thread reports, in order.
+enum Event {
+    Open,
+    Message(ServerMsg),
+    /// The last event: the link is over.
+    Failed(LinkError),
+}
+
+/// Where the link is in its life, as the UI thread last saw it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkState {
+    Connecting,
+    Open,
+    Closed,
 }
 
 pub struct Link {
-    stream: TcpStream,
-    inbox: Receiver<Result<ServerMsg, LinkError>>,
-    pub counters: Arc<LinkCounters>,
-    pub addr: String,
-}
-
-/// `tcp://host:port` or `host:port` → `host:port`.
-pub fn parse_tcp_url(url: &str) -> Result<String, LinkError> {
-    let rest = url.strip_prefix("tcp://").unwrap_or(url);
-    let rest = rest.trim_end_matches('/');
-    if rest.contains("://") || !rest.contains(':') {
-        return Err(LinkError::BadUrl(url.to_owned()));
-    }
-    Ok(rest.to_owned())
-}
-
-fn read_loop(
-    mut stream: TcpStream,
-    tx: std::sync::mpsc::Sender<Result<ServerMsg, LinkError>>,
-    counters: Arc<LinkCounters>,
-) {
-    let mut buf = Vec::new();
-    let mut chunk = vec![0u8; 64 * 1024];
-    loop {
-        match frame::parse(&buf) {
-            Ok((payload, used)) => {
-                let msg = decode_server(payload).map_err(|e| LinkError::Decode(e.to_string()));
-                buf.drain(..used);
-                counters.messages_in.fetch_add(1, Ordering::Relaxed);
-                let failed = msg.is_err();
-                if tx.send(msg).is_err() || failed {
-                    return;
-                }
-                continue;
-            }
-            Err(frame::FrameError::Incomplete) => {}
-            Err(e) => {
-                let _ = tx.send(Err(LinkError::Decode(e.to_string())));
-                return;
-            }
-        }
-        match stream.read(&mut chunk) {
-            Ok(0) => {
-                let _ = tx.send(Err(LinkError::Closed));
-                return;
-            }
-            Ok(n) => {
-                counters.bytes_in.fetch_add(n as u64, Ordering::Relaxed);
-                buf.extend_from_slice(&chunk[..n]);
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => {
-                let _ = tx.send(Err(LinkError::Io(e)));
-                return;
-            }
-        }
-    }
+    outbox: UnboundedSender<ClientMsg>,
+    /// Never sent: dropping it tells a connect in progress to give up.
+    _cancel: oneshot::Sender<()>,
+    inbox: Receiver<Event>,
+    state: LinkState,
+    counters: Arc<ByteCounters>,
+    pub endpoint: Endpoint,
 }
 
 impl Link {
-    pub fn connect(url: &str, timeout: Duration) -> Result<Self, LinkError> {
-        let addr = parse_tcp_url(url)?;
-        let sock = addr
-            .to_socket_addrs()
-            .map_err(|source| LinkError::Connect {
-                addr: addr.clone(),
-                source,
-            })?
-            .next()
-            .ok_or_else(|| LinkError::BadUrl(url.to_owned()))?;
-        let stream =
-            TcpStream::connect_timeout(&sock, timeout).map_err(|source| LinkError::Connect {
-                addr: addr.clone(),
-                source,
-            })?;
-        stream.set_nodelay(true)?;
-        let reader = stream.try_clone()?;
-        let counters = Arc::new(LinkCounters::default());
-        let (tx, inbox) = std::sync::mpsc::channel();
-        let c = counters.clone();
+    /// Starts connecting to `tcp://HOST:PORT`, `HOST:PORT` or `ws://HOST:PORT/PATH` and returns
+    /// at once; only a malformed address (or a failure to start the thread) fails here.
+    pub fn open(url: &str) -> Result<Self, LinkError> {
+        let endpoint = Endpoint::parse(url.trim()).map_err(LinkError::BadUrl)?;
+        let counters = Arc::new(ByteCounters::default());
+        let (outbox, commands) = unbounded_channel();
+        let (events, inbox) = std::sync::mpsc::channel();
+        let (cancel, cancelled) = oneshot::channel();
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(LinkError::Thread)?;
+        let (ep, c) = (endpoint.clone(), Arc::clone(&counters));
         std::thread::Builder::new()
             .name("cas-link".into())
-            .spawn(move || read_loop(reader, tx, c))?;
+            .spawn(move || runtime.block_on(run(ep, c, commands, cancelled, events)))
+            .map_err(LinkError::Thread)?;
         Ok(Link {
-            stream,
+            outbox,
+            _cancel: cancel,
             inbox,
+            state: LinkState::Connecting,
             counters,
-            addr,
+            endpoint,
         })
     }
 
+    pub fn state(&self) -> LinkState {
+        self.state
+    }
+
+    /// Queues `msg`; it is written as soon as the socket is open. Fails only once the UI
+    /// thread has seen the link end: if the network thread has just ended (a refused
+    /// connect can end it before Hello is queued), the message is dropped and the reason
+    /// waits in the inbox, where the caller reads it next — not a bare "closed" here.
     pub fn send(&mut self, msg: &ClientMsg) -> Result<(), LinkError> {
-        let payload = encode_client(msg).map_err(|e| LinkError::Encode(e.to_string()))?;
-        let mut out = Vec::with_capacity(payload.len() + frame::PREFIX_BYTES);
-        frame::write_frame(&payload, &mut out).map_err(|e| LinkError::Encode(e.to_string()))?;
-        self.stream.write_all(&out)?;
-        self.counters
-            .bytes_out
-            .fetch_add(out.len() as u64, Ordering::Relaxed);
+        if self.state == LinkState::Closed {
+            return Err(LinkError::Closed);
+        }
+        let _ = self.outbox.send(msg.clone());
         Ok(())
     }
 
+    fn take(&mut self, event: Event) -> Result<Option<ServerMsg>, LinkError> {
+        match event {
+            Event::Open => {
+                self.state = LinkState::Open;
+                Ok(None)
+            }
+            Event::Message(m) => Ok(Some(m)),
+            Event::Failed(e) => {
+                self.state = LinkState::Closed;
+                Err(e)
+            }
+        }
+    }
+
     /// The next message, waiting at most `timeout`; `Ok(None)` on timeout.
-    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<ServerMsg>, LinkError> {
-        match self.inbox.recv_timeout(timeout) {
-            Ok(m) => m.map(Some),
-            Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => Err(LinkError::Closed),
+    pub fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<ServerMsg>, LinkError> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.inbox.recv_timeout(left) {
+                Ok(event) => match self.take(event)? {
+                    Some(m) => return Ok(Some(m)),
+                    None => continue,
+                },
+                Err(RecvTimeoutError::Timeout) => return Ok(None),
+                Err(RecvTimeoutError::Disconnected) => return Err(self.closed()),
+            }
         }
     }
 
     /// The next message if one is waiting.
-    pub fn try_recv(&self) -> Result<Option<ServerMsg>, LinkError> {
-        match self.inbox.try_recv() {
-            Ok(m) => m.map(Some),
-            Err(TryRecvError::Empty) => Ok(None),
-            Err(TryRecvError::Disconnected) => Err(LinkError::Closed),
+    pub fn try_recv(&mut self) -> Result<Option<ServerMsg>, LinkError> {
+        loop {
+            match self.inbox.try_recv() {
+                Ok(event) => match self.take(event)? {
+                    Some(m) => return Ok(Some(m)),
+                    None => continue,
+                },
+                Err(TryRecvError::Empty) => return Ok(None),
+                Err(TryRecvError::Disconnected) => return Err(self.closed()),
+            }
         }
     }
 
-    pub fn bytes_in(&self) -> u64 {
-        self.counters.bytes_in.load(Ordering::Relaxed)
+    fn closed(&mut self) -> LinkError {
+        self.state = LinkState::Closed;
+        LinkError::Closed
     }
 
+    /// Bytes received on the socket so far (payloads, framing, handshake).
+    pub fn bytes_in(&self) -> u64 {
+        self.counters.bytes_in()
+    }
+
+    /// Bytes sent on the socket so far (payloads, framing, handshake).
     pub fn bytes_out(&self) -> u64 {
-        self.counters.bytes_out.load(Ordering::Relaxed)
+        self.counters.bytes_out()
     }
 }
 
-impl Drop for Link {
-    fn drop(&mut self) {
-        let _ = self.send(&ClientMsg::Bye);
-        let _ = self.stream.shutdown(std::net::Shutdown::Both);
+/// The network thread: connect (abandoned if the link is dropped first), then forward in both
+/// directions until either side ends.
+async fn run(
+    endpoint: Endpoint,
+    counters: Arc<ByteCounters>,
+    mut commands: UnboundedReceiver<ClientMsg>,
+    cancelled: oneshot::Receiver<()>,
+    events: Sender<Event>,
+) {
+    let addr = endpoint.url.clone();
+    let connect = tokio::time::timeout(
+        CONNECT_TIMEOUT,
+        Connection::connect_endpoint(endpoint, counters),
+    );
+    let mut conn = tokio::select! {
+        connected = connect => match connected {
+            Ok(Ok(conn)) => conn,
+            Ok(Err(reason)) => {
+                let _ = events.send(Event::Failed(LinkError::Connect { addr, reason }));
+                return;
+            }
+            Err(_) => {
+                let timeout = CONNECT_TIMEOUT;
+                let _ = events.send(Event::Failed(LinkError::ConnectTimeout { addr, timeout }));
+                return;
+            }
+        },
+        // The link was dropped (cancelled) while connecting; queued messages are moot.
+        _ = cancelled => return,
+    };
+    if events.send(Event::Open).is_err() {
+        return conn.close().await;
     }
+    loop {
+        tokio::select! {
+            // Cancel-safe: a partly read frame stays buffered in `conn`.
+            received = conn.recv() => {
+                let (event, last) = match received {
+                    Ok(msg) => (Event::Message(msg), false),
+                    Err(e) => (Event::Failed(e.into()), true),
+                };
+                if events.send(event).is_err() || last {
+                    break;
+                }
+            }
+            command = commands.recv() => match command {
+                Some(msg) => {
+                    if let Err(e) = conn.send(&msg).await {
+                        let _ = events.send(Event::Failed(e.into()));
+                        break;
+                    }
+                }
+                None => {
+                    let _ = conn.send(&ClientMsg::Bye).await;
+                    break;
+                }
+            },
+        }
+    }
+    conn.close().await;
 }

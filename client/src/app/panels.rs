@@ -1,49 +1,81 @@
-//! The viewer's panels: the connect bar (address, connect, model list), and the side panel
+//! The viewer's panels: the connect bar (address, connect / cancel, model list), and the side panel
 //! with settings (render mode, generation, sampling, point size, shading and light, MSAA
 //! note, budget, view-dependent / on-demand) and live stats (fps, cut, points, bytes).
 
 use egui::{Color32, RichText, Slider};
 
+use super::controller::{Conn, Controller};
 use super::viewer::Viewer;
 use crate::render::orbit::UpAxis;
 use crate::render::{Generation, RenderMode, Sampling};
 
 pub fn top_bar(v: &mut Viewer, ui: &mut egui::Ui) {
     egui::Panel::top("connect").show(ui, |ui| {
-        ui.horizontal(|ui| {
-            ui.label("server");
-            ui.text_edit_singleline(&mut v.address);
-            if ui.button("connect").clicked() {
-                v.connect();
+        if connect_bar(&mut v.ctl, ui).screenshot {
+            v.screenshot_requested = true;
+        }
+    });
+}
+
+/// What the connect bar asked for beyond the controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BarActions {
+    pub screenshot: bool,
+}
+
+/// The connect dialog: address (Enter connects), connect — or, while connecting, a spinner
+/// and cancel — the model list from Welcome, open, screenshot, the status line and, in red,
+/// the last error. Drawn from the [`Controller`] alone so tests can run it headless.
+pub fn connect_bar(ctl: &mut Controller, ui: &mut egui::Ui) -> BarActions {
+    let mut actions = BarActions::default();
+    ui.horizontal(|ui| {
+        ui.label("server");
+        let field = ui.add(
+            egui::TextEdit::singleline(&mut ctl.address)
+                .hint_text("tcp://host:port or ws://host:port/ws")
+                .desired_width(260.0),
+        );
+        let entered = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        if let Conn::Connecting { since, .. } = &ctl.conn {
+            ui.spinner();
+            ui.label(format!("{:.0} s", since.elapsed().as_secs_f64()));
+            if ui.button("cancel").clicked() {
+                ctl.cancel();
             }
-            let mut open = None;
+        } else if ui.button("connect").clicked() || entered {
+            ctl.connect();
+        }
+        let connected = ctl.client().is_some();
+        let mut open = None;
+        ui.add_enabled_ui(connected, |ui| {
             egui::ComboBox::from_id_salt("model")
-                .selected_text(v.model.clone())
+                .selected_text(ctl.model.clone())
                 .show_ui(ui, |ui| {
-                    for m in &v.models {
+                    for m in &ctl.models {
                         let label = format!("{} ({} nodes)", m.name, m.nodes);
-                        if ui.selectable_label(v.model == m.name, label).clicked() {
+                        if ui.selectable_label(ctl.model == m.name, label).clicked() {
                             open = Some(m.name.clone());
                         }
                     }
                 });
-            if ui.button("open").clicked() && !v.model.is_empty() {
-                open = Some(v.model.clone());
+            if ui.button("open").clicked() && !ctl.model.is_empty() {
+                open = Some(ctl.model.clone());
             }
-            if let Some(name) = open {
-                v.model = name.clone();
-                v.open(&name);
-            }
-            if ui.button("screenshot").clicked() {
-                v.screenshot_requested = true;
-            }
-            ui.label(&v.status);
         });
-        if let Some(e) = &v.error {
-            ui.label(RichText::new(e).color(Color32::from_rgb(255, 110, 90)));
+        if let Some(name) = open {
+            ctl.open(&name);
         }
+        actions.screenshot = ui.button("screenshot").clicked();
+        ui.label(&ctl.status);
     });
+    if let Some(e) = &ctl.error {
+        ui.label(RichText::new(e).color(ERROR_RED));
+    }
+    actions
 }
+
+/// The error line's colour.
+pub const ERROR_RED: Color32 = Color32::from_rgb(255, 110, 90);
 
 pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
     egui::Panel::left("settings").show(ui, |ui| {
@@ -122,7 +154,7 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
         }
         if changed {
             // The next View carries the new mode or budget.
-            v.camera_dirty = true;
+            v.ctl.camera_dirty = true;
         }
         ui.separator();
         ui.heading("stats");
@@ -145,12 +177,12 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
             "upload {} B/frame",
             f.uploaded_node_bytes + f.uploaded_point_bytes
         ));
-        if let Some(c) = &v.client {
+        if let Some(c) = v.ctl.client() {
             let s = c.stats;
             ui.label(format!("cut {}", c.session().map_or(0, |s| s.cut_len())));
             ui.label(format!(
                 "{:.1} KiB/s, {} KiB total",
-                v.stats.bytes_per_s / 1024.0,
+                v.ctl.bytes_per_s / 1024.0,
                 c.link().bytes_in() / 1024
             ));
             ui.label(format!(

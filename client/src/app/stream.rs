@@ -1,8 +1,11 @@
-//! The viewer's streaming client, independent of any UI: handshake (Hello → Welcome, OpenModel
-//! → ModelInfo + first Update), camera reports as Views, Updates applied to the
-//! [`ClientSession`] (which checks every op and the cut digest), and the node store of a
-//! renderer kept equal to the session's cut, one delta at a time. [`StreamClient::converge`]
-//! drives it for a fixed camera until the server reports convergence with no further ops.
+//! The viewer's streaming client, independent of any UI and of the transport (the [`Link`]
+//! carries TCP or WebSocket): handshake (Hello → Welcome, OpenModel → ModelInfo + first
+//! Update), each step available without blocking ([`StreamClient::start`],
+//! [`StreamClient::request_open`]) for the UI and blocking for headless tools; camera reports
+//! as Views; Updates applied to the [`ClientSession`] (which checks every op and the cut
+//! digest); and the node store of a renderer kept equal to the session's cut, one delta at a
+//! time. [`StreamClient::converge`] drives it for a fixed camera until the server reports
+//! convergence with no further ops.
 
 use std::time::{Duration, Instant};
 
@@ -52,6 +55,11 @@ pub struct StreamClient {
     pub server_name: String,
     pub models: Vec<ModelSummary>,
     session: Option<ClientSession>,
+    /// OpenModel sent, ModelInfo awaited.
+    opening: Option<String>,
+    models_opened: u32,
+    /// `stats.updates` when the open model was asked for.
+    updates_at_open: u64,
     next_view_seq: u32,
     /// Sent Views waiting for their Update: (seq, when sent).
     pending: Vec<(u32, Instant)>,
@@ -61,33 +69,85 @@ pub struct StreamClient {
 
 const STEP: Duration = Duration::from_secs(20);
 
-impl StreamClient {
-    /// Connects and completes the handshake.
-    pub fn connect(url: &str, client_name: &str) -> Result<Self, StreamError> {
-        let mut link = Link::connect(url, Duration::from_secs(10))?;
-        link.send(&ClientMsg::Hello {
-            version: PROTOCOL_VERSION,
-            client_name: client_name.into(),
-        })?;
-        match link.recv_timeout(STEP)? {
+/// A connect in progress: the link is opening with Hello queued; the server's Welcome
+/// completes it. Dropping it cancels (the socket is abandoned or closed).
+pub struct Connecting {
+    link: Link,
+}
+
+/// Where a handshake stands after [`Connecting::poll`].
+pub enum Handshake {
+    Waiting(Connecting),
+    /// Boxed: a client holds its session's decoder tables, kilobytes moved around otherwise.
+    Done(Box<StreamClient>),
+}
+
+impl Connecting {
+    pub fn link(&self) -> &Link {
+        &self.link
+    }
+
+    /// Takes the next message if one is waiting (with `wait`, waits up to that long for it)
+    /// and returns the client once it was Welcome. Never blocks with `wait: None`.
+    pub fn poll(mut self, wait: Option<Duration>) -> Result<Handshake, StreamError> {
+        let first = match wait {
+            Some(wait) => self.link.recv_timeout(wait)?,
+            None => self.link.try_recv()?,
+        };
+        match first {
+            None => Ok(Handshake::Waiting(self)),
             Some(ServerMsg::Welcome {
                 server_name,
                 models,
                 ..
-            }) => Ok(StreamClient {
-                link,
+            }) => Ok(Handshake::Done(Box::new(StreamClient {
+                link: self.link,
                 server_name,
                 models,
                 session: None,
+                opening: None,
+                models_opened: 0,
+                updates_at_open: 0,
                 next_view_seq: 1,
                 pending: Vec::new(),
                 stats: StreamStats::default(),
                 last_update: None,
-            }),
+            }))),
             Some(ServerMsg::Error { code, message }) => Err(StreamError::Server { code, message }),
             Some(other) => Err(StreamError::Unexpected(format!("{other:?}"))),
-            None => Err(StreamError::Timeout("Welcome")),
         }
+    }
+
+    /// Waits for the handshake to complete, at most `timeout`.
+    pub fn wait(mut self, timeout: Duration) -> Result<StreamClient, StreamError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(StreamError::Timeout("Welcome"));
+            }
+            match self.poll(Some(left))? {
+                Handshake::Waiting(c) => self = c,
+                Handshake::Done(client) => return Ok(*client),
+            }
+        }
+    }
+}
+
+impl StreamClient {
+    /// Starts connecting (TCP or WebSocket, by the URL) and returns at once with Hello queued.
+    pub fn start(url: &str, client_name: &str) -> Result<Connecting, StreamError> {
+        let mut link = Link::open(url)?;
+        link.send(&ClientMsg::Hello {
+            version: PROTOCOL_VERSION,
+            client_name: client_name.into(),
+        })?;
+        Ok(Connecting { link })
+    }
+
+    /// Connects and completes the handshake (blocking; headless tools and tests).
+    pub fn connect(url: &str, client_name: &str) -> Result<Self, StreamError> {
+        Self::start(url, client_name)?.wait(STEP)
     }
 
     pub fn link(&self) -> &Link {
@@ -102,29 +162,54 @@ impl StreamClient {
         self.session.as_ref().map(ClientSession::info)
     }
 
-    /// Opens `name`: ModelInfo, then the first Update (applied).
-    pub fn open(&mut self, name: &str) -> Result<&ModelInfo, StreamError> {
+    /// How many models this connection has opened: a change tells a viewer to refit its
+    /// camera and clear its node store, even when the same model was opened again.
+    pub fn models_opened(&self) -> u32 {
+        self.models_opened
+    }
+
+    /// The model being opened (OpenModel sent, ModelInfo not yet here).
+    pub fn opening(&self) -> Option<&str> {
+        self.opening.as_deref()
+    }
+
+    /// Asks for `name` and returns at once; ModelInfo and the first Update arrive through
+    /// [`StreamClient::poll`]. Until ModelInfo, no model is open.
+    pub fn request_open(&mut self, name: &str) -> Result<(), StreamError> {
         self.link
             .send(&ClientMsg::OpenModel { name: name.into() })?;
         self.session = None;
+        self.opening = Some(name.into());
+        self.pending.clear();
+        self.last_update = None;
+        self.updates_at_open = self.stats.updates;
+        Ok(())
+    }
+
+    /// Opens `name`: ModelInfo, then the first Update (applied). Blocking.
+    pub fn open(&mut self, name: &str) -> Result<&ModelInfo, StreamError> {
+        self.request_open(name)?;
         let deadline = Instant::now() + STEP;
-        while self.session.is_none() || self.stats.updates == 0 {
+        while self.session.is_none() || self.stats.updates == self.updates_at_open {
             let left = deadline.saturating_duration_since(Instant::now());
-            match self.link.recv_timeout(left)? {
-                Some(ServerMsg::ModelInfo(info)) => {
-                    if info.codec.kind != ModelKind::Statistical {
-                        return Err(StreamError::WrongKind(info.name));
-                    }
-                    self.session = Some(ClientSession::new(info));
-                }
-                Some(msg) => self.handle(msg)?,
-                None => return Err(StreamError::Timeout("ModelInfo and the first Update")),
+            if left.is_zero() {
+                return Err(StreamError::Timeout("ModelInfo and the first Update"));
             }
+            self.poll(Some(left))?;
         }
         self.session
             .as_ref()
             .map(ClientSession::info)
             .ok_or(StreamError::NoModel)
+    }
+
+    fn accept_info(&mut self, info: ModelInfo) -> Result<(), StreamError> {
+        if info.codec.kind != ModelKind::Statistical {
+            return Err(StreamError::WrongKind(info.name));
+        }
+        self.session = Some(ClientSession::new(info));
+        self.models_opened += 1;
+        Ok(())
     }
 
     /// Reports the camera; the answer arrives through [`StreamClient::poll`].
@@ -156,6 +241,12 @@ impl StreamClient {
 
     fn handle(&mut self, msg: ServerMsg) -> Result<(), StreamError> {
         match msg {
+            ServerMsg::ModelInfo(info) if self.opening.is_some() => {
+                self.opening = None;
+                self.accept_info(info)
+            }
+            // Answers a View of the model open before OpenModel: nothing left to apply it to.
+            ServerMsg::Update(_) if self.session.is_none() && self.opening.is_some() => Ok(()),
             ServerMsg::Update(update) => {
                 let session = self.session.as_mut().ok_or(StreamError::NoModel)?;
                 let applied = session.apply(&update)?;

@@ -1,30 +1,31 @@
 //! The desktop viewer (eframe with its wgpu renderer): a connect bar, a settings and stats
 //! panel, and the view — the [`Renderer`] draws into an offscreen texture that egui shows, so
-//! the renderer needs nothing from egui but a device. Views are sent when the camera moves,
-//! at most [`VIEWS_PER_SECOND`] a second; every Update is applied to the session and mirrored
-//! into the renderer's node store. Errors (bad server data, a lost connection) are shown and
-//! the last cut stays on screen, so the app stays usable.
+//! the renderer needs nothing from egui but a device. The connection itself (connecting
+//! without blocking the UI, Views at a bounded rate, Updates mirrored into the renderer's node
+//! store, errors shown while the last cut stays on screen) is the window-free [`Controller`].
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use cas_protocol::msg::{ModelSummary, ViewMode};
+use cas_protocol::msg::ViewMode;
 use egui::{Color32, Rect, Sense, TextureId};
 use glam::Vec3;
 
+use super::controller::{Controller, ViewRequest};
 use super::input::{self, ViewInput};
 use super::panels;
-use super::stream::{StreamClient, StreamError, sync_store};
+use super::stream::StreamClient;
 use crate::egui_target::EguiTarget;
 use crate::render::orbit::{OrbitCamera, UpAxis};
 use crate::render::{FrameStats, RenderSettings, Renderer};
 
-pub const VIEWS_PER_SECOND: f64 = 10.0;
+pub use super::controller::VIEWS_PER_SECOND;
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
 /// Start-up options (the `view` subcommand).
 #[derive(Clone, Debug, Default)]
 pub struct ViewerOptions {
+    /// `tcp://HOST:PORT`, `HOST:PORT` or `ws://HOST:PORT/PATH`.
     pub server: Option<String>,
     pub model: Option<String>,
     /// Close the window after this many seconds (scripted runs).
@@ -46,16 +47,12 @@ struct GpuView {
 pub struct LiveStats {
     pub frame_ms: f64,
     pub frame: FrameStats,
-    pub bytes_per_s: f64,
-    bytes_window: Vec<(Instant, u64)>,
 }
 
 pub struct Viewer {
     pub options: ViewerOptions,
-    pub address: String,
-    pub models: Vec<ModelSummary>,
-    pub model: String,
-    pub client: Option<StreamClient>,
+    /// The connection, the model list, the status and error lines.
+    pub ctl: Controller,
     gpu: Option<GpuView>,
     pub orbit: OrbitCamera,
     pub settings: RenderSettings,
@@ -64,11 +61,7 @@ pub struct Viewer {
     pub budget_on: bool,
     pub budget_kib: u32,
     pub msaa_note: String,
-    pub error: Option<String>,
-    pub status: String,
     pub stats: LiveStats,
-    pub(crate) camera_dirty: bool,
-    last_view: Instant,
     last_frame: Instant,
     drag_start: Option<egui::Pos2>,
     started: Instant,
@@ -103,15 +96,22 @@ impl Viewer {
         let msaa_note = gpu
             .as_ref()
             .map_or("no GPU".into(), |g| format!("MSAA {}x", g.renderer.msaa()));
-        let mut v = Viewer {
-            address: options
+        let mut ctl = Controller::new(
+            options
                 .server
                 .clone()
                 .unwrap_or_else(|| "tcp://127.0.0.1:7878".into()),
-            model: options.model.clone().unwrap_or_default(),
+        );
+        ctl.error = error;
+        if options.server.is_some() {
+            match &options.model {
+                Some(m) => ctl.connect_and_open(m),
+                None => ctl.connect(),
+            }
+        }
+        Viewer {
             options,
-            models: Vec::new(),
-            client: None,
+            ctl,
             gpu,
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
             settings: RenderSettings::default(),
@@ -120,136 +120,53 @@ impl Viewer {
             budget_on: false,
             budget_kib: 64,
             msaa_note,
-            error,
-            status: "not connected".into(),
             stats: LiveStats::default(),
-            camera_dirty: false,
-            last_view: Instant::now(),
             last_frame: Instant::now(),
             drag_start: None,
             started: Instant::now(),
             screenshot_requested: false,
             screenshots: 0,
-        };
-        if v.options.server.is_some() {
-            v.connect();
-            if !v.model.is_empty() {
-                let m = v.model.clone();
-                v.open(&m);
-            }
-        }
-        v
-    }
-
-    pub fn connect(&mut self) {
-        self.client = None;
-        match StreamClient::connect(&self.address, "cas-desktop") {
-            Ok(c) => {
-                self.status = format!("connected to {} ({} models)", c.server_name, c.models.len());
-                self.models = c.models.clone();
-                if self.model.is_empty()
-                    && let Some(m) = self.models.first()
-                {
-                    self.model = m.name.clone();
-                }
-                self.client = Some(c);
-                self.error = None;
-            }
-            Err(e) => self.error = Some(format!("connect: {e}")),
-        }
-    }
-
-    pub fn open(&mut self, name: &str) {
-        let Some(client) = self.client.as_mut() else {
-            return;
-        };
-        match client.open(name) {
-            Ok(info) => {
-                let q = &info.codec.quant;
-                let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
-                self.orbit = OrbitCamera::fit(lo, hi, UpAxis::guess(lo, hi));
-                self.status = format!(
-                    "{}: {} nodes, {} input points",
-                    info.name, info.nodes, info.input_points
-                );
-                self.camera_dirty = true;
-                self.error = None;
-                if let Some(g) = self.gpu.as_mut() {
-                    g.renderer.nodes().clear();
-                }
-                self.sync_nodes();
-            }
-            Err(e) => self.fail(e),
         }
     }
 
     pub fn fit(&mut self) {
-        if let Some(info) = self.client.as_ref().and_then(StreamClient::info) {
+        self.fit_with(self.orbit.up);
+    }
+
+    /// Fits the camera to the open model's bounding box, `up` as given.
+    fn fit_with(&mut self, up: UpAxis) {
+        if let Some(info) = self.ctl.client().and_then(StreamClient::info) {
             let q = &info.codec.quant;
             let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
-            self.orbit = OrbitCamera::fit(lo, hi, self.orbit.up);
-            self.camera_dirty = true;
+            self.orbit = OrbitCamera::fit(lo, hi, up);
+            self.ctl.camera_dirty = true;
         }
     }
 
-    /// Shows the error; a broken stream is dropped (its last cut stays drawn).
-    fn fail(&mut self, e: StreamError) {
-        self.error = Some(e.to_string());
-        self.status = "disconnected after an error; the last cut stays on screen".into();
-        self.client = None;
-    }
-
-    fn sync_nodes(&mut self) {
-        let (Some(client), Some(g)) = (self.client.as_ref(), self.gpu.as_mut()) else {
-            return;
-        };
-        if let Some(session) = client.session() {
-            let r = sync_store(g.renderer.nodes(), session);
-            if let Some((id, why)) = r.failed.first() {
-                self.error = Some(format!(
-                    "{} nodes not drawn (first {id:?}: {why})",
-                    r.failed.len()
-                ));
-            }
+    /// The model's own up axis guess, for a freshly opened model.
+    fn fit_new_model(&mut self) {
+        let guess = self.ctl.client().and_then(StreamClient::info).map(|info| {
+            let q = &info.codec.quant;
+            UpAxis::guess(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max))
+        });
+        if let Some(up) = guess {
+            self.fit_with(up);
         }
     }
 
     fn pump_stream(&mut self, viewport_px: [u32; 2]) {
-        let Some(client) = self.client.as_mut() else {
-            return;
-        };
-        match client.poll(None) {
-            Ok(0) => {}
-            Ok(_) => self.sync_nodes(),
-            Err(e) => return self.fail(e),
-        }
-        let Some(client) = self.client.as_mut() else {
-            return;
-        };
-        let due = self.last_view.elapsed().as_secs_f64() >= 1.0 / VIEWS_PER_SECOND;
-        if client.session().is_some() && self.camera_dirty && due && client.views_in_flight() < 2 {
-            let mode = match (self.on_demand, self.window_px) {
+        let view = ViewRequest {
+            camera: self.orbit.camera(),
+            viewport_px,
+            mode: match (self.on_demand, self.window_px) {
                 (true, Some(w)) => ViewMode::OnDemand { window_px: w },
                 _ => ViewMode::ViewDependent,
-            };
-            let budget = self.budget_on.then(|| self.budget_kib.saturating_mul(1024));
-            if let Err(e) = client.send_view(&self.orbit.camera(), viewport_px, mode, budget) {
-                return self.fail(e);
-            }
-            self.camera_dirty = false;
-            self.last_view = Instant::now();
-        }
-        let now = Instant::now();
-        let w = &mut self.stats.bytes_window;
-        w.push((now, client.link().bytes_in()));
-        w.retain(|(t, _)| now.duration_since(*t) < Duration::from_secs(2));
-        if let (Some(a), Some(b)) = (w.first(), w.last()) {
-            let dt = b.0.duration_since(a.0).as_secs_f64();
-            self.stats.bytes_per_s = if dt > 0.0 {
-                (b.1 - a.1) as f64 / dt
-            } else {
-                0.0
-            };
+            },
+            budget_bytes: self.budget_on.then(|| self.budget_kib.saturating_mul(1024)),
+        };
+        let store = self.gpu.as_mut().map(|g| g.renderer.nodes());
+        if self.ctl.pump(None, store, Some(view)).model_opened {
+            self.fit_new_model();
         }
     }
 
@@ -270,7 +187,7 @@ impl Viewer {
         match g.renderer.poll_stats(false) {
             Ok(Some(s)) => self.stats.frame = s,
             Ok(None) => {}
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.ctl.error = Some(e.to_string()),
         }
         if self.settings.sampling == crate::render::Sampling::Pseudo {
             self.settings.seed = self.settings.seed.wrapping_add(1);
@@ -292,8 +209,8 @@ impl Viewer {
             .read(&g.device, &g.queue)
             .and_then(|img| img.save_png(&path))
         {
-            Ok(()) => self.status = format!("saved {}", path.display()),
-            Err(e) => self.error = Some(format!("screenshot: {e}")),
+            Ok(()) => self.ctl.status = format!("saved {}", path.display()),
+            Err(e) => self.ctl.error = Some(format!("screenshot: {e}")),
         }
     }
 
@@ -322,9 +239,9 @@ impl Viewer {
                 (w[3] as f32 * s) as u32,
             ]);
             self.on_demand = true;
-            self.camera_dirty = true;
+            self.ctl.camera_dirty = true;
         }
-        self.camera_dirty |= camera_moved;
+        self.ctl.camera_dirty |= camera_moved;
         self.pump_stream(viewport_px);
         if let Some(id) = self.draw(viewport_px) {
             let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));

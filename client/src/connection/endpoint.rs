@@ -1,5 +1,6 @@
-//! Server addresses as the probe and app accept them: `tcp://HOST:PORT` for the raw framed
-//! transport, `ws://HOST:PORT/PATH` for WebSocket. TLS (`wss://`) is not supported.
+//! Server addresses as the probe and app accept them: `tcp://HOST:PORT` (or a bare
+//! `HOST:PORT`, what people type first) for the raw framed transport, `ws://HOST:PORT/PATH` for
+//! WebSocket. TLS (`wss://`) is not supported.
 
 use super::ConnError;
 
@@ -26,6 +27,8 @@ impl Endpoint {
             (TransportKind::Tcp, rest)
         } else if let Some(rest) = url.strip_prefix("ws://") {
             (TransportKind::WebSocket, rest)
+        } else if !url.contains("://") {
+            (TransportKind::Tcp, url)
         } else {
             return Err(bad());
         };

@@ -33,7 +33,7 @@ use counting::CountingStream;
 /// Why a connection failed or a message could not be exchanged.
 #[derive(Debug, Error)]
 pub enum ConnError {
-    #[error("bad server address {0:?}: expected tcp://HOST:PORT or ws://HOST:PORT/PATH")]
+    #[error("bad server address {0:?}: expected tcp://HOST:PORT, HOST:PORT or ws://HOST:PORT/PATH")]
     BadUrl(String),
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
@@ -88,13 +88,20 @@ impl std::fmt::Debug for Connection {
 }
 
 impl Connection {
-    /// Connects to `tcp://HOST:PORT` or `ws://HOST:PORT/PATH`.
+    /// Connects to `tcp://HOST:PORT` (or `HOST:PORT`) or `ws://HOST:PORT/PATH`.
     pub async fn connect(url: &str) -> Result<Self, ConnError> {
-        let endpoint = Endpoint::parse(url)?;
+        Self::connect_endpoint(Endpoint::parse(url)?, Arc::default()).await
+    }
+
+    /// Connects to a parsed endpoint, counting into `counters`: a caller that hands the
+    /// connection to another thread (the viewer's link) can read them from the start.
+    pub async fn connect_endpoint(
+        endpoint: Endpoint,
+        counters: Arc<ByteCounters>,
+    ) -> Result<Self, ConnError> {
         let tcp = TcpStream::connect(endpoint.authority()).await?;
         // Updates are latency-bound and written whole; do not let Nagle hold small Views.
         tcp.set_nodelay(true)?;
-        let counters = Arc::new(ByteCounters::default());
         let stream = CountingStream::new(tcp, Arc::clone(&counters));
         let inner = match endpoint.kind {
             TransportKind::Tcp => Inner::Tcp {

@@ -37,6 +37,11 @@ fn endpoints_parse() {
         (ws.kind, ws.authority()),
         (TransportKind::WebSocket, "localhost:8080")
     );
+    let bare = Endpoint::parse("localhost:7878").expect("bare");
+    assert_eq!(
+        (bare.kind, bare.authority()),
+        (TransportKind::Tcp, "localhost:7878")
+    );
     assert_eq!(
         Endpoint::parse("ws://[::1]:80").expect("v6").url,
         "ws://[::1]:80/"
@@ -49,6 +54,8 @@ fn endpoints_parse() {
         "tcp://x:99999",
         "tcp://x:1/path",
         "wss://x:1/ws",
+        "localhost",
+        "x:1/ws",
     ] {
         assert!(
             matches!(Endpoint::parse(bad), Err(ConnError::BadUrl(_))),

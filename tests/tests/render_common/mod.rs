@@ -47,9 +47,11 @@ pub fn data_or_shared(local: &str, shared: &str) -> Option<PathBuf> {
     }
 }
 
-/// A server streaming one archive built from `source`.
+/// A server streaming one archive built from `source`, on raw TCP and WebSocket.
 pub struct RenderServer {
     pub addr: SocketAddr,
+    /// The HTTP listener (WebSocket at `/ws`).
+    pub http_addr: SocketAddr,
     _dir: tempfile::TempDir,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -86,12 +88,17 @@ impl RenderServer {
                 let tcp = tokio::net::TcpListener::bind("127.0.0.1:0")
                     .await
                     .expect("bind");
-                addr_tx
-                    .send(tcp.local_addr().expect("addr"))
-                    .expect("send addr");
+                let http = tokio::net::TcpListener::bind("127.0.0.1:0")
+                    .await
+                    .expect("bind");
+                let addrs = (
+                    tcp.local_addr().expect("addr"),
+                    http.local_addr().expect("addr"),
+                );
+                addr_tx.send(addrs).expect("send addr");
                 let listeners = Listeners {
                     tcp: Some(tcp),
-                    http: None,
+                    http: Some(http),
                 };
                 net::run(listeners, state, async move {
                     let _ = stopped.await;
@@ -99,11 +106,12 @@ impl RenderServer {
                 .await;
             });
         });
-        let addr = addr_rx
+        let (addr, http_addr) = addr_rx
             .recv_timeout(Duration::from_secs(30))
             .expect("server address");
         RenderServer {
             addr,
+            http_addr,
             _dir: dir,
             stop: Some(stop),
             thread: Some(thread),
@@ -112,6 +120,10 @@ impl RenderServer {
 
     pub fn url(&self) -> String {
         format!("tcp://{}", self.addr)
+    }
+
+    pub fn ws_url(&self) -> String {
+        format!("ws://{}/ws", self.http_addr)
     }
 }
 
