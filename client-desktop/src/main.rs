@@ -5,6 +5,7 @@
 mod load;
 mod probe;
 mod render_cmd;
+mod render_dp;
 mod stream;
 mod view_cmd;
 

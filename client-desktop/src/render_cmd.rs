@@ -17,6 +17,8 @@ use clap::{Args, ValueEnum};
 use glam::Vec3;
 use serde::Serialize;
 
+use crate::render_dp::{self, DpPrimitiveArg};
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum BackendArg {
     Gpu,
@@ -72,6 +74,9 @@ pub struct RenderArgs {
     /// Give up waiting for convergence after this many seconds.
     #[arg(long, default_value_t = 120)]
     pub timeout_s: u64,
+    /// Differential-point models: the primitive each DP is drawn as (§5.1, §6.1).
+    #[arg(long, value_enum, default_value = "differential")]
+    pub dp_primitive: DpPrimitiveArg,
 }
 
 #[derive(Debug, Serialize)]
@@ -156,6 +161,45 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     let started = Instant::now();
     let views_sent = client.converge(&camera, size, None, Duration::from_secs(args.timeout_s))?;
     let converge_s = started.elapsed().as_secs_f64();
+    let session = client.session().context("no session")?;
+    if session.is_differential() {
+        let software = args.backend == BackendArg::Software;
+        let dp = render_dp::render(
+            session,
+            &camera,
+            size,
+            software,
+            args.dp_primitive.into(),
+            args.frames,
+        )?;
+        dp.image.save_png(&args.out)?;
+        return Ok(RenderReport {
+            model: info.name.clone(),
+            server: args.server.clone(),
+            size,
+            camera,
+            backend: if software { "software" } else { "gpu" }.to_owned(),
+            device: dp.device,
+            views_sent,
+            updates: client.stats.updates,
+            splits: client.stats.splits,
+            merges: client.stats.merges,
+            payload_bytes: client.stats.payload_bytes,
+            bytes_received: client.link().bytes_in(),
+            bytes_sent: client.link().bytes_out(),
+            converge_s,
+            cut_len: session.cut_len(),
+            nodes_drawn: dp.drawn,
+            visible_nodes: Some(dp.dps),
+            generated_points: None,
+            uploaded_node_bytes: dp.uploaded_bytes,
+            uploaded_point_bytes: 0,
+            render_s: dp.render_s,
+            frame_ms: dp.frame_ms,
+            covered_pixels: dp.image.covered_pixels(),
+            out: args.out.clone(),
+        });
+    }
     let backend = match args.backend {
         BackendArg::Gpu => Backend::Gpu,
         BackendArg::Cpu => Backend::Cpu,
@@ -168,7 +212,6 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
             HeadlessRenderer::new(Backend::Software)?
         }
     };
-    let session = client.session().context("no session")?;
     let synced = sync_store(renderer.nodes(), session);
     if let Some((id, why)) = synced.failed.first() {
         tracing::warn!(
@@ -242,11 +285,14 @@ pub fn main(args: &RenderArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
+        let drawn = match report.generated_points {
+            Some(points) => format!("{points} points"),
+            None => format!("{} differential points drawn", report.nodes_drawn),
+        };
         eprintln!(
-            "{}: {} nodes, {} points, {:.2} s to converge, {:.3} s to render on {} -> {}",
+            "{}: {} nodes, {drawn}, {:.2} s to converge, {:.3} s to render on {} -> {}",
             report.model,
             report.cut_len,
-            report.generated_points.unwrap_or(0),
             report.converge_s,
             report.render_s,
             report.device,

@@ -323,7 +323,11 @@ impl<T: Transport> WebStream<T> {
                 .find(|m| m.kind == ModelKind::Statistical)
             {
                 Some(m) => m.name.clone(),
-                None => return self.fail("the server lists no statistical-point model".into()),
+                // Without ?model=, a statistical model first, else whatever there is.
+                None => match self.models.first() {
+                    Some(m) => m.name.clone(),
+                    None => return self.fail("the server lists no model".into()),
+                },
             },
         };
         self.session = None;
@@ -349,9 +353,6 @@ impl<T: Transport> WebStream<T> {
                 }
             }
             ServerMsg::ModelInfo(info) => {
-                if info.codec.kind != ModelKind::Statistical {
-                    return self.fail(format!("{} is not a statistical-point model", info.name));
-                }
                 if self.status == Status::Resuming {
                     if self.session.as_ref().is_some_and(|s| s.info() == &info) {
                         return;

@@ -17,6 +17,7 @@ use egui::{Color32, Rect, Sense};
 use glam::Vec3;
 
 use super::dom;
+use super::dp_painter::DpPainter;
 use super::net::Net;
 use super::painter::ViewPainter;
 use super::panels;
@@ -31,6 +32,8 @@ pub struct WebApp {
     pub params: PageParams,
     pub net: Rc<Net>,
     pub painter: ViewPainter,
+    /// Draws the cut of a differential-point model (made when one opens).
+    pub dp: Option<DpPainter>,
     pub settings: RenderSettings,
     pub orbit: OrbitCamera,
     model_frame: Option<ModelFrame>,
@@ -63,6 +66,7 @@ impl WebApp {
             net: Net::new(&url, params.model.clone(), cc.egui_ctx.clone()),
             params,
             painter,
+            dp: None,
             settings,
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
             model_frame: None,
@@ -110,9 +114,25 @@ impl WebApp {
         let stream = self.net.stream();
         let Some(session) = stream.session() else {
             self.painter.store().clear();
+            if let Some(dp) = self.dp.as_mut() {
+                let _ = dp.set_dps(&[], None);
+            }
             self.cut_revision += 1;
             return;
         };
+        if session.is_differential() {
+            let (dps, colors): (Vec<_>, Vec<_>) =
+                session.cut_dps().map(|d| (d.node, d.color)).unzip();
+            let colors: Option<Vec<[u8; 3]>> = colors.into_iter().collect();
+            let painter = self
+                .dp
+                .get_or_insert_with(|| DpPainter::new(self.painter.dp_gpu()));
+            if painter.set_dps(&dps, colors.as_deref()).is_err() {
+                self.store_errors += 1;
+            }
+            self.cut_revision += 1;
+            return;
+        }
         let store = self.painter.store();
         let stale: Vec<NodeId> = store
             .iter()
@@ -145,6 +165,9 @@ impl WebApp {
         };
         self.orbit = OrbitCamera::fit(lo, hi, up);
         self.model_frame = Some(ModelFrame::of(info));
+        if info.codec.kind != cas_protocol::quant::ModelKind::Differential {
+            self.dp = None;
+        }
         self.path_frame = 0;
         self.last_sent = None;
     }
@@ -199,7 +222,11 @@ impl WebApp {
         let r = &mut self.report;
         r.event = event.to_owned();
         r.backend = self.painter.backend.label().to_owned();
-        r.generation = self.painter.generation(&self.settings).to_owned();
+        r.generation = match &self.dp {
+            Some(dp) if dp.is_gpu() => "gpu".to_owned(),
+            Some(_) => "cpu".to_owned(),
+            None => self.painter.generation(&self.settings).to_owned(),
+        };
         r.adapter = self.painter.adapter.clone();
         r.status = s.status().label();
         r.model = s
@@ -207,8 +234,16 @@ impl WebApp {
             .map(|x| x.info().name.clone())
             .unwrap_or_default();
         r.nodes_in_cut = s.session().map_or(0, |x| x.cut_len());
-        r.frames_drawn = self.painter.frames_drawn;
-        r.points_drawn = self.painter.points_drawn;
+        match &self.dp {
+            Some(dp) => {
+                r.frames_drawn = dp.frames_drawn;
+                r.points_drawn = dp.drawn;
+            }
+            None => {
+                r.frames_drawn = self.painter.frames_drawn;
+                r.points_drawn = self.painter.points_drawn;
+            }
+        }
         r.bytes_received = s.bytes_in();
         r.bytes_sent = s.bytes_out();
         r.connection_bytes_received = s.connection_bytes_in();
@@ -256,7 +291,13 @@ impl WebApp {
             .rect_filled(rect, 0.0, Color32::from_rgb(r, g, b));
         let camera = self.camera();
         // Nothing to draw before the first nodes: skip the (software) clear of the frame.
-        let texture = if self.painter.node_count() > 0 {
+        let drawn_nodes = match &self.dp {
+            Some(dp) => dp.len(),
+            None => self.painter.node_count(),
+        };
+        let texture = if let Some(dp) = self.dp.as_mut().filter(|d| d.len() > 0) {
+            dp.draw(ui.ctx(), &camera, viewport_px, self.cut_revision)
+        } else if self.dp.is_none() && self.painter.node_count() > 0 {
             self.painter.draw(
                 ui.ctx(),
                 &camera,
@@ -270,7 +311,7 @@ impl WebApp {
         if let Some(id) = texture {
             let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
             ui.painter().image(id, rect, uv, Color32::WHITE);
-            if self.first_image_ms.is_none() && self.painter.node_count() > 0 {
+            if self.first_image_ms.is_none() && drawn_nodes > 0 {
                 self.first_image_ms = Some(now_ms);
             }
         }

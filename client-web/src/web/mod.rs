@@ -4,6 +4,7 @@
 
 mod app;
 mod dom;
+mod dp_painter;
 mod net;
 mod painter;
 mod panels;

@@ -14,6 +14,8 @@ use cas_client::render::{
 use cas_protocol::msg::Camera;
 use egui::TextureId;
 
+use super::dp_painter::DpGpu;
+
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
 /// The graphics API egui (and the view) draws with.
@@ -50,6 +52,7 @@ struct GpuView {
     egui: Arc<egui::mutex::RwLock<eframe::egui_wgpu::Renderer>>,
     renderer: Renderer,
     image: EguiTarget,
+    msaa: u32,
 }
 
 struct CpuView {
@@ -139,6 +142,7 @@ impl ViewPainter {
                     egui: rs.renderer.clone(),
                     renderer,
                     image: EguiTarget::default(),
+                    msaa,
                 })),
                 backend,
                 adapter,
@@ -162,6 +166,20 @@ impl ViewPainter {
 
     pub fn is_gpu(&self) -> bool {
         matches!(self.kind, Kind::Gpu(_))
+    }
+
+    /// The device handles a differential-point painter draws with, on the GPU path.
+    pub fn dp_gpu(&self) -> Option<DpGpu> {
+        match &self.kind {
+            Kind::Gpu(g) => Some(DpGpu {
+                device: g.device.clone(),
+                queue: g.queue.clone(),
+                egui: g.egui.clone(),
+                format: FORMAT,
+                msaa: g.msaa,
+            }),
+            Kind::Cpu(_) => None,
+        }
     }
 
     pub fn store(&mut self) -> &mut NodeStore {

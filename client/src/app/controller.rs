@@ -45,6 +45,8 @@ pub struct ViewRequest {
 pub struct Pumped {
     /// A model was opened: refit the camera (the store was already cleared and refilled).
     pub model_opened: bool,
+    /// Updates were applied (or a model opened): the session's cut may have changed.
+    pub cut_changed: bool,
 }
 
 pub struct Controller {
@@ -231,6 +233,7 @@ impl Controller {
                 );
             }
         }
+        out.cut_changed = out.model_opened || applied > 0;
         if let (Some(store), Some(session)) = (store, client.session()) {
             if out.model_opened {
                 store.clear();

@@ -13,7 +13,6 @@ use cas_protocol::msg::{
     Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, ServerMsg, Update,
     View, ViewMode,
 };
-use cas_protocol::quant::ModelKind;
 use cas_protocol::{NodeId, SpNode};
 use thiserror::Error;
 
@@ -31,8 +30,6 @@ pub enum StreamError {
     Unexpected(String),
     #[error("timed out waiting for {0}")]
     Timeout(&'static str),
-    #[error("model {0:?} holds differential points; this viewer draws statistical points")]
-    WrongKind(String),
     #[error("bad update: {0}")]
     Session(#[from] SessionError),
     #[error("no model is open")]
@@ -203,10 +200,9 @@ impl StreamClient {
             .ok_or(StreamError::NoModel)
     }
 
+    /// Statistical and differential models alike: the session decodes either kind (a
+    /// differential model with unusable codec parameters fails on its first Update).
     fn accept_info(&mut self, info: ModelInfo) -> Result<(), StreamError> {
-        if info.codec.kind != ModelKind::Statistical {
-            return Err(StreamError::WrongKind(info.name));
-        }
         self.session = Some(ClientSession::new(info));
         self.models_opened += 1;
         Ok(())
@@ -333,6 +329,11 @@ pub struct StoreSync {
 /// hold yet, frees the slots of nodes that left the cut.
 pub fn sync_store(store: &mut NodeStore, session: &ClientSession) -> StoreSync {
     let mut report = StoreSync::default();
+    if session.is_differential() {
+        // DPs are drawn by the DP renderer (`sync_dps`); nothing of them goes here.
+        store.clear();
+        return report;
+    }
     let stale: Vec<NodeId> = store
         .iter()
         .map(|(_, s)| s.id)
@@ -359,6 +360,21 @@ pub fn sync_store(store: &mut NodeStore, session: &ClientSession) -> StoreSync {
         }
     }
     report
+}
+
+/// Makes `store` hold exactly the session's cut of differential points (unchanged slots are
+/// not re-uploaded by the renderer). Nothing for a statistical model.
+pub fn sync_dps(
+    store: &mut crate::render::dp::DpStore,
+    session: &ClientSession,
+) -> Result<(), crate::render::dp::DpStoreError> {
+    if !session.is_differential() {
+        store.clear();
+        return Ok(());
+    }
+    let (dps, colors): (Vec<_>, Vec<_>) = session.cut_dps().map(|d| (d.node, d.color)).unzip();
+    let colors: Option<Vec<[u8; 3]>> = colors.into_iter().collect();
+    store.set_dps(&dps, colors.as_deref())
 }
 
 #[cfg(test)]

@@ -14,8 +14,9 @@ use glam::Vec3;
 use super::controller::{Controller, ViewRequest};
 use super::input::{self, ViewInput};
 use super::panels;
-use super::stream::StreamClient;
+use super::stream::{StreamClient, sync_dps};
 use crate::egui_target::EguiTarget;
+use crate::render::dp::{DpFrameStats, DpRenderSettings, DpRenderer};
 use crate::render::orbit::{OrbitCamera, UpAxis};
 use crate::render::{FrameStats, RenderSettings, Renderer};
 
@@ -39,6 +40,8 @@ struct GpuView {
     queue: wgpu::Queue,
     egui: std::sync::Arc<egui::mutex::RwLock<eframe::egui_wgpu::Renderer>>,
     renderer: Renderer,
+    /// Draws differential-point models (§5.1).
+    dp: DpRenderer,
     image: EguiTarget,
 }
 
@@ -47,6 +50,8 @@ struct GpuView {
 pub struct LiveStats {
     pub frame_ms: f64,
     pub frame: FrameStats,
+    /// The last frame of a differential-point model.
+    pub dp: DpFrameStats,
 }
 
 pub struct Viewer {
@@ -56,6 +61,8 @@ pub struct Viewer {
     gpu: Option<GpuView>,
     pub orbit: OrbitCamera,
     pub settings: RenderSettings,
+    /// How differential-point models are drawn (primitive, shading).
+    pub dp_settings: DpRenderSettings,
     pub on_demand: bool,
     pub window_px: Option<[u32; 4]>,
     pub budget_on: bool,
@@ -79,12 +86,16 @@ impl Viewer {
             } else {
                 1
             };
-            match Renderer::new(&rs.device, &rs.queue, FORMAT, msaa) {
-                Ok(renderer) => Some(GpuView {
+            let renderers = Renderer::new(&rs.device, &rs.queue, FORMAT, msaa).and_then(|r| {
+                DpRenderer::new(&rs.device, &rs.queue, FORMAT, msaa).map(|dp| (r, dp))
+            });
+            match renderers {
+                Ok((renderer, dp)) => Some(GpuView {
                     device: rs.device.clone(),
                     queue: rs.queue.clone(),
                     egui: rs.renderer.clone(),
                     renderer,
+                    dp,
                     image: EguiTarget::default(),
                 }),
                 Err(e) => {
@@ -115,6 +126,7 @@ impl Viewer {
             gpu,
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
             settings: RenderSettings::default(),
+            dp_settings: DpRenderSettings::default(),
             on_demand: false,
             window_px: None,
             budget_on: false,
@@ -165,16 +177,47 @@ impl Viewer {
             budget_bytes: self.budget_on.then(|| self.budget_kib.saturating_mul(1024)),
         };
         let store = self.gpu.as_mut().map(|g| g.renderer.nodes());
-        if self.ctl.pump(None, store, Some(view)).model_opened {
+        let pumped = self.ctl.pump(None, store, Some(view));
+        if pumped.cut_changed
+            && let (Some(g), Some(session)) = (
+                self.gpu.as_mut(),
+                self.ctl.client().and_then(StreamClient::session),
+            )
+            && let Err(e) = sync_dps(g.dp.dps(), session)
+        {
+            self.ctl.error = Some(format!("differential points: {e}"));
+        }
+        if pumped.model_opened {
             self.fit_new_model();
         }
     }
 
+    /// Whether the open model holds differential points.
+    pub fn is_differential(&self) -> bool {
+        self.ctl
+            .client()
+            .and_then(StreamClient::session)
+            .is_some_and(|s| s.is_differential())
+    }
+
     /// Renders into the offscreen texture and returns its egui id.
     fn draw(&mut self, viewport_px: [u32; 2]) -> Option<TextureId> {
+        let differential = self.is_differential();
         let g = self.gpu.as_mut()?;
         let target = g.image.ensure(&g.device, &g.egui, viewport_px, FORMAT)?;
         let mut encoder = g.device.create_command_encoder(&Default::default());
+        if differential {
+            let stats = g.dp.render(
+                &mut encoder,
+                &self.orbit.camera(),
+                viewport_px,
+                &self.dp_settings,
+                &target.view,
+            );
+            g.queue.submit([encoder.finish()]);
+            self.stats.dp = stats;
+            return g.image.texture();
+        }
         g.renderer.render(
             &mut encoder,
             &self.orbit.camera(),

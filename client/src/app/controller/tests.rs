@@ -322,7 +322,7 @@ fn an_unknown_node_keeps_the_last_cut_on_screen_and_reconnect_works() {
 }
 
 #[test]
-fn a_model_of_the_wrong_kind_is_refused_visibly() {
+fn a_differential_model_that_cannot_decode_is_refused_visibly() {
     let (url, server) = fake_server(|p| {
         p.expect_hello();
         p.welcome();
@@ -333,7 +333,7 @@ fn a_model_of_the_wrong_kind_is_refused_visibly() {
     let mut store = NodeStore::new();
     ctl.connect_and_open("fake");
     pump_until(&mut ctl, &mut store, |c| c.error.is_some());
-    assert!(shows(&mut ctl, "differential points"), "{:?}", ctl.error);
+    assert!(shows(&mut ctl, "cannot decode nodes"), "{:?}", ctl.error);
     assert_eq!(store.len(), 0);
     server.join().expect("server");
     let server = connect_good(&mut ctl, &mut store);

@@ -179,9 +179,16 @@ fn unknown_node_is_a_typed_error_and_the_store_keeps_the_last_cut() {
 }
 
 #[test]
-fn a_differential_model_is_refused_with_a_clear_error() {
+fn a_differential_model_without_dp_parameters_is_a_clear_error() {
     let url = fake_server(ModelKind::Differential, Vec::new());
     let mut client = StreamClient::connect(&url, "test").expect("connect");
     let err = client.open("fake").map(|_| ()).expect_err("must refuse");
-    assert!(matches!(err, StreamError::WrongKind(_)), "{err}");
+    assert!(
+        matches!(
+            err,
+            StreamError::Session(SessionError::UnusableCodec { .. })
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("no DP codec parameters"), "{err}");
 }

@@ -10,7 +10,7 @@
 //! Quads with a corner behind the eye's plane (w ≤ 0) are skipped instead of clipped: DPs are
 //! small, and the GPU would clip such a quad at the near plane anyway.
 
-use std::time::Instant;
+use web_time::Instant;
 
 use cas_protocol::dp::DpNode;
 use cas_protocol::msg::Camera;
