@@ -38,8 +38,9 @@ enum Path {
 /// See the module docs.
 pub struct DpPainter {
     path: Path,
-    settings: DpRenderSettings,
-    last: Option<(Camera, [u32; 2], u64)>,
+    /// Primitive and shading; a change redraws.
+    pub settings: DpRenderSettings,
+    last: Option<(Camera, [u32; 2], u64, DpRenderSettings)>,
     pub frames_drawn: u64,
     /// DPs drawn in the last frame.
     pub drawn: u64,
@@ -103,8 +104,8 @@ impl DpPainter {
         viewport_px: [u32; 2],
         cut_revision: u64,
     ) -> Option<TextureId> {
-        let key = (*camera, viewport_px, cut_revision);
-        let fresh = self.last != Some(key);
+        let key = (*camera, viewport_px, cut_revision, self.settings.clone());
+        let fresh = self.last.as_ref() != Some(&key);
         self.last = Some(key);
         match &mut self.path {
             Path::Gpu(g) => {

@@ -3,6 +3,7 @@
 //! lighting) and the stats — backend and generation path first, so which one is active is
 //! always in view.
 
+use cas_client::render::dp::DpPrimitive;
 use cas_client::render::{Generation, RenderMode, Sampling};
 use egui::{Color32, RichText, Slider};
 
@@ -45,43 +46,63 @@ pub fn side_panel(app: &mut WebApp, ui: &mut egui::Ui) {
             app.painter.backend.label(),
             app.painter.adapter
         ));
-        let generation = match app.painter.generation(&app.settings) {
-            "gpu" => "GPU generation (compute pass)".to_owned(),
-            _ => match &app.painter.cpu_reason {
-                Some(why) => format!("CPU generation, software raster ({why})"),
-                None => "CPU generation, uploaded".to_owned(),
-            },
-        };
-        ui.label(generation);
-        ui.separator();
-        ui.heading("view");
-        let s = &mut app.settings;
-        egui::ComboBox::from_label("render")
-            .selected_text(s.mode.label())
-            .show_ui(ui, |ui| {
-                for m in RenderMode::ALL {
-                    ui.selectable_value(&mut s.mode, m, m.label());
-                }
+        if let Some(dp) = app.dp.as_mut() {
+            ui.label(if dp.is_gpu() {
+                "differential points: DP renderer (per-pixel eq. 5.3 normals)"
+            } else {
+                "differential points: software rasteriser (no storage buffers here)"
             });
-        if app.painter.is_gpu() {
+            ui.separator();
+            ui.heading("view");
+            let s = &mut dp.settings;
+            egui::ComboBox::from_label("primitive")
+                .selected_text(s.primitive.label())
+                .show_ui(ui, |ui| {
+                    for p in DpPrimitive::ALL {
+                        ui.selectable_value(&mut s.primitive, p, p.label());
+                    }
+                });
+            ui.checkbox(&mut s.backface_cull, "back-face culling");
+        } else {
+            let generation = match app.painter.generation(&app.settings) {
+                "gpu" => "GPU generation (compute pass)".to_owned(),
+                _ => match &app.painter.cpu_reason {
+                    Some(why) => format!("CPU generation, software raster ({why})"),
+                    None => "CPU generation, uploaded".to_owned(),
+                },
+            };
+            ui.label(generation);
+            ui.separator();
+            ui.heading("view");
+            let s = &mut app.settings;
+            egui::ComboBox::from_label("render")
+                .selected_text(s.mode.label())
+                .show_ui(ui, |ui| {
+                    for m in RenderMode::ALL {
+                        ui.selectable_value(&mut s.mode, m, m.label());
+                    }
+                });
+            if app.painter.is_gpu() {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut s.generation, Generation::Gpu, "GPU gen");
+                    ui.selectable_value(&mut s.generation, Generation::Cpu, "CPU gen");
+                });
+            }
             ui.horizontal(|ui| {
-                ui.selectable_value(&mut s.generation, Generation::Gpu, "GPU gen");
-                ui.selectable_value(&mut s.generation, Generation::Cpu, "CPU gen");
+                ui.selectable_value(&mut s.sampling, Sampling::Quasi, "quasi");
+                ui.selectable_value(&mut s.sampling, Sampling::Pseudo, "pseudo");
             });
+            ui.add(Slider::new(&mut s.point_size_px, 0.5..=6.0).text("point px"));
+            ui.checkbox(&mut s.shading.lit, "lit");
+            ui.checkbox(&mut s.backface_cull, "back-face culling");
         }
-        ui.horizontal(|ui| {
-            ui.selectable_value(&mut s.sampling, Sampling::Quasi, "quasi");
-            ui.selectable_value(&mut s.sampling, Sampling::Pseudo, "pseudo");
-        });
-        ui.add(Slider::new(&mut s.point_size_px, 0.5..=6.0).text("point px"));
-        ui.checkbox(&mut s.shading.lit, "lit");
-        ui.checkbox(&mut s.backface_cull, "back-face culling");
         ui.separator();
         ui.heading("stats");
         let r = &app.report;
         ui.label(format!("{:.1} ms/frame", app.frame_ms));
         ui.label(format!("cut {} nodes", r.nodes_in_cut));
-        ui.label(format!("points {}", r.points_drawn));
+        let drawn = if app.dp.is_some() { "DPs" } else { "points" };
+        ui.label(format!("{drawn} {}", r.points_drawn));
         ui.label(format!("frames drawn {}", r.frames_drawn));
         ui.label(format!(
             "received {:.1} KiB (this link {:.1} KiB)",
