@@ -156,6 +156,12 @@ fn build_inspect_eval_on_bunny() {
     let depth = num(&info, "max_depth");
     assert!(depth >= leaves.log2().ceil() && depth <= 40.0, "{info}");
     assert_eq!(num(&info, "bytes_per_node"), 13.0, "bunny has no colour");
+    // A 7 K-node tree gets one σ class per 16 nodes at most, not 4096 (startup bytes).
+    let classes = num(&info, "codebook_sigma_p");
+    assert!(
+        classes >= 64.0 && classes <= (nodes / 16.0).ceil(),
+        "{info}"
+    );
     // The 2-means split is forced back inside 30–70 % (§3.2.1), so no split is worse than
     // 7/3, and the mean is far lower: the thesis reports APR 1.17–1.24 and σAPR 1.06–1.16.
     let (apr, sigma_apr) = (num(&info, "apr"), num(&info, "sigma_apr"));

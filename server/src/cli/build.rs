@@ -30,7 +30,8 @@ pub struct BuildArgs {
     /// Nodes with fewer points than this become leaves (6..=30).
     #[arg(long, default_value_t = 16, value_name = "N")]
     pub leaf_size: usize,
-    /// Codebook sizes for σ_p, σ_n, σ_c (at most 4096, 4096, 64).
+    /// Largest codebook sizes for σ_p, σ_n, σ_c (at most 4096, 4096, 64); small trees get
+    /// one σ_p/σ_n class per 16 nodes at most.
     #[arg(long, value_name = "P,N,C", value_parser = parse_codebook_sizes, default_value = "4096,4096,64")]
     pub codebook_sizes: [usize; 3],
     /// Ignore the input's colours (13-byte nodes instead of 17).
@@ -234,7 +235,7 @@ pub fn build_archive(
     );
 
     let codebooks = phase("classify", progress, &mut times, || {
-        build_codebooks(&tree.nodes, opts.params.codebook_sizes)
+        build_codebooks(&tree.nodes, opts.params.codebook_sizes_for(tree.len()))
     });
     let has_color = tree.nodes.first().is_some_and(|n| n.color.is_some());
     let codec = ModelCodec {

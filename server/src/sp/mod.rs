@@ -31,7 +31,8 @@ pub const LEAF_SIZE_RANGE: std::ops::RangeInclusive<usize> = 6..=30;
 pub struct BuildParams {
     /// Stop splitting at nodes with fewer points than this (6..=30, default 16).
     pub leaf_size: usize,
-    /// Codebook sizes for σ_p, σ_n, σ_c (≤ 4096, 4096, 64).
+    /// Largest codebook sizes for σ_p, σ_n, σ_c (≤ 4096, 4096, 64); a small tree gets fewer
+    /// classes ([`BuildParams::codebook_sizes_for`]).
     pub codebook_sizes: [usize; 3],
     /// Build colour Gaussians when the input has colour.
     pub color: bool,
@@ -50,7 +51,22 @@ impl Default for BuildParams {
     }
 }
 
+/// A tree gets at most one σ_p or σ_n class per this many nodes (and one σ_c class per four
+/// times as many). The codebooks travel to every client at startup (12 B per σ_p class), so
+/// 4096 classes for a 7 K-node bunny would cost about as much as its node records; measured on
+/// the bunny, 426 classes instead of 4096 change PSNR by under 0.1 dB at every level.
+pub const NODES_PER_CLASS: usize = 16;
+
 impl BuildParams {
+    /// The codebook sizes for a tree of `nodes` nodes: `codebook_sizes` capped at
+    /// `nodes / NODES_PER_CLASS` (at least 64 for σ_p and σ_n, 8 for σ_c).
+    pub fn codebook_sizes_for(&self, nodes: usize) -> [usize; 3] {
+        let [p, n, c] = self.codebook_sizes;
+        let cap = (nodes / NODES_PER_CLASS).max(64);
+        let cap_c = (nodes / (4 * NODES_PER_CLASS)).max(8);
+        [p.min(cap), n.min(cap), c.min(cap_c)]
+    }
+
     /// Rejects settings outside the ranges the thesis and the code format allow.
     pub fn validate(&self) -> Result<(), BuildError> {
         if !LEAF_SIZE_RANGE.contains(&self.leaf_size) {
