@@ -14,7 +14,7 @@ use glam::Vec3;
 use super::controller::{Controller, ViewRequest};
 use super::input::{self, ViewInput};
 use super::panels;
-use super::stream::{StreamClient, sync_dps};
+use super::stream::{StreamClient, sync_dps, sync_store};
 use crate::egui_target::EguiTarget;
 use crate::render::dp::{DpFrameStats, DpRenderSettings, DpRenderer};
 use crate::render::orbit::{OrbitCamera, UpAxis};
@@ -68,6 +68,10 @@ pub struct Viewer {
     pub budget_on: bool,
     pub budget_kib: u32,
     pub msaa_note: String,
+    /// Whether the adapter can multisample the view 4×.
+    pub msaa_available: bool,
+    /// The user's MSAA choice (1 or 4); applied by [`Viewer::apply_msaa`].
+    pub msaa_wanted: u32,
     pub stats: LiveStats,
     last_frame: Instant,
     drag_start: Option<egui::Pos2>,
@@ -79,13 +83,12 @@ pub struct Viewer {
 impl Viewer {
     pub fn new(cc: &eframe::CreationContext<'_>, options: ViewerOptions) -> Self {
         let mut error = None;
-        let gpu = cc.wgpu_render_state.as_ref().and_then(|rs| {
+        let msaa_available = cc.wgpu_render_state.as_ref().is_some_and(|rs| {
             let f = rs.adapter.get_texture_format_features(FORMAT);
-            let msaa = if f.flags.sample_count_supported(4) {
-                4
-            } else {
-                1
-            };
+            f.flags.sample_count_supported(4)
+        });
+        let gpu = cc.wgpu_render_state.as_ref().and_then(|rs| {
+            let msaa = if msaa_available { 4 } else { 1 };
             let renderers = Renderer::new(&rs.device, &rs.queue, FORMAT, msaa).and_then(|r| {
                 DpRenderer::new(&rs.device, &rs.queue, FORMAT, msaa).map(|dp| (r, dp))
             });
@@ -132,6 +135,8 @@ impl Viewer {
             budget_on: false,
             budget_kib: 64,
             msaa_note,
+            msaa_available,
+            msaa_wanted: if msaa_available { 4 } else { 1 },
             stats: LiveStats::default(),
             last_frame: Instant::now(),
             drag_start: None,
@@ -189,6 +194,35 @@ impl Viewer {
         }
         if pumped.model_opened {
             self.fit_new_model();
+        }
+    }
+
+    /// Rebuilds both renderers when the MSAA choice changed (the sample count is part of
+    /// their pipelines) and refills their stores from the session's cut.
+    pub fn apply_msaa(&mut self) {
+        let Some(g) = self.gpu.as_mut() else { return };
+        if g.renderer.msaa() == self.msaa_wanted {
+            return;
+        }
+        let rebuilt = Renderer::new(&g.device, &g.queue, FORMAT, self.msaa_wanted).and_then(|r| {
+            DpRenderer::new(&g.device, &g.queue, FORMAT, self.msaa_wanted).map(|dp| (r, dp))
+        });
+        match rebuilt {
+            Ok((renderer, dp)) => {
+                g.renderer = renderer;
+                g.dp = dp;
+                self.msaa_note = format!("MSAA {}x", self.msaa_wanted);
+                if let Some(session) = self.ctl.client().and_then(StreamClient::session) {
+                    sync_store(g.renderer.nodes(), session);
+                    if let Err(e) = sync_dps(g.dp.dps(), session) {
+                        self.ctl.error = Some(format!("differential points: {e}"));
+                    }
+                }
+            }
+            Err(e) => {
+                self.ctl.error = Some(format!("renderer: {e}"));
+                self.msaa_wanted = g.renderer.msaa();
+            }
         }
     }
 
@@ -285,6 +319,7 @@ impl Viewer {
             self.ctl.camera_dirty = true;
         }
         self.ctl.camera_dirty |= camera_moved;
+        self.apply_msaa();
         self.pump_stream(viewport_px);
         if let Some(id) = self.draw(viewport_px) {
             let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
