@@ -45,6 +45,25 @@ fn non_background_pixels(path: &std::path::Path) -> usize {
 
 #[test]
 fn viewer_window_connects_and_shows_the_model() {
+    let Some(source) = data_or_shared("bunny.obj", "meshes/bunny.obj") else {
+        return;
+    };
+    let server = RenderServer::start("bunny", &source);
+    viewer_shows(&server, "bunny", 0);
+}
+
+/// The same window on a differential-point model: the DP renderer draws the streamed cut.
+#[test]
+fn viewer_window_shows_a_differential_model() {
+    let Some(source) = data_or_shared("bunny.obj", "meshes/bunny.obj") else {
+        return;
+    };
+    let server = RenderServer::start_differential("bunny-dp", &source);
+    viewer_shows(&server, "bunny-dp", 1);
+}
+
+/// Runs the viewer under its own Xvfb display on `model` and checks both screenshots.
+fn viewer_shows(server: &RenderServer, model: &str, display_offset: u32) {
     let Some(bin) = desktop_binary() else {
         println!("cas-desktop binary not built; skipping the window test");
         return;
@@ -53,12 +72,8 @@ fn viewer_window_connects_and_shows_the_model() {
         println!("Xvfb or ImageMagick import missing; skipping the window test");
         return;
     }
-    let Some(source) = data_or_shared("bunny.obj", "meshes/bunny.obj") else {
-        return;
-    };
-    let server = RenderServer::start("bunny", &source);
     let dir = tempfile::tempdir().expect("tempdir");
-    let display = format!(":{}", 90 + std::process::id() % 9);
+    let display = format!(":{}", 90 + 2 * (std::process::id() % 9) + display_offset);
     let mut xvfb = Command::new("Xvfb")
         .args([
             display.as_str(),
@@ -80,7 +95,7 @@ fn viewer_window_connects_and_shows_the_model() {
             "--server",
             &server.ws_url(),
             "--model",
-            "bunny",
+            model,
             "--exit-after-s",
             "15",
             "--screenshot",

@@ -58,16 +58,36 @@ pub struct RenderServer {
 }
 
 impl RenderServer {
+    /// Serves the statistical archive of `source` as `name`.
     pub fn start(name: &str, source: &Path) -> Self {
+        Self::start_kind(name, source, false)
+    }
+
+    /// Serves the differential archive of the mesh `source` as `name`.
+    pub fn start_differential(name: &str, source: &Path) -> Self {
+        Self::start_kind(name, source, true)
+    }
+
+    fn start_kind(name: &str, source: &Path, differential: bool) -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
         let archive = dir.path().join(format!("{name}.cas"));
-        let opts = BuildOptions {
-            params: cas_server::sp::BuildParams::default(),
-            import: ImportOptions::default(),
-            point_map: false,
-        };
-        build_archive(&[source.to_path_buf()], &opts, &archive, &NoProgress)
-            .expect("build archive");
+        if differential {
+            cas_server::cli::build_dp::build_dp_archive(
+                &[source.to_path_buf()],
+                &cas_server::dp::DpParams::default(),
+                &archive,
+                &NoProgress,
+            )
+            .expect("build DP archive");
+        } else {
+            let opts = BuildOptions {
+                params: cas_server::sp::BuildParams::default(),
+                import: ImportOptions::default(),
+                point_map: false,
+            };
+            build_archive(&[source.to_path_buf()], &opts, &archive, &NoProgress)
+                .expect("build archive");
+        }
         let entry = ModelEntry::load(&archive).expect("load archive");
         let limits = Limits {
             views_per_sec: 10_000.0,
