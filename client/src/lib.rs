@@ -15,3 +15,4 @@ pub mod egui_target;
 pub mod connection;
 pub mod render;
 pub mod session;
+pub mod ui;

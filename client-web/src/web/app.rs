@@ -11,6 +11,8 @@ use std::time::Duration;
 use cas_client::camera_path::{CameraPath, ModelFrame};
 use cas_client::render::RenderSettings;
 use cas_client::render::orbit::{OrbitCamera, UpAxis};
+use cas_client::ui::input;
+use cas_client::ui::settings::StreamingSettings;
 use cas_protocol::msg::{Camera, ViewMode};
 use cas_protocol::{NodeId, SpNode};
 use egui::{Color32, Rect, Sense};
@@ -35,6 +37,11 @@ pub struct WebApp {
     /// Draws the cut of a differential-point model (made when one opens).
     pub dp: Option<DpPainter>,
     pub settings: RenderSettings,
+    /// On-demand mode and byte budget (from `?mode=` and `?budget_kib=`, then the panel).
+    pub streaming: StreamingSettings,
+    /// The refinement window last dragged with ctrl, view pixels `[x, y, w, h]`.
+    window_px: Option<[u32; 4]>,
+    drag_start: Option<egui::Pos2>,
     pub orbit: OrbitCamera,
     model_frame: Option<ModelFrame>,
     pub path_frame: u32,
@@ -48,6 +55,9 @@ pub struct WebApp {
     pub report: PageReport,
     pub store_errors: usize,
     pub frame_ms: f64,
+    /// Bytes received per second, over the last second or so.
+    pub bytes_per_s: f64,
+    rate_mark: (f64, u64),
     last_frame_ms: f64,
     ui_frames: u64,
     app_ready_ms: f64,
@@ -62,12 +72,20 @@ impl WebApp {
         if !painter.is_gpu() {
             settings.generation = cas_client::render::Generation::Cpu;
         }
+        let streaming = StreamingSettings {
+            on_demand: params.mode == PageMode::Demand,
+            budget_on: params.budget_kib.is_some(),
+            budget_kib: params.budget_kib.unwrap_or(64),
+        };
         WebApp {
             net: Net::new(&url, params.model.clone(), cc.egui_ctx.clone()),
             params,
             painter,
             dp: None,
             settings,
+            streaming,
+            window_px: None,
+            drag_start: None,
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
             model_frame: None,
             path_frame: 0,
@@ -81,6 +99,8 @@ impl WebApp {
             report: PageReport::default(),
             store_errors: 0,
             frame_ms: 0.0,
+            bytes_per_s: 0.0,
+            rate_mark: (dom::now_ms(), 0),
             last_frame_ms: dom::now_ms(),
             ui_frames: 0,
             app_ready_ms: dom::now_ms(),
@@ -155,6 +175,20 @@ impl WebApp {
         self.cut_revision += 1;
     }
 
+    /// Fits the camera to the open model again, keeping its up axis.
+    pub fn refit(&mut self) {
+        if let Some(info) = self.net.stream().session().map(|s| s.info().clone()) {
+            let q = &info.codec.quant;
+            let up = self.orbit.up;
+            self.orbit = OrbitCamera::fit(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max), up);
+        }
+    }
+
+    /// A setting the next View carries changed: send it even if the camera did not move.
+    pub fn resend_view(&mut self) {
+        self.last_sent = None;
+    }
+
     fn on_model_opened(&mut self, info: &cas_protocol::msg::ModelInfo) {
         let q = &info.codec.quant;
         let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
@@ -196,13 +230,16 @@ impl WebApp {
         };
         if (changed || !settled) && in_flight == 0 && due {
             let [w, h] = viewport_px;
-            let mode = match self.params.mode {
-                PageMode::View => ViewMode::ViewDependent,
-                PageMode::Demand => ViewMode::OnDemand {
-                    window_px: [w / 4, h / 4, (w / 2).max(1), (h / 2).max(1)],
-                },
+            let mode = if self.streaming.on_demand {
+                // Without a dragged window: the centre half of the view.
+                let window =
+                    self.window_px
+                        .unwrap_or([w / 4, h / 4, (w / 2).max(1), (h / 2).max(1)]);
+                ViewMode::OnDemand { window_px: window }
+            } else {
+                ViewMode::ViewDependent
             };
-            let budget = self.params.budget_bytes();
+            let budget = self.streaming.budget_bytes();
             let sent = self
                 .net
                 .stream_mut()
@@ -274,15 +311,15 @@ impl WebApp {
             (rect.height() * ppp).round().max(1.0) as u32,
         ];
         if self.path().is_none() {
-            let d = response.drag_delta();
-            if response.dragged_by(egui::PointerButton::Primary) {
-                self.orbit.orbit(-d.x * 0.008, d.y * 0.008);
-            } else if response.dragged() {
-                self.orbit.pan(d.x, d.y, rect.height());
+            // The desktop viewer's controls: orbit, pan, zoom, WASD fly, F fit, ctrl-drag window.
+            let input = input::apply(ui, &response, &mut self.orbit, &mut self.drag_start);
+            if input.fit_requested {
+                self.refit();
             }
-            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
-            if response.hovered() && scroll != 0.0 {
-                self.orbit.zoom((-scroll * 0.002).exp());
+            if let Some(w) = input.window_px {
+                self.window_px = Some(w.map(|v| (v as f32 * ppp) as u32));
+                self.streaming.on_demand = true;
+                self.last_sent = None;
             }
         }
         self.drive_views(now_ms, viewport_px);
@@ -314,6 +351,11 @@ impl WebApp {
             if self.first_image_ms.is_none() && drawn_nodes > 0 {
                 self.first_image_ms = Some(now_ms);
             }
+        }
+        if let (Some(start), Some(now)) = (self.drag_start, response.interact_pointer_pos()) {
+            let r = Rect::from_two_pos(start, now);
+            ui.painter()
+                .rect_stroke(r, 0.0, (1.0, Color32::YELLOW), egui::StrokeKind::Inside);
         }
         self.report.viewport_px = viewport_px;
         self.report.view_rect_css = [rect.min.x, rect.min.y, rect.width(), rect.height()];
@@ -351,6 +393,12 @@ impl eframe::App for WebApp {
         };
         self.last_frame_ms = now_ms;
         self.ui_frames += 1;
+        let (mark_ms, mark_bytes) = self.rate_mark;
+        if now_ms - mark_ms >= 1000.0 {
+            let bytes = self.net.stream().bytes_in();
+            self.bytes_per_s = bytes.saturating_sub(mark_bytes) as f64 * 1e3 / (now_ms - mark_ms);
+            self.rate_mark = (now_ms, bytes);
+        }
         self.net.pump();
         let opened = self.net.stream_mut().take_opened();
         if let Some(info) = opened {

@@ -3,9 +3,10 @@
 //! lighting) and the stats — backend and generation path first, so which one is active is
 //! always in view.
 
-use cas_client::render::dp::DpPrimitive;
-use cas_client::render::{Generation, RenderMode, Sampling};
-use egui::{Color32, RichText, Slider};
+use cas_client::render::Generation;
+use cas_client::ui::settings;
+use cas_client::ui::stats::{self, Drawn, StatsView};
+use egui::{Color32, RichText};
 
 use super::app::WebApp;
 use crate::stream::Status;
@@ -46,81 +47,90 @@ pub fn side_panel(app: &mut WebApp, ui: &mut egui::Ui) {
             app.painter.backend.label(),
             app.painter.adapter
         ));
+        ui.label(path_line(app));
+        ui.separator();
+        // From here on the desktop viewer's own widgets.
+        let differential = app.dp.is_some();
         if let Some(dp) = app.dp.as_mut() {
-            ui.label(if dp.is_gpu() {
-                "differential points: DP renderer (per-pixel eq. 5.3 normals)"
-            } else {
-                "differential points: software rasteriser (no storage buffers here)"
-            });
-            ui.separator();
-            ui.heading("view");
-            let s = &mut dp.settings;
-            egui::ComboBox::from_label("primitive")
-                .selected_text(s.primitive.label())
-                .show_ui(ui, |ui| {
-                    for p in DpPrimitive::ALL {
-                        ui.selectable_value(&mut s.primitive, p, p.label());
-                    }
-                });
-            ui.checkbox(&mut s.backface_cull, "back-face culling");
+            settings::dp_settings(ui, &mut dp.settings);
         } else {
-            let generation = match app.painter.generation(&app.settings) {
-                "gpu" => "GPU generation (compute pass)".to_owned(),
-                _ => match &app.painter.cpu_reason {
-                    Some(why) => format!("CPU generation, software raster ({why})"),
-                    None => "CPU generation, uploaded".to_owned(),
-                },
+            let paths: &[Generation] = if app.painter.is_gpu() {
+                &[Generation::Gpu, Generation::Cpu]
+            } else {
+                &[]
             };
-            ui.label(generation);
+            settings::point_settings(ui, &mut app.settings, paths);
+        }
+        if settings::up_axis(ui, &mut app.orbit.up) {
+            app.refit();
+        }
+        if !differential {
             ui.separator();
-            ui.heading("view");
-            let s = &mut app.settings;
-            egui::ComboBox::from_label("render")
-                .selected_text(s.mode.label())
-                .show_ui(ui, |ui| {
-                    for m in RenderMode::ALL {
-                        ui.selectable_value(&mut s.mode, m, m.label());
-                    }
-                });
-            if app.painter.is_gpu() {
-                ui.horizontal(|ui| {
-                    ui.selectable_value(&mut s.generation, Generation::Gpu, "GPU gen");
-                    ui.selectable_value(&mut s.generation, Generation::Cpu, "CPU gen");
-                });
-            }
-            ui.horizontal(|ui| {
-                ui.selectable_value(&mut s.sampling, Sampling::Quasi, "quasi");
-                ui.selectable_value(&mut s.sampling, Sampling::Pseudo, "pseudo");
-            });
-            ui.add(Slider::new(&mut s.point_size_px, 0.5..=6.0).text("point px"));
-            ui.checkbox(&mut s.shading.lit, "lit");
-            ui.checkbox(&mut s.backface_cull, "back-face culling");
+            settings::shading_settings(ui, &mut app.settings.shading);
         }
         ui.separator();
-        ui.heading("stats");
-        let r = &app.report;
-        ui.label(format!("{:.1} ms/frame", app.frame_ms));
-        ui.label(format!("cut {} nodes", r.nodes_in_cut));
-        let drawn = if app.dp.is_some() { "DPs" } else { "points" };
-        ui.label(format!("{drawn} {}", r.points_drawn));
-        ui.label(format!("frames drawn {}", r.frames_drawn));
-        ui.label(format!(
-            "received {:.1} KiB (this link {:.1} KiB)",
-            r.bytes_received as f64 / 1024.0,
-            r.connection_bytes_received as f64 / 1024.0
-        ));
-        ui.label(format!("updates {}, resumes {}", r.updates, r.resumes));
-        if r.path_frames > 0 {
-            ui.label(format!("path frame {}/{}", r.path_frame + 1, r.path_frames));
+        if settings::streaming_settings(ui, &mut app.streaming) {
+            app.resend_view();
         }
-        if let Some(ms) = r.first_image_ms {
-            ui.label(format!("first image {ms:.0} ms"));
-        }
-        if let Some(ms) = r.converged_ms {
-            ui.label(format!("converged {ms:.0} ms"));
-        }
+        ui.separator();
+        stats::stats_panel(ui, &stats_view(app));
         if app.store_errors > 0 {
             ui.label(format!("{} nodes not drawn", app.store_errors));
         }
     });
+}
+
+/// Which drawing path is active, always in view (the tests read it from the report too).
+fn path_line(app: &WebApp) -> String {
+    if let Some(dp) = &app.dp {
+        return if dp.is_gpu() {
+            "differential points: DP renderer (per-pixel eq. 5.3 normals)".to_owned()
+        } else {
+            "differential points: software rasteriser (no storage buffers here)".to_owned()
+        };
+    }
+    match app.painter.generation(&app.settings) {
+        "gpu" => "GPU generation (compute pass)".to_owned(),
+        _ => match &app.painter.cpu_reason {
+            Some(why) => format!("CPU generation, software raster ({why})"),
+            None => "CPU generation, uploaded".to_owned(),
+        },
+    }
+}
+
+fn stats_view(app: &WebApp) -> StatsView {
+    let r = &app.report;
+    let label = if app.dp.is_some() {
+        "DPs drawn"
+    } else {
+        "points drawn"
+    };
+    let mut extra = vec![
+        format!("frames drawn {}", r.frames_drawn),
+        format!("resumes {}", r.resumes),
+    ];
+    if r.path_frames > 0 {
+        extra.push(format!("path frame {}/{}", r.path_frame + 1, r.path_frames));
+    }
+    if let Some(ms) = r.first_image_ms {
+        extra.push(format!("first image {ms:.0} ms"));
+    }
+    if let Some(ms) = r.converged_ms {
+        extra.push(format!("converged {ms:.0} ms"));
+    }
+    StatsView {
+        frame_ms: app.frame_ms,
+        drawn: Drawn::Count {
+            label,
+            count: r.points_drawn,
+        },
+        cut_len: r.nodes_in_cut,
+        bytes_per_s: app.bytes_per_s,
+        bytes_total: r.bytes_received,
+        updates: r.updates,
+        splits: app.net.stream().totals.splits,
+        merges: app.net.stream().totals.merges,
+        latency_ms: None,
+        extra,
+    }
 }

@@ -2,7 +2,6 @@
 //! server's cut, the orbit/fly camera, and (native) the eframe window around them.
 
 pub mod controller;
-pub mod input;
 pub mod link;
 pub mod panels;
 pub mod stream;

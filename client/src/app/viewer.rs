@@ -12,13 +12,14 @@ use egui::{Color32, Rect, Sense, TextureId};
 use glam::Vec3;
 
 use super::controller::{Controller, ViewRequest};
-use super::input::{self, ViewInput};
 use super::panels;
 use super::stream::{StreamClient, sync_dps, sync_store};
 use crate::egui_target::EguiTarget;
 use crate::render::dp::{DpFrameStats, DpRenderSettings, DpRenderer};
 use crate::render::orbit::{OrbitCamera, UpAxis};
 use crate::render::{FrameStats, RenderSettings, Renderer};
+use crate::ui::input::{self, ViewInput};
+use crate::ui::settings::StreamingSettings;
 
 pub use super::controller::VIEWS_PER_SECOND;
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -63,10 +64,9 @@ pub struct Viewer {
     pub settings: RenderSettings,
     /// How differential-point models are drawn (primitive, shading).
     pub dp_settings: DpRenderSettings,
-    pub on_demand: bool,
+    /// On-demand mode and byte budget.
+    pub streaming: StreamingSettings,
     pub window_px: Option<[u32; 4]>,
-    pub budget_on: bool,
-    pub budget_kib: u32,
     pub msaa_note: String,
     /// Whether the adapter can multisample the view 4×.
     pub msaa_available: bool,
@@ -130,10 +130,8 @@ impl Viewer {
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
             settings: RenderSettings::default(),
             dp_settings: DpRenderSettings::default(),
-            on_demand: false,
+            streaming: StreamingSettings::default(),
             window_px: None,
-            budget_on: false,
-            budget_kib: 64,
             msaa_note,
             msaa_available,
             msaa_wanted: if msaa_available { 4 } else { 1 },
@@ -175,11 +173,11 @@ impl Viewer {
         let view = ViewRequest {
             camera: self.orbit.camera(),
             viewport_px,
-            mode: match (self.on_demand, self.window_px) {
+            mode: match (self.streaming.on_demand, self.window_px) {
                 (true, Some(w)) => ViewMode::OnDemand { window_px: w },
                 _ => ViewMode::ViewDependent,
             },
-            budget_bytes: self.budget_on.then(|| self.budget_kib.saturating_mul(1024)),
+            budget_bytes: self.streaming.budget_bytes(),
         };
         let store = self.gpu.as_mut().map(|g| g.renderer.nodes());
         let pumped = self.ctl.pump(None, store, Some(view));
@@ -315,7 +313,7 @@ impl Viewer {
                 (w[2] as f32 * s) as u32,
                 (w[3] as f32 * s) as u32,
             ]);
-            self.on_demand = true;
+            self.streaming.on_demand = true;
             self.ctl.camera_dirty = true;
         }
         self.ctl.camera_dirty |= camera_moved;
