@@ -115,12 +115,23 @@ impl DpRenderer {
         self.last
     }
 
-    /// Grows the record buffer to the store's slot count and writes the dirty slots (runs of
-    /// consecutive slots in one write each); returns the bytes written.
+    /// Most slots one binding of the record buffer can hold on this device (2 M DPs at the
+    /// default 128 MiB limit).
+    pub fn max_slots(&self) -> u64 {
+        let limits = self.device.limits();
+        limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size)
+            / RECORD_BYTES
+    }
+
+    /// Grows the record buffer to the store's slot count (up to [`Self::max_slots`]; slots
+    /// beyond are not drawn) and writes the dirty slots (runs of consecutive slots in one
+    /// write each); returns the bytes written.
     fn sync(&mut self) -> u64 {
-        let needed = self.store.slot_count() as u64;
+        let needed = (self.store.slot_count() as u64).min(self.max_slots());
         if needed > self.capacity {
-            let capacity = (self.capacity * 2).max(needed);
+            let capacity = (self.capacity * 2).clamp(needed, self.max_slots());
             let next = record_buffer(&self.device, capacity);
             let mut encoder = self.device.create_command_encoder(&Default::default());
             encoder.copy_buffer_to_buffer(&self.records, 0, &next, 0, self.capacity * RECORD_BYTES);
@@ -130,7 +141,8 @@ impl DpRenderer {
             self.capacity = capacity;
             self.bind_group = None;
         }
-        let dirty = self.store.take_dirty();
+        let mut dirty = self.store.take_dirty();
+        dirty.retain(|&slot| u64::from(slot) < self.capacity);
         let records = self.store.records();
         let mut bytes = 0;
         let mut i = 0;
@@ -196,7 +208,7 @@ impl DpRenderer {
     ) -> DpFrameStats {
         let viewport_px = viewport_px.map(|v| v.max(1));
         let uploaded_bytes = self.sync();
-        let slots = self.store.slot_count() as u32;
+        let slots = (self.store.slot_count() as u64).min(self.capacity) as u32;
         let uniforms = frame_uniforms(&DpView::new(camera, viewport_px), slots, settings);
         // Staged through the encoder so several renders per submission stay ordered.
         let staging = self
