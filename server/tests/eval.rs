@@ -144,3 +144,57 @@ fn other_input_is_refused() {
         "{err}"
     );
 }
+
+/// A greedy bit-budget cut is a cut (every input point once, no ancestor with a descendant),
+/// keeps its budget, and at the bits of a level cut measures at least as well: it spends the
+/// nodes where the surface is thick (curved), not uniformly.
+#[test]
+fn greedy_cuts_keep_their_budget_and_beat_level_cuts() {
+    use cas_server::eval::{CutSpec, SplitPriority, evaluate_cuts};
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (archive, cloud) = build_bunny(dir.path(), &input);
+    let bits_per_node = (archive.record_len() * 8) as f64;
+    let n = archive.input_points() as f64;
+    for level in [8u32, 10] {
+        let nodes = cut_at_level(&archive, level).len();
+        let bpv = nodes as f64 * bits_per_node / n;
+        let cuts = [
+            CutSpec::Level(Some(level)),
+            CutSpec::Bits {
+                bits_per_vertex: bpv,
+                priority: SplitPriority::Thickness,
+            },
+        ];
+        let r = evaluate_cuts(&archive, &cloud, &cuts, &|_| {}).unwrap();
+        let (by_level, greedy) = (&r[0], &r[1]);
+        assert_eq!(greedy.selection, "greedy-thickness");
+        assert!(greedy.nodes_in_cut <= nodes && greedy.nodes_in_cut + 1 >= nodes);
+        assert_eq!(greedy.generated_points, archive.input_points());
+        assert!(greedy.bits_per_vertex <= bpv + 1e-9);
+        println!(
+            "level {level}: {:.2} dB; greedy at {bpv:.2} bpv: {:.2} dB",
+            by_level.psnr_db, greedy.psnr_db
+        );
+        assert!(
+            greedy.psnr_db >= by_level.psnr_db,
+            "greedy {:.2} dB < level {:.2} dB",
+            greedy.psnr_db,
+            by_level.psnr_db
+        );
+    }
+    // The cut itself: no node with an ancestor in it.
+    let sigma: Vec<[f32; 3]> = (0..archive.node_count()).map(|_| [1.0; 3]).collect();
+    let cut = cas_server::eval::greedy_cut(&archive, &sigma, 300, SplitPriority::Size);
+    let in_cut: std::collections::HashSet<usize> = cut.iter().copied().collect();
+    assert!(cut.len() <= 300 && cut.len() > 250);
+    let points: u64 = cut.iter().map(|&i| u64::from(archive.point_count(i))).sum();
+    assert_eq!(points, archive.input_points());
+    for &i in &cut {
+        let mut up = archive.parent(i);
+        while let Some(p) = up {
+            assert!(!in_cut.contains(&p));
+            up = archive.parent(p);
+        }
+    }
+}

@@ -9,7 +9,7 @@ use thiserror::Error;
 
 use super::progress::PhaseProgress;
 use crate::archive::{Archive, ArchiveError};
-use crate::eval::{EvalError, EvalReport, Matching, evaluate};
+use crate::eval::{CutSpec, EvalError, EvalReport, Matching, SplitPriority, evaluate_cuts};
 use crate::import::{ImportError, ImportOptions, import_paths};
 
 /// Arguments of `cas-server eval`.
@@ -27,12 +27,26 @@ pub struct EvalArgs {
     /// Several cuts for a rate–distortion sweep, e.g. `8,10,12,leaves`.
     #[arg(long, value_name = "A,B,..", value_delimiter = ',', value_parser = parse_level)]
     pub levels: Vec<LevelArg>,
-    /// Print JSON (one object; an array with --levels).
+    /// Greedy cuts under bit budgets instead of levels, in bits per input point (node records
+    /// only), e.g. `1,2.5,4`: nodes are split largest-error first (see --priority).
+    #[arg(long, value_name = "B,..", value_delimiter = ',', conflicts_with_all = ["level", "levels"])]
+    pub bpv: Vec<f64>,
+    /// What a greedy cut splits first: `thickness` (points × σ_p³²) or `size` (points × σ_p¹²).
+    #[arg(long, value_enum, default_value = "thickness")]
+    pub priority: PriorityArg,
+    /// Print JSON (one object; an array with --levels or --bpv).
     #[arg(long, conflicts_with = "csv")]
     pub json: bool,
     /// Print CSV with a header row.
     #[arg(long)]
     pub csv: bool,
+}
+
+/// `--priority`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PriorityArg {
+    Thickness,
+    Size,
 }
 
 /// A cut depth, or all leaves.
@@ -69,23 +83,35 @@ pub fn run(args: &EvalArgs, progress: &dyn PhaseProgress) -> Result<String, Eval
     let cloud = import_paths(&args.against, &ImportOptions::default());
     progress.end();
     let cloud = cloud?;
-    let levels: Vec<Option<u32>> = if args.levels.is_empty() {
-        vec![args.level]
+    let priority = match args.priority {
+        PriorityArg::Thickness => SplitPriority::Thickness,
+        PriorityArg::Size => SplitPriority::Size,
+    };
+    let cuts: Vec<CutSpec> = if !args.bpv.is_empty() {
+        args.bpv
+            .iter()
+            .map(|&b| CutSpec::Bits {
+                bits_per_vertex: b,
+                priority,
+            })
+            .collect()
+    } else if args.levels.is_empty() {
+        vec![CutSpec::Level(args.level)]
     } else {
-        args.levels.iter().map(|l| l.0).collect()
+        args.levels.iter().map(|l| CutSpec::Level(l.0)).collect()
     };
     let on_phase = |name: &str| {
         tracing::debug!(phase = name, "eval");
         progress.begin(name, None);
     };
-    let reports = evaluate(&archive, &cloud, &levels, &on_phase)?;
+    let reports = evaluate_cuts(&archive, &cloud, &cuts, &on_phase)?;
     progress.end();
     tracing::info!(
         secs = format!("{:.2}", started.elapsed().as_secs_f64()),
         "evaluated"
     );
     if args.json {
-        return Ok(if args.levels.is_empty() {
+        return Ok(if args.levels.is_empty() && args.bpv.is_empty() {
             serde_json::to_string_pretty(&reports.first())?
         } else {
             serde_json::to_string_pretty(&reports)?
@@ -98,14 +124,14 @@ pub fn run(args: &EvalArgs, progress: &dyn PhaseProgress) -> Result<String, Eval
 }
 
 const CSV_HEADER: &str = "level,nodes_in_cut,generated_points,rms,psnr_db,rms_plane,psnr_plane_db,\
-                          rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching";
+                          rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching,selection";
 
 fn csv(reports: &[EvalReport]) -> String {
     let mut out = String::from(CSV_HEADER);
     out.push('\n');
     for r in reports {
         out.push_str(&format!(
-            "{},{},{},{:e},{:.3},{:e},{:.3},{:e},{:.3},{:.4},{},{:e},{}\n",
+            "{},{},{},{:e},{:.3},{:e},{:.3},{:e},{:.3},{:.4},{},{:e},{},{}\n",
             r.level,
             r.nodes_in_cut,
             r.generated_points,
@@ -119,6 +145,7 @@ fn csv(reports: &[EvalReport]) -> String {
             r.codebook_bytes,
             r.peak,
             matching_name(r.matching),
+            r.selection,
         ));
     }
     out
@@ -140,12 +167,13 @@ fn describe(r: &EvalReport) -> String {
         }
     };
     format!(
-        "cut at level {}: {} nodes, {} generated points\n\
+        "{} cut, depth {}: {} nodes, {} generated points\n\
          \x20 thesis PSNR   {:7.2} dB  (RMS {:.4e}; {matching})\n\
          \x20 plane PSNR    {:7.2} dB  (RMS {:.4e}; to the tangent plane of the nearest input point)\n\
          \x20 reverse PSNR  {:7.2} dB  (RMS {:.4e}; input → nearest generated point)\n\
          \x20 peak (bbox diagonal) {:.4e}\n\
          \x20 bits/vertex   {:.3} (node records of the cut; codebooks {} bytes more)\n",
+        r.selection,
         r.level,
         r.nodes_in_cut,
         r.generated_points,

@@ -26,7 +26,7 @@ use thiserror::Error;
 
 use crate::archive::{Archive, ArchiveError};
 use crate::import::PointCloud;
-pub use cut::cut_at_level;
+pub use cut::{SplitPriority, cut_at_level, greedy_cut};
 use nearest::PointIndex;
 
 #[derive(Debug, Error)]
@@ -78,6 +78,22 @@ pub struct EvalReport {
     /// Bounding-box diagonal of the input: the PSNR peak.
     pub peak: f64,
     pub matching: Matching,
+    /// How the cut was chosen: `level`, or `greedy-thickness` / `greedy-size` for a
+    /// bit-budget cut (then `level` is its deepest node).
+    pub selection: &'static str,
+}
+
+/// Which cut to measure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CutSpec {
+    /// Every node at this depth plus shallower leaves; `None`: all leaves.
+    Level(Option<u32>),
+    /// The greedy cut ([`greedy_cut`]) whose node records take at most this many bits per
+    /// input point.
+    Bits {
+        bits_per_vertex: f64,
+        priority: SplitPriority,
+    },
 }
 
 /// Moves `cloud` into the archive's frame (its offset may differ from the archive's by
@@ -139,6 +155,34 @@ pub fn evaluate(
     levels: &[Option<u32>],
     phase: &(dyn Fn(&str) + Sync),
 ) -> Result<Vec<EvalReport>, EvalError> {
+    let cuts: Vec<CutSpec> = levels.iter().map(|&l| CutSpec::Level(l)).collect();
+    evaluate_cuts(archive, cloud, &cuts, phase)
+}
+
+/// σ_p of every node, decoded in parallel (what a greedy cut ranks by).
+fn node_sigmas(archive: &Archive, decoder: &SpDecoder) -> Result<Vec<[f32; 3]>, EvalError> {
+    (0..archive.node_count())
+        .into_par_iter()
+        .map(|i| {
+            decoder
+                .decode(archive.record(i))
+                .map(|n| n.sigma_p.to_array())
+                .map_err(|source| EvalError::Decode {
+                    path: archive.path().display().to_string(),
+                    index: i,
+                    source,
+                })
+        })
+        .collect()
+}
+
+/// [`evaluate`] for any mix of level and bit-budget cuts.
+pub fn evaluate_cuts(
+    archive: &Archive,
+    cloud: &PointCloud,
+    cuts: &[CutSpec],
+    phase: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<EvalReport>, EvalError> {
     if cloud.positions.is_empty() {
         return Err(EvalError::EmptyInput);
     }
@@ -156,13 +200,40 @@ pub fn evaluate(
     let whole = PointIndex::new(&positions);
     let starts = archive.point_starts();
     let decoder = SpDecoder::new(archive.codec());
-    let mut reports = Vec::with_capacity(levels.len());
-    for level in levels {
-        let level = level
-            .unwrap_or(archive.max_depth())
-            .min(archive.max_depth());
-        phase(&format!("level {level}: generating and matching"));
-        let cut = cut_at_level(archive, level);
+    let mut sigmas = None;
+    let mut reports = Vec::with_capacity(cuts.len());
+    for spec in cuts {
+        let (cut, selection) = match *spec {
+            CutSpec::Level(level) => {
+                let level = level
+                    .unwrap_or(archive.max_depth())
+                    .min(archive.max_depth());
+                (cut_at_level(archive, level), "level")
+            }
+            CutSpec::Bits {
+                bits_per_vertex,
+                priority,
+            } => {
+                if sigmas.is_none() {
+                    sigmas = Some(node_sigmas(archive, &decoder)?);
+                }
+                let sigma = sigmas.as_deref().unwrap_or(&[]);
+                let bits_per_node = (archive.record_len() * 8) as f64;
+                let max_nodes = (bits_per_vertex * archive.input_points() as f64 / bits_per_node)
+                    .floor()
+                    .max(1.0) as usize;
+                let name = match priority {
+                    SplitPriority::Thickness => "greedy-thickness",
+                    SplitPriority::Size => "greedy-size",
+                };
+                (greedy_cut(archive, sigma, max_nodes, priority), name)
+            }
+        };
+        let level = cut.iter().map(|&i| archive.depth(i)).max().unwrap_or(0);
+        phase(&format!(
+            "{selection} cut, {} nodes: generating and matching",
+            cut.len()
+        ));
         let ctx = CutContext {
             archive,
             decoder: &decoder,
@@ -173,7 +244,7 @@ pub fn evaluate(
             starts: &starts,
         };
         let (sums, generated) = ctx.measure(&cut)?;
-        phase(&format!("level {level}: reverse distances"));
+        phase(&format!("{selection} cut: reverse distances"));
         let generated_index = PointIndex::new(&generated);
         let reverse = generated_index.sum_nearest_dist2(&positions);
         let n_generated = generated.len().max(1) as f64;
@@ -199,6 +270,7 @@ pub fn evaluate(
             } else {
                 Matching::WholeModel
             },
+            selection,
         });
     }
     Ok(reports)
