@@ -9,6 +9,7 @@
 #        MODELS      space-separated subset of: bunny lion autzen-trim autzen (default: bunny lion autzen)
 #        REBUILD=1   rebuild archives that already exist
 #        BUILD_ARGS  extra arguments for `build` (e.g. "--no-beta")
+#        BPV         bit budgets of the greedy cuts (default 0.5,1,1.67,2.5,3.33,5; empty: none)
 # Writes: OUT_DIR/rd.csv (one row per model and level), OUT_DIR/builds.csv, OUT_DIR/*.cas,
 #         and OUT_DIR/rd.png when python3 has matplotlib.
 set -euo pipefail
@@ -37,7 +38,7 @@ json_field() { grep -o "\"$1\": *[0-9.eE+-]*" | head -1 | sed 's/.*: *//'; }
 
 rd_csv="$out/rd.csv"
 builds_csv="$out/builds.csv"
-echo "model,level,nodes_in_cut,generated_points,rms,psnr_db,rms_plane,psnr_plane_db,rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching" > "$rd_csv"
+echo "model,level,nodes_in_cut,generated_points,rms,psnr_db,rms_plane,psnr_plane_db,rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching,selection" > "$rd_csv"
 [ -f "$builds_csv" ] || echo "model,input_points,nodes,max_depth,apr,sigma_apr,archive_bytes,bits_per_input_point,build_wall_s,build_peak_rss_mb" > "$builds_csv"
 
 for model in $models; do
@@ -66,6 +67,12 @@ for model in $models; do
   echo "== eval $model at $levels" >&2
   "$bin" -q eval "$archive" --against "$input" --levels "$levels" --csv | tail -n +2 \
     | sed "s/^/$model,/" >> "$rd_csv"
+  # Greedy bit-budget cuts (largest points × σ_p³² split first) at the same kind of rates.
+  if [ -n "${BPV:-0.5,1,1.67,2.5,3.33,5}" ]; then
+    echo "== eval $model greedy at ${BPV:-0.5,1,1.67,2.5,3.33,5} bpv" >&2
+    "$bin" -q eval "$archive" --against "$input" --bpv "${BPV:-0.5,1,1.67,2.5,3.33,5}" --csv \
+      | tail -n +2 | sed "s/^/$model,/" >> "$rd_csv"
+  fi
 done
 
 echo "wrote $rd_csv and $builds_csv" >&2
@@ -78,10 +85,15 @@ import matplotlib.pyplot as plt
 rows = list(csv.DictReader(open(sys.argv[1])))
 fig, ax = plt.subplots(figsize=(7, 4.5))
 for model in dict.fromkeys(r["model"] for r in rows):
-    rs = [r for r in rows if r["model"] == model]
-    x = [float(r["bits_per_vertex"]) for r in rs]
-    for key, style in [("psnr_db", "-o"), ("psnr_plane_db", "--s"), ("psnr_reverse_db", ":^")]:
-        ax.plot(x, [float(r[key]) for r in rs], style, label=f"{model} {key}")
+    for sel in dict.fromkeys(r["selection"] for r in rows):
+        rs = [r for r in rows if r["model"] == model and r["selection"] == sel]
+        if not rs:
+            continue
+        x = [float(r["bits_per_vertex"]) for r in rs]
+        keys = [("psnr_db", "-o")] if sel != "level" else [
+            ("psnr_db", "-o"), ("psnr_plane_db", "--s"), ("psnr_reverse_db", ":^")]
+        for key, style in keys:
+            ax.plot(x, [float(r[key]) for r in rs], style, label=f"{model} {sel} {key}")
 ax.set_xlabel("bits per vertex (node records of the cut)")
 ax.set_ylabel("PSNR (dB)")
 ax.grid(True, alpha=0.3)
