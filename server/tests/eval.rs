@@ -145,11 +145,11 @@ fn other_input_is_refused() {
     );
 }
 
-/// A greedy bit-budget cut is a cut (every input point once, no ancestor with a descendant),
-/// keeps its budget, and at the bits of a level cut measures at least as well: it spends the
-/// nodes where the surface is thick (curved), not uniformly.
+/// A greedy bit-budget cut is a cut (every input point once, no ancestor with a descendant)
+/// and keeps its budget; on the bunny, splitting the thickest nodes first measures better than
+/// the level cut of the same bits: it spends the nodes where the surface curves.
 #[test]
-fn greedy_cuts_keep_their_budget_and_beat_level_cuts() {
+fn greedy_cuts_keep_their_budget_and_thickness_first_beats_levels_on_the_bunny() {
     use cas_server::eval::{CutSpec, SplitPriority, evaluate_cuts};
     let Some(input) = bunny() else { return };
     let dir = tempfile::tempdir().unwrap();
@@ -165,23 +165,34 @@ fn greedy_cuts_keep_their_budget_and_beat_level_cuts() {
                 bits_per_vertex: bpv,
                 priority: SplitPriority::Thickness,
             },
+            CutSpec::Bits {
+                bits_per_vertex: bpv,
+                priority: SplitPriority::Size,
+            },
         ];
         let r = evaluate_cuts(&archive, &cloud, &cuts, &|_| {}).unwrap();
-        let (by_level, greedy) = (&r[0], &r[1]);
-        assert_eq!(greedy.selection, "greedy-thickness");
-        assert!(greedy.nodes_in_cut <= nodes && greedy.nodes_in_cut + 1 >= nodes);
-        assert_eq!(greedy.generated_points, archive.input_points());
-        assert!(greedy.bits_per_vertex <= bpv + 1e-9);
-        println!(
-            "level {level}: {:.2} dB; greedy at {bpv:.2} bpv: {:.2} dB",
-            by_level.psnr_db, greedy.psnr_db
-        );
-        assert!(
-            greedy.psnr_db >= by_level.psnr_db,
-            "greedy {:.2} dB < level {:.2} dB",
-            greedy.psnr_db,
-            by_level.psnr_db
-        );
+        let by_level = &r[0];
+        assert_eq!(r[1].selection, "greedy-thickness");
+        assert_eq!(r[2].selection, "greedy-size");
+        for greedy in &r[1..] {
+            assert!(greedy.nodes_in_cut <= nodes && greedy.nodes_in_cut + 1 >= nodes);
+            assert_eq!(greedy.generated_points, archive.input_points());
+            assert!(greedy.bits_per_vertex <= bpv + 1e-9);
+            println!(
+                "level {level}: {:.2} dB; {} at {bpv:.2} bpv: {:.2} dB",
+                by_level.psnr_db, greedy.selection, greedy.psnr_db
+            );
+            // On the bunny, thickness-first wins at every rate measured; size-first trades
+            // places with level cuts here (and wins by 1.7 dB on autzen-full, BENCHMARKS.md).
+            if greedy.selection == "greedy-thickness" {
+                assert!(
+                    greedy.psnr_db >= by_level.psnr_db,
+                    "{:.2} dB < level {:.2} dB",
+                    greedy.psnr_db,
+                    by_level.psnr_db
+                );
+            }
+        }
     }
     // The cut itself: no node with an ancestor in it.
     let sigma: Vec<[f32; 3]> = (0..archive.node_count()).map(|_| [1.0; 3]).collect();

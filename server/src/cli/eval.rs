@@ -28,11 +28,12 @@ pub struct EvalArgs {
     #[arg(long, value_name = "A,B,..", value_delimiter = ',', value_parser = parse_level)]
     pub levels: Vec<LevelArg>,
     /// Greedy cuts under bit budgets instead of levels, in bits per input point (node records
-    /// only), e.g. `1,2.5,4`: nodes are split largest-error first (see --priority).
+    /// only), e.g. `1,2.5,4`: nodes are split largest first (see --priority).
     #[arg(long, value_name = "B,..", value_delimiter = ',', conflicts_with_all = ["level", "levels"])]
     pub bpv: Vec<f64>,
-    /// What a greedy cut splits first: `thickness` (points × σ_p³²) or `size` (points × σ_p¹²).
-    #[arg(long, value_enum, default_value = "thickness")]
+    /// What a greedy cut splits first: `size` (points × σ_p¹², best on the thesis measure) or
+    /// `thickness` (points × σ_p³², best on point-to-plane).
+    #[arg(long, value_enum, default_value = "size")]
     pub priority: PriorityArg,
     /// Print JSON (one object; an array with --levels or --bpv).
     #[arg(long, conflicts_with = "csv")]

@@ -18,10 +18,13 @@ pub fn cut_at_level(archive: &Archive, level: u32) -> Vec<usize> {
 /// How a greedy cut ranks the nodes it may split.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SplitPriority {
-    /// Points × σ_p³²: the node's squared thickness, which is what the thesis measure (distance
-    /// to the nearest original point) sees once the points cover the surface.
+    /// Points × σ_p³²: the node's squared thickness (curved or noisy regions first). Best on
+    /// the point-to-plane measure; on autzen-full it loses to level cuts on the thesis measure
+    /// (vegetation is thick, the ground stays coarse).
     Thickness,
-    /// Points × σ_p¹²: the node's squared size.
+    /// Points × σ_p¹²: the node's squared size. A level cut with the bits moved to where
+    /// nodes are large and full; better than level cuts on every measure on autzen-full
+    /// (70.5 dB at 1.67 bits/vertex against 68.8 dB).
     Size,
 }
 
