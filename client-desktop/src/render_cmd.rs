@@ -151,7 +151,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         Some('y' | 'Y') => UpAxis::Y,
         Some('z' | 'Z') => UpAxis::Z,
         Some(c) => bail!("--up takes y or z, not {c}"),
-        None => UpAxis::guess(lo, hi),
+        None => UpAxis::for_model(&info),
     };
     let fitted = OrbitCamera::fit(lo, hi, up);
     let camera = match &args.camera {

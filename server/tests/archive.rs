@@ -59,6 +59,7 @@ fn synthetic_parts(n_points: u32, color: bool) -> ArchiveParts {
         record_len,
         point_map: Some(point_map),
         dp_build: None,
+        up: None,
     }
 }
 

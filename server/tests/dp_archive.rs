@@ -28,7 +28,7 @@ fn bunny_archive_round_trips_every_dp() {
         return;
     };
     let set = build_dp_set(DpInput::Mesh(&mesh), &DpParams::default()).unwrap();
-    let parts = archive_parts(&set, 0.01).unwrap();
+    let parts = archive_parts(&set, 0.01, None).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.cas");
     cas_server::archive::write_archive(&path, &parts).unwrap();
@@ -65,6 +65,7 @@ fn served_payloads_are_one_and_two_record_blocks() {
         return;
     };
     let archive = Archive::open(&path).unwrap();
+    assert_eq!(archive.up_hint(), None, "a mesh does not say");
     let served = ServedModel::from_archive("bunny-dp", &archive).unwrap();
     let codec = served.codec();
     let decoder = DpDecoder::new(&codec.quant, codec.dp.as_ref().unwrap()).unwrap();
@@ -109,6 +110,10 @@ fn teapot_patches_build_through_the_cli_pipeline() {
     assert_eq!(summary.input_points, 32 * 16 * 16);
     let archive = Archive::open(&out).unwrap();
     assert_eq!(archive.leaf_count() as u64, summary.dp_kept.unwrap());
+    // The teaset is z-up; the served model tells clients so.
+    assert_eq!(archive.up_hint(), Some(cas_protocol::msg::UpAxisHint::Z));
+    let served = ServedModel::from_archive("teapot", &archive).unwrap();
+    assert_eq!(served.info().up, Some(cas_protocol::msg::UpAxisHint::Z));
     // A patch file mixed with a mesh is refused before anything is built.
     let mixed = [
         data.join("patches/teapot.bpt"),

@@ -111,6 +111,7 @@ fn whole_model_matching_is_never_worse_than_per_node() {
         record_len: archive.record_len(),
         point_map: None,
         dp_build: None,
+        up: None,
     };
     let no_map_path = dir.path().join("no-map.cas");
     write_archive(&no_map_path, &parts).unwrap();

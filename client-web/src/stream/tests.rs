@@ -66,6 +66,7 @@ impl Transport for Fake {
 
 fn info() -> ModelInfo {
     ModelInfo {
+        up: None,
         name: "plane".into(),
         codec: ModelCodec {
             dp: None,

@@ -195,7 +195,7 @@ impl WebApp {
         let up = match self.params.z_up {
             Some(true) => UpAxis::Z,
             Some(false) => UpAxis::Y,
-            None => UpAxis::guess(lo, hi),
+            None => UpAxis::for_model(info),
         };
         self.orbit = OrbitCamera::fit(lo, hi, up);
         self.model_frame = Some(ModelFrame::of(info));

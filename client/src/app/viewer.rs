@@ -158,12 +158,13 @@ impl Viewer {
         }
     }
 
-    /// The model's own up axis guess, for a freshly opened model.
+    /// The model's own up axis (its hint, or a guess), for a freshly opened model.
     fn fit_new_model(&mut self) {
-        let guess = self.ctl.client().and_then(StreamClient::info).map(|info| {
-            let q = &info.codec.quant;
-            UpAxis::guess(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max))
-        });
+        let guess = self
+            .ctl
+            .client()
+            .and_then(StreamClient::info)
+            .map(UpAxis::for_model);
         if let Some(up) = guess {
             self.fit_with(up);
         }

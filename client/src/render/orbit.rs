@@ -24,6 +24,18 @@ impl UpAxis {
         }
     }
 
+    /// The model's own hint when the server sends one, else [`UpAxis::guess`] from its box.
+    pub fn for_model(info: &cas_protocol::msg::ModelInfo) -> Self {
+        match info.up {
+            Some(cas_protocol::msg::UpAxisHint::Z) => UpAxis::Z,
+            Some(cas_protocol::msg::UpAxisHint::Y) => UpAxis::Y,
+            None => {
+                let q = &info.codec.quant;
+                UpAxis::guess(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max))
+            }
+        }
+    }
+
     /// Z when the box is much flatter in z than across (terrain), else Y.
     pub fn guess(bbox_min: Vec3, bbox_max: Vec3) -> Self {
         let e = bbox_max - bbox_min;

@@ -9,6 +9,7 @@ use super::*;
 
 fn info() -> ModelInfo {
     ModelInfo {
+        up: None,
         name: "test".into(),
         codec: ModelCodec {
             dp: None,

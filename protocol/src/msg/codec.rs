@@ -129,6 +129,7 @@ mod tests {
                 }],
             },
             ServerMsg::ModelInfo(ModelInfo {
+                up: None,
                 name: "bunny".into(),
                 codec,
                 nodes: 1000,

@@ -14,7 +14,7 @@ pub use codec::{
     DecodeError, EncodeError, decode_client, decode_server, encode_client, encode_server,
 };
 pub use digest::{cut_digest, cut_digest_term, splitmix64};
-pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, Update};
+pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
 
 /// Version both ends put in Hello/Welcome; a mismatch is answered with [`ErrorCode::BadVersion`].
 pub const PROTOCOL_VERSION: u32 = 2;

@@ -43,6 +43,16 @@ pub struct ModelInfo {
     pub nodes: u64,
     pub max_depth: u32,
     pub input_points: u64,
+    /// The model's up axis when its source says (LIDAR and the Bezier teaset are z-up);
+    /// `None`: a client guesses from the bounding box.
+    pub up: Option<UpAxisHint>,
+}
+
+/// A model-local axis that points up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum UpAxisHint {
+    Y,
+    Z,
 }
 
 /// One step of the server's mirror of the client's cut; applying `ops` in order to the

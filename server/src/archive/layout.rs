@@ -55,6 +55,7 @@ pub mod section {
     pub const POINT_MAP: u32 = 5;
     pub const DP_CODEC: u32 = 6;
     pub const DP_BUILD: u32 = 7;
+    pub const VIEW_HINTS: u32 = 8;
 
     /// Human name of a section id, for messages and `inspect`.
     pub fn name(id: u32) -> &'static str {
@@ -66,6 +67,7 @@ pub mod section {
             POINT_MAP => "point map",
             DP_CODEC => "DP codec parameters",
             DP_BUILD => "DP build summary",
+            VIEW_HINTS => "view hints",
             _ => "unknown",
         }
     }
@@ -213,4 +215,20 @@ pub fn u32_array(bytes: &[u8]) -> Option<Vec<u32>> {
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect(),
     )
+}
+
+/// Section 8's up-axis code: 1 y, 2 z.
+pub fn up_code(up: cas_protocol::msg::UpAxisHint) -> u32 {
+    match up {
+        cas_protocol::msg::UpAxisHint::Y => 1,
+        cas_protocol::msg::UpAxisHint::Z => 2,
+    }
+}
+
+pub fn up_from_code(code: u32) -> Option<cas_protocol::msg::UpAxisHint> {
+    match code {
+        1 => Some(cas_protocol::msg::UpAxisHint::Y),
+        2 => Some(cas_protocol::msg::UpAxisHint::Z),
+        _ => None,
+    }
 }

@@ -26,6 +26,7 @@
 //! | 4 | node records | record length × nodes bytes (13, or 17 with colour: `cas_protocol::sp` codec) |
 //! | 6 | DP codec parameters (differential only) | `cas_protocol::dp::DpCodecParams::to_bytes`, 24 B: ε, δ, λ_u and explicit-extent log ranges |
 //! | 7 | DP build summary (differential, optional) | sampled, simplified, umbilics, enlarged, flipped patches, skipped vertices, degenerate faces 7×u64 · ε, δ 2×f32 · sampling, simplification, tree seconds 3×f64 |
+//! | 8 | view hints (optional) | up axis u32: 1 y, 2 z (from the input format: LIDAR and `.bpt` patches are z-up) |
 //! | 5 | point map (optional) | u32 per input point: node `i` owns slots `start(i) .. start(i) + count(i)`, where `start(root) = 0`, a first child starts at its parent's start and a second child right after its sibling |
 //!
 //! A differential archive (kind 1) holds the DP tree of `crate::dp` the same way: codec kind 1,
@@ -53,6 +54,7 @@ mod write;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
+use cas_protocol::msg::UpAxisHint;
 use cas_protocol::{ModelCodec, NodeId};
 
 pub use dp_sections::{DpBuildSummary, DpContents};
@@ -77,6 +79,7 @@ pub struct Archive {
     point_map_entry: Option<SectionEntry>,
     /// Differential archives: the decoded records and their offsets.
     dp: Option<DpContents>,
+    up: Option<UpAxisHint>,
 }
 
 impl Archive {
@@ -95,6 +98,11 @@ impl Archive {
         } else {
             ArchiveKind::Statistical
         }
+    }
+
+    /// The up axis the builder took from the input format, if it knew one.
+    pub fn up_hint(&self) -> Option<UpAxisHint> {
+        self.up
     }
 
     /// The decoded DPs of a differential archive.

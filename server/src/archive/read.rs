@@ -296,6 +296,24 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
             ),
         ));
     }
+    let up = match entries.iter().find(|e| e.id == section::VIEW_HINTS) {
+        Some(entry) => {
+            let bytes = read_section(&mut file, path, entry)?;
+            let code = layout::u32_array(&bytes)
+                .filter(|v| v.len() == 1)
+                .map(|v| v[0])
+                .ok_or_else(|| {
+                    malformed("view hints", format!("{} bytes, expected 4", bytes.len()))
+                })?;
+            Some(layout::up_from_code(code).ok_or_else(|| {
+                malformed(
+                    "view hints",
+                    format!("up axis code {code}, expected 1 or 2"),
+                )
+            })?)
+        }
+        None => None,
+    };
     Ok(Archive {
         path: PathBuf::from(path),
         file_bytes,
@@ -308,5 +326,6 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
         records,
         point_map_entry,
         dp,
+        up,
     })
 }

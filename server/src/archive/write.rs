@@ -39,6 +39,8 @@ pub struct ArchiveParts {
     pub record_len: usize,
     /// Differential archives: the build summary `inspect` reports.
     pub dp_build: Option<DpBuildSummary>,
+    /// The up axis the input format implies, for clients' first camera.
+    pub up: Option<cas_protocol::msg::UpAxisHint>,
     /// Input point index per slot, node `i` owning the slots from its derived start
     /// (see [`topology::point_starts`]); `None` leaves the section out.
     pub point_map: Option<Vec<u32>>,
@@ -88,6 +90,7 @@ impl ArchiveParts {
             record_len,
             point_map,
             dp_build: None,
+            up: None,
         }
     }
 
@@ -172,6 +175,13 @@ pub fn write_archive(path: &Path, parts: &ArchiveParts) -> Result<u64, ArchiveEr
     ];
     if let Some(map) = &parts.point_map {
         sections.push((section::POINT_MAP, SectionData::U32s(map)));
+    }
+    let up = parts.up.map(layout::up_code);
+    if let Some(code) = &up {
+        sections.push((
+            section::VIEW_HINTS,
+            SectionData::U32s(std::slice::from_ref(code)),
+        ));
     }
     let dp_codec = parts.codec.dp.map(|p| p.to_bytes());
     let dp_build = parts.dp_build.map(|b| b.to_bytes());

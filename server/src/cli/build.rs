@@ -250,13 +250,14 @@ pub fn build_archive(
     let records = phase("encode", progress, &mut times, || {
         encode_nodes(&tree.nodes, &codec)
     });
-    let parts = ArchiveParts::from_sp_tree(
+    let mut parts = ArchiveParts::from_sp_tree(
         &tree,
         codec,
         records,
         opts.params.leaf_size as u32,
         opts.point_map,
     );
+    parts.up = up_from_inputs(inputs);
     let nodes = tree.len();
     drop(tree);
     let archive_bytes = phase("write", progress, &mut times, || {
@@ -270,6 +271,16 @@ pub fn build_archive(
         phases: times,
         dp_kept: None,
     })
+}
+
+/// LAS/LAZ/COPC are z-up by definition (geographic coordinates); other formats say nothing.
+fn up_from_inputs(inputs: &[PathBuf]) -> Option<cas_protocol::msg::UpAxisHint> {
+    let lidar = |p: &PathBuf| {
+        p.extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("las") || e.eq_ignore_ascii_case("laz"))
+    };
+    (!inputs.is_empty() && inputs.iter().all(lidar)).then_some(cas_protocol::msg::UpAxisHint::Z)
 }
 
 /// Classifies and encodes every node, in parallel chunks that keep breadth-first order.

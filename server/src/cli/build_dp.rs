@@ -42,7 +42,8 @@ pub fn build_dp_archive(
     };
     let started = Instant::now();
     progress.begin("read input", None);
-    let set = if is_patch_input(inputs)? {
+    let patches = is_patch_input(inputs)?;
+    let set = if patches {
         let patches = read_bpt(&inputs[0])?;
         timed("read input", started);
         progress.begin("differential points", None);
@@ -73,7 +74,9 @@ pub fn build_dp_archive(
     );
     let started = Instant::now();
     progress.begin("encode + write", None);
-    let parts = archive_parts(&set, params.epsilon)?;
+    // The Newell teaset (like every .bpt we know) is modelled z-up.
+    let up = patches.then_some(cas_protocol::msg::UpAxisHint::Z);
+    let parts = archive_parts(&set, params.epsilon, up)?;
     let archive_bytes = write_archive(output, &parts)?;
     progress.end();
     times.push(PhaseTime {

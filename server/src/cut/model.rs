@@ -72,21 +72,26 @@ pub struct ServedModel {
     bounds: Vec<NodeBounds>,
     max_depth: u32,
     input_points: u64,
+    up: Option<cas_protocol::msg::UpAxisHint>,
 }
 
 impl ServedModel {
     /// Builds the served form of an opened (already checked) archive.
     pub fn from_archive(name: &str, archive: &Archive) -> Result<Self, ModelError> {
-        if let Some(dp) = archive.dp() {
-            return dp_model::from_dp_archive(name, archive, dp);
-        }
-        Self::from_parts(
-            name,
-            archive.codec().clone(),
-            archive.first_child_array().to_vec(),
-            archive.records().to_vec(),
-            archive.input_points(),
-        )
+        let model = match archive.dp() {
+            Some(dp) => dp_model::from_dp_archive(name, archive, dp),
+            None => Self::from_parts(
+                name,
+                archive.codec().clone(),
+                archive.first_child_array().to_vec(),
+                archive.records().to_vec(),
+                archive.input_points(),
+            ),
+        }?;
+        Ok(ServedModel {
+            up: archive.up_hint(),
+            ..model
+        })
     }
 
     /// Builds a model from its parts, decoding every record once for the culling data.
@@ -185,6 +190,7 @@ impl ServedModel {
             bounds,
             max_depth: topo.max_depth,
             input_points,
+            up: None,
         })
     }
 
@@ -204,6 +210,7 @@ impl ServedModel {
             nodes: self.node_count() as u64,
             max_depth: self.max_depth,
             input_points: self.input_points,
+            up: self.up,
         }
     }
 

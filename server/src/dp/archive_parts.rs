@@ -9,8 +9,12 @@ use cas_protocol::{Codebooks, ModelCodec};
 use super::{DpError, DpSet};
 use crate::archive::{ArchiveParts, DpBuildSummary};
 
-/// The archive contents of `set`, built with tolerance `epsilon`.
-pub fn archive_parts(set: &DpSet, epsilon: f32) -> Result<ArchiveParts, DpError> {
+/// The archive contents of `set`, built with tolerance `epsilon`; `up` as the input implies.
+pub fn archive_parts(
+    set: &DpSet,
+    epsilon: f32,
+    up: Option<cas_protocol::msg::UpAxisHint>,
+) -> Result<ArchiveParts, DpError> {
     let tree = &set.tree;
     let encoder = DpEncoder::new(&set.quant, &set.codec)?;
     let records = encode_block(&encoder, &tree.nodes, tree.colors.as_deref())?;
@@ -32,6 +36,7 @@ pub fn archive_parts(set: &DpSet, epsilon: f32) -> Result<ArchiveParts, DpError>
         records,
         record_len: 0,
         point_map: None,
+        up,
         dp_build: Some(DpBuildSummary {
             sampled: count(stats.sampled),
             simplified: count(stats.simplified),

@@ -28,6 +28,7 @@ const GUARD: Duration = Duration::from_secs(10);
 
 fn info(kind: ModelKind) -> ModelInfo {
     ModelInfo {
+        up: None,
         name: "fake".into(),
         codec: ModelCodec {
             kind,

@@ -21,6 +21,7 @@ use crate::session::SessionError;
 
 fn info(kind: ModelKind) -> ModelInfo {
     ModelInfo {
+        up: None,
         name: "fake".into(),
         codec: ModelCodec {
             dp: None,
