@@ -36,6 +36,8 @@ pub const SAMPLE_MODE_PSEUDO: u32 = 1;
 pub const FLAG_BACKFACE_CULL: u32 = 1;
 pub const FLAG_WRITE_POINTS: u32 = 2;
 pub const FLAG_TWO_SIDED: u32 = 4;
+/// Every point at the base size, even for nodes past 4 px (no `point_size_scale`).
+pub const FLAG_FIXED_POINT_SIZE: u32 = 8;
 
 /// `GpuNode.flags` bits.
 pub const NODE_OCCUPIED: u32 = 1;
@@ -67,11 +69,31 @@ pub struct GpuNode {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuPoint {
     pub position: [f32; 3],
-    /// RGBA8 unorm as WGSL's `pack4x8unorm` (r in the low byte).
+    /// RGB8 unorm as WGSL's `pack4x8unorm` (r in the low byte); the fourth byte, which no
+    /// shader needs as alpha, carries the point-size scale ([`pack_point_scale`]), so a
+    /// magnified node's larger points cost no extra bytes and the point keeps its 32 B.
     pub color: u32,
     pub normal: [f32; 3],
     /// Node slot the point came from.
     pub slot: u32,
+}
+
+/// Largest point-size scale the fourth colour byte of a [`GpuPoint`] encodes; equal to
+/// `cas_protocol::point_count::MAX_POINT_SIZE_SCALE` (checked by cas-client) and to
+/// `POINT_SCALE_MAX` in sprite.wgsl (checked by the naga test).
+pub const POINT_SCALE_MAX: f32 = 8.0;
+
+/// The fourth colour byte for a point-size scale in 1..=[`POINT_SCALE_MAX`]:
+/// `(scale − 1)/(max − 1)` as unorm8, so the common scale 1 is exactly 0 and steps are
+/// 7/255 ≈ 0.03. Rounds as WGSL's `pack4x8unorm` specifies, ⌊0.5 + 255·x⌋.
+pub fn pack_point_scale(scale: f32) -> u32 {
+    let unit = ((scale - 1.0) / (POINT_SCALE_MAX - 1.0)).clamp(0.0, 1.0);
+    (0.5 + 255.0 * unit) as u32
+}
+
+/// The point-size scale a [`GpuPoint::color`] carries in its fourth byte.
+pub fn unpack_point_scale(color: u32) -> f32 {
+    1.0 + (color >> 24) as f32 / 255.0 * (POINT_SCALE_MAX - 1.0)
 }
 
 /// `NodeDraw` in common.wgsl: where a slot's points went this frame.

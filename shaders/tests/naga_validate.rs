@@ -70,3 +70,46 @@ fn host_mirrors_match_wgsl_layouts() {
     }
     assert_eq!(found.len(), expected.len(), "structs seen: {found:?}");
 }
+
+/// The point-size scale's range is the same number in WGSL and on the host, so the fourth
+/// colour byte of a point means the same size on every path.
+#[test]
+fn point_scale_max_matches_the_host() {
+    let mut seen = 0;
+    for (name, source) in cas_shaders::MODULES {
+        let module = naga::front::wgsl::parse_str(source).expect("parse");
+        for (_, c) in module.constants.iter() {
+            if c.name.as_deref() != Some("POINT_SCALE_MAX") {
+                continue;
+            }
+            match module.global_expressions[c.init] {
+                naga::Expression::Literal(naga::Literal::F32(v)) => {
+                    assert_eq!(v, cas_shaders::types::POINT_SCALE_MAX, "{name}");
+                    seen += 1;
+                }
+                ref e => panic!("{name}: POINT_SCALE_MAX is {e:?}"),
+            }
+        }
+    }
+    // generate, points and pull include sprite.wgsl.
+    assert!(seen >= 3, "POINT_SCALE_MAX seen in {seen} modules");
+}
+
+#[test]
+fn point_scale_byte_round_trips() {
+    use cas_shaders::types::{POINT_SCALE_MAX, pack_point_scale, unpack_point_scale};
+    assert_eq!(pack_point_scale(1.0), 0);
+    assert_eq!(unpack_point_scale(0x00ff_ffff), 1.0);
+    assert_eq!(pack_point_scale(POINT_SCALE_MAX), 255);
+    assert_eq!(unpack_point_scale(255 << 24), POINT_SCALE_MAX);
+    assert_eq!(pack_point_scale(0.5), 0);
+    assert_eq!(pack_point_scale(100.0), 255);
+    for i in 0..=700 {
+        let s = 1.0 + i as f32 * 0.01;
+        let back = unpack_point_scale(pack_point_scale(s) << 24);
+        assert!(
+            (back - s).abs() <= 0.5 * (POINT_SCALE_MAX - 1.0) / 255.0 + 1e-6,
+            "{s}"
+        );
+    }
+}

@@ -27,6 +27,7 @@ struct Frame {
 const FLAG_BACKFACE_CULL: u32 = 1u;
 const FLAG_WRITE_POINTS: u32 = 2u;
 const FLAG_TWO_SIDED: u32 = 4u;
+const FLAG_FIXED_POINT_SIZE: u32 = 8u;
 
 // GpuNode.flags bits.
 const NODE_OCCUPIED: u32 = 1u;
@@ -52,7 +53,8 @@ struct GpuNode {
 
 struct GpuPoint {
     position: vec3<f32>,
-    // RGBA8 unorm, as pack4x8unorm.
+    // RGB8 unorm in the low bytes, as pack4x8unorm; the fourth byte is the point-size
+    // scale (pack_point_color in sprite.wgsl), 0 for the base size.
     color: u32,
     normal: vec3<f32>,
     slot: u32,

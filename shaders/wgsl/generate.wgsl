@@ -50,8 +50,10 @@ fn cs_generate(@builtin(workgroup_id) group: vec3<u32>, @builtin(num_workgroups)
     // Write whatever fits so [0, min(requested, capacity)) is always fully written.
     let fits = select(0u, min(count, capacity - offset), offset < capacity);
     draws[slot] = NodeDraw(offset, fits);
+    // Nodes past Table 3.1's 4 px draw their clamped count as larger points (sprite.wgsl).
+    let size_scale = point_size_scale(extents_px(node));
     for (var i = 0u; i < fits; i++) {
-        points[offset + i] = generate_point(node, slot, i);
+        points[offset + i] = generate_point(node, slot, i, size_scale);
     }
 }
 

@@ -1,5 +1,7 @@
 // Draws generated points (from the compute pass or uploaded from the CPU) as screen-aligned
-// squares `frame.viewport.z` pixels wide: instance = point, four strip vertices = corners.
+// squares `frame.viewport.z` pixels wide times the point's size scale (the colour's fourth
+// byte: above 1 only for nodes past Table 3.1's 4 px): instance = point, four strip vertices
+// = corners.
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<storage, read> points: array<GpuPoint>;
@@ -14,7 +16,7 @@ fn vs_point(@builtin(vertex_index) vertex: u32, @builtin(instance_index) instanc
     let p = points[instance];
     let center = frame.clip_from_model * vec4<f32>(p.position, 1.0);
     var out: PointOut;
-    out.clip = square_corner(center, vertex, frame.viewport.z);
+    out.clip = square_corner(center, vertex, frame.viewport.z * point_scale_of(p.color));
     let albedo = unpack4x8unorm(p.color).rgb;
     out.color = vec4<f32>(shade(albedo, p.normal, p.position), 1.0);
     return out;

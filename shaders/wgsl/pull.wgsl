@@ -2,7 +2,8 @@
 // generation benchmark): instance = node slot, vertex = point index × 6 + corner of a
 // two-triangle square. Every vertex repeats the node's culling and count and generates its
 // point, so nothing is stored between passes, at the price of MAX_POINTS × 6 vertex
-// invocations per node, most of them collapsed.
+// invocations per node, most of them collapsed. Nodes past 4 px draw larger squares
+// (point_size_scale, computed here per vertex).
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> tables: Tables;
@@ -27,10 +28,12 @@ fn vs_pull(@builtin(vertex_index) vertex: u32, @builtin(instance_index) slot: u3
     if index >= points_to_generate(node) {
         return out;
     }
-    let p = generate_point(node, slot, index);
+    let p = generate_point(node, slot, index, point_size_scale(extents_px(node)));
     // Triangle list corners of the square in strip numbering: 0 1 2 / 2 1 3.
     let corner = array<u32, 6>(0u, 1u, 2u, 2u, 1u, 3u)[vertex % 6u];
-    out.clip = square_corner(frame.clip_from_model * vec4<f32>(p.position, 1.0), corner, frame.viewport.z);
+    // The scale read back from the packed colour, so the size is quantized as on every path.
+    let size_px = frame.viewport.z * point_scale_of(p.color);
+    out.clip = square_corner(frame.clip_from_model * vec4<f32>(p.position, 1.0), corner, size_px);
     out.color = vec4<f32>(shade(unpack4x8unorm(p.color).rgb, p.normal, p.position), 1.0);
     return out;
 }

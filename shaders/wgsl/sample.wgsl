@@ -101,7 +101,8 @@ fn pseudo_sample(node: GpuNode, index: u32) -> UnitSample {
     return UnitSample(radial_3d(u[0], u[1], u[2]), vec2<f32>(tau_n * cos(b), tau_n * sin(b)), radial_3d(u[5], u[6], u[7]));
 }
 
-fn generate_point(node: GpuNode, slot: u32, index: u32) -> GpuPoint {
+// `size_scale` is the node's point_size_scale, stored in the colour's fourth byte.
+fn generate_point(node: GpuNode, slot: u32, index: u32, size_scale: f32) -> GpuPoint {
     var g: UnitSample;
     if frame.params.z == 0u {
         g = quasi_sample(index);
@@ -123,5 +124,5 @@ fn generate_point(node: GpuNode, slot: u32, index: u32) -> GpuPoint {
         let c2 = node.frame_c[2].xyz * node.frame_c[2].w;
         color = clamp(node.mu_c + c0 * g.color.x + c1 * g.color.y + c2 * g.color.z, vec3<f32>(0.0), vec3<f32>(1.0));
     }
-    return GpuPoint(position, pack4x8unorm(vec4<f32>(color, 1.0)), normal, slot);
+    return GpuPoint(position, pack_point_color(color, size_scale), normal, slot);
 }

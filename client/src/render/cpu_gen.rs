@@ -1,14 +1,14 @@
 //! The CPU generation path (§5.2.3: a client without usable compute generates the points
 //! itself): the same per-node count from the camera as the GPU pass and the protocol's
 //! reference generator, spread over all cores with rayon, producing the point records the
-//! GPU draws (or the software rasteriser splats).
+//! GPU draws (or the software rasteriser splats), each carrying its node's point-size scale.
 
 use cas_protocol::generate::{GeneratedPoint, SampleMode, generate_points};
 use cas_protocol::msg::Camera;
-use cas_protocol::point_count::points_for_extents;
+use cas_protocol::point_count::{MAX_POINT_SIZE_SCALE, point_size_scale, points_for_extents};
 use cas_protocol::prng::splitmix64;
 use cas_protocol::view::{NodeBounds, ViewGeometry};
-use cas_shaders::types::GpuPoint;
+use cas_shaders::types::{GpuPoint, POINT_SCALE_MAX, pack_point_scale};
 use rayon::prelude::*;
 
 use super::node_store::{NodeStore, StoredNode};
@@ -16,6 +16,24 @@ use super::settings::{RenderSettings, Sampling};
 
 /// Slots per rayon task: large enough to amortise the task, small enough to balance.
 const SLOTS_PER_TASK: usize = 512;
+
+// The colour byte that carries the size scale must span the protocol's whole range.
+const _: () = assert!(POINT_SCALE_MAX == MAX_POINT_SIZE_SCALE);
+
+/// How much larger than `point_size_px` the node's points are drawn this frame (1 up to
+/// 4 px on screen; see `cas_protocol::point_count::point_size_scale`), as the GPU pass;
+/// always 1 when `settings.grow_magnified_points` is off.
+pub fn node_point_size_scale(
+    geometry: &ViewGeometry,
+    bounds: &NodeBounds,
+    settings: &RenderSettings,
+) -> f32 {
+    if settings.grow_magnified_points {
+        point_size_scale(geometry.extents_px(bounds))
+    } else {
+        1.0
+    }
+}
 
 /// Points the node gets this frame: 0 when culled, else Table 3.1 (as the GPU pass).
 pub fn node_point_count(geometry: &ViewGeometry, bounds: &NodeBounds, backface_cull: bool) -> u32 {
@@ -41,16 +59,19 @@ pub fn node_sample_mode(settings: &RenderSettings, node: &StoredNode) -> SampleM
     }
 }
 
-/// WGSL `pack4x8unorm` of an RGB colour with alpha 1.
-pub fn pack_color(c: glam::Vec3) -> u32 {
+/// WGSL `pack4x8unorm` of an RGB colour; the fourth byte is the point-size scale
+/// (`cas_shaders::types::pack_point_scale`), as sprite.wgsl's `pack_point_color`.
+pub fn pack_color(c: glam::Vec3, size_scale: f32) -> u32 {
     let q = |x: f32| (0.5 + 255.0 * x.clamp(0.0, 1.0)) as u32;
-    q(c.x) | (q(c.y) << 8) | (q(c.z) << 16) | (255 << 24)
+    q(c.x) | (q(c.y) << 8) | (q(c.z) << 16) | (pack_point_scale(size_scale) << 24)
 }
 
-pub fn to_gpu_point(p: &GeneratedPoint, slot: u32) -> GpuPoint {
+/// The record the GPU draws for a generated point of the node in `slot`, drawn `size_scale`
+/// times the base point size.
+pub fn to_gpu_point(p: &GeneratedPoint, slot: u32, size_scale: f32) -> GpuPoint {
     GpuPoint {
         position: p.position.to_array(),
-        color: pack_color(p.color),
+        color: pack_color(p.color, size_scale),
         normal: p.normal.to_array(),
         slot,
     }
@@ -85,7 +106,8 @@ pub fn generate_gpu_points(
                     &mut scratch,
                 );
                 let slot = (chunk * SLOTS_PER_TASK + i) as u32;
-                out.extend(scratch.iter().map(|p| to_gpu_point(p, slot)));
+                let scale = node_point_size_scale(&geometry, &stored.bounds, settings);
+                out.extend(scratch.iter().map(|p| to_gpu_point(p, slot, scale)));
             }
             out
         })

@@ -101,6 +101,10 @@ pub struct RenderSettings {
     pub seed: u64,
     /// Point diameter in pixels (the thesis draws 1.8 px points).
     pub point_size_px: f32,
+    /// Draw the points of a node larger than Table 3.1's 4 px proportionally larger
+    /// (`cas_protocol::point_count::point_size_scale`, up to 8×), so close-ups of leaves stay
+    /// hole-free; `false` keeps every point at `point_size_px`, as the thesis did.
+    pub grow_magnified_points: bool,
     /// Splat radius in σ for the splat views.
     pub splat_scale: f32,
     pub shading: Shading,
@@ -118,6 +122,7 @@ impl Default for RenderSettings {
             sampling: Sampling::Quasi,
             seed: 0,
             point_size_px: 1.8,
+            grow_magnified_points: true,
             splat_scale: 2.0,
             shading: Shading::default(),
             backface_cull: true,

@@ -1,11 +1,13 @@
 //! The pure software renderer (the thesis' PDA client, §5.2.3): no GPU adapter at all. Points
 //! are generated on the CPU exactly as for the GPU upload path, shaded by the CPU twin of the
-//! shader, and splatted as `point_size_px` squares into a z-buffer with the hardware's 4×
-//! MSAA sample pattern (a sample is covered when it lies inside the square), then resolved.
+//! shader, and splatted as `point_size_px` squares (times the point's size scale, above 1 for
+//! nodes past 4 px on screen) into a z-buffer with the hardware's 4× MSAA sample pattern (a
+//! sample is covered when it lies inside the square), then resolved.
 //! Node means are supported too; the other inspection views fall back to points.
 
 use cas_protocol::msg::Camera;
 use cas_protocol::view::ViewGeometry;
+use cas_shaders::types::unpack_point_scale;
 use glam::{Vec3, Vec4Swizzles};
 use rayon::prelude::*;
 
@@ -15,11 +17,14 @@ use super::node_store::NodeStore;
 use super::settings::{RenderMode, RenderSettings};
 use super::shading::shade;
 
-/// A point ready to splat: model-space position and final RGBA.
+/// A point ready to splat: model-space position, final RGBA and size relative to the
+/// splatter's `size_px`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Splat {
     pub position: Vec3,
     pub rgba: [u8; 4],
+    /// Multiplies `size_px` (the node's point-size scale; 1 for the base size).
+    pub scale: f32,
 }
 
 fn unpack(c: u32) -> Vec3 {
@@ -49,7 +54,7 @@ fn sample_offsets(samples: u32) -> &'static [[f32; 2]] {
     }
 }
 
-/// Z-buffered squares of `size_px` for `splats` seen by `camera`, over `background`, with
+/// Z-buffered squares of `size_px` × each splat's scale for `splats` seen by `camera`, over `background`, with
 /// `samples` (1 or 4) coverage samples per pixel resolved by averaging.
 pub fn splat_points(
     splats: &[Splat],
@@ -66,8 +71,8 @@ pub fn splat_points(
     let n = offsets.len();
     let mut color = vec![background; w as usize * h as usize * n];
     let mut depth = vec![f32::INFINITY; color.len()];
-    let half = size_px * 0.5;
     for s in splats {
+        let half = size_px * s.scale * 0.5;
         let clip = clip_from_model * s.position.extend(1.0);
         if clip.w.is_nan() || clip.w <= 0.0 {
             continue;
@@ -169,6 +174,7 @@ impl SoftwareRenderer {
                     Splat {
                         position: s.node.mu_p,
                         rgba: [to_u8(c.x), to_u8(c.y), to_u8(c.z), 255],
+                        scale: 1.0,
                     }
                 })
                 .collect()
@@ -187,6 +193,7 @@ impl SoftwareRenderer {
                     Splat {
                         position,
                         rgba: [to_u8(c.x), to_u8(c.y), to_u8(c.z), 255],
+                        scale: unpack_point_scale(p.color),
                     }
                 })
                 .collect()

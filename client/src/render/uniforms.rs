@@ -4,8 +4,8 @@
 use cas_protocol::msg::Camera;
 use cas_protocol::view::ViewGeometry;
 use cas_shaders::types::{
-    FLAG_BACKFACE_CULL, FLAG_TWO_SIDED, FLAG_WRITE_POINTS, FrameUniforms, SAMPLE_MODE_PSEUDO,
-    SAMPLE_MODE_QUASI,
+    FLAG_BACKFACE_CULL, FLAG_FIXED_POINT_SIZE, FLAG_TWO_SIDED, FLAG_WRITE_POINTS, FrameUniforms,
+    SAMPLE_MODE_PSEUDO, SAMPLE_MODE_QUASI,
 };
 
 use super::settings::{RenderSettings, Sampling};
@@ -36,6 +36,9 @@ pub fn frame_uniforms(
     }
     if s.two_sided {
         flags |= FLAG_TWO_SIDED;
+    }
+    if !settings.grow_magnified_points {
+        flags |= FLAG_FIXED_POINT_SIZE;
     }
     let sample_mode = match settings.sampling {
         Sampling::Quasi => SAMPLE_MODE_QUASI,

@@ -225,6 +225,7 @@ pub fn reference_render(
             Splat {
                 position: Vec3::from(*p),
                 rgba: [c[0], c[1], c[2], 255],
+                scale: 1.0,
             }
         })
         .collect();

@@ -73,3 +73,32 @@ pub fn gpu() -> Option<HeadlessGpu> {
         }
     }
 }
+
+/// `n × n` round, flat, overlapping nodes tiling the plane z = 0 over [-1, 1]² (σ¹ = σ² =
+/// 0.6 × spacing, as a surface's leaves overlap), normals +z, no colour: a surface that is
+/// closed wherever the points cover their nodes.
+pub fn flat_tiles(n: u32) -> Vec<(NodeId, SpNode)> {
+    let spacing = 2.0 / n as f32;
+    let mut out = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let q = Quat::from_rotation_z(0.7 * (i * 7 + j * 3) as f32);
+            out.push((
+                NodeId(5000 + u64::from(j * n + i)),
+                SpNode {
+                    mu_p: Vec3::new(
+                        (i as f32 + 0.5) * spacing - 1.0,
+                        (j as f32 + 0.5) * spacing - 1.0,
+                        0.0,
+                    ),
+                    frame_p: frame_from(q),
+                    sigma_p: Vec3::new(0.6 * spacing, 0.6 * spacing, 0.01 * spacing),
+                    frame_n: frame_from(q),
+                    sigma_n: Vec2::new(0.05, 0.05),
+                    color: None,
+                },
+            ));
+        }
+    }
+    out
+}

@@ -1,7 +1,7 @@
 //! Images of the same cut from the GPU generation path, the CPU generation path and the
 //! software rasteriser agree; the inspection views draw something where the nodes are.
 
-use super::fixtures::{front_camera, gpu, sheet};
+use super::fixtures::{flat_tiles, front_camera, gpu, sheet};
 use crate::render::settings::{Generation, RenderMode, RenderSettings, Sampling};
 use crate::render::software::SoftwareRenderer;
 
@@ -86,4 +86,72 @@ fn gpu_cpu_and_software_paths_agree() {
             img.covered_pixels()
         );
     }
+}
+
+/// Nodes far past Table 3.1's 4 px (a close-up of overlapping flat tiles): with the points
+/// grown by `point_size_scale` the plane has (almost) no holes, where fixed 1.8 px points leave many,
+/// and the GPU compute path, CPU generation, vertex pulling and the software rasteriser
+/// still draw the same silhouette.
+#[test]
+fn magnified_nodes_grow_their_points_on_every_path() {
+    let nodes = flat_tiles(30);
+    let camera = cas_protocol::msg::Camera {
+        eye: [0.1, -0.3, 0.9],
+        target: [0.1, 0.0, 0.0],
+        ..front_camera()
+    };
+    let viewport = [400, 300];
+    let grown = RenderSettings::default();
+    let fixed = RenderSettings {
+        grow_magnified_points: false,
+        ..grown
+    };
+    const REACH_PX: u32 = 12;
+    let mut software = SoftwareRenderer::new();
+    for (id, n) in &nodes {
+        software.nodes().insert(*id, n).expect("insert");
+    }
+    let (soft_fixed, _) = software.render(&camera, viewport, &fixed);
+    let (soft, _) = software.render(&camera, viewport, &grown);
+    let (before, after) = (
+        soft_fixed.hole_fraction(REACH_PX),
+        soft.hole_fraction(REACH_PX),
+    );
+    println!("software holes: fixed 1.8 px {before:.4}, grown {after:.4}");
+    assert!(
+        before > 0.2,
+        "the close-up should show holes at 1.8 px: {before}"
+    );
+    assert!(after < 0.01, "holes left with grown points: {after}");
+    let Some(mut g) = gpu() else { return };
+    for (id, n) in &nodes {
+        g.renderer.nodes().insert(*id, n).expect("insert");
+    }
+    let (gpu_fixed, _) = g.render_image(&camera, viewport, &fixed).expect("gpu");
+    let (gpu_image, _) = g.render_image(&camera, viewport, &grown).expect("gpu");
+    println!(
+        "GPU holes: fixed 1.8 px {:.4}, grown {:.4}",
+        gpu_fixed.hole_fraction(REACH_PX),
+        gpu_image.hole_fraction(REACH_PX)
+    );
+    assert!(gpu_image.hole_fraction(REACH_PX) < 0.01);
+    for generation in [Generation::Cpu, Generation::VertexPulling] {
+        let (img, _) = g
+            .render_image(
+                &camera,
+                viewport,
+                &RenderSettings {
+                    generation,
+                    ..grown
+                },
+            )
+            .expect("render");
+        let iou = gpu_image.silhouette_iou(&img).expect("size");
+        println!("IoU compute/{generation:?} {iou:.4}");
+        assert!(iou > 0.99, "compute vs {generation:?} {iou}");
+    }
+    let iou_soft = gpu_image.silhouette_iou(&soft).expect("size");
+    let iou_fixed = gpu_fixed.silhouette_iou(&soft_fixed).expect("size");
+    println!("IoU gpu/software grown {iou_soft:.4}, fixed {iou_fixed:.4}");
+    assert!(iou_soft >= 0.95, "gpu vs software {iou_soft}");
 }
