@@ -27,7 +27,8 @@ export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS="${CARGO_TARGET_WASM32_UNKN
 nice -n 19 cargo build --locked -p cas-web --target wasm32-unknown-unknown --profile "$profile"
 dir="$profile"
 [ "$profile" = dev ] && dir=debug
-wasm="target/wasm32-unknown-unknown/$dir/cas_web.wasm"
+# Cargo honours CARGO_TARGET_DIR; so must we.
+wasm="${CARGO_TARGET_DIR:-target}/wasm32-unknown-unknown/$dir/cas_web.wasm"
 
 rm -rf "$out"
 mkdir -p "$out"

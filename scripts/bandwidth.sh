@@ -23,8 +23,8 @@ size="${SIZE:-1024x1024}"
 frames="${FRAMES:-120}"
 fps="${FPS:-25}"
 port="${PORT:-17979}"
-server="$root/target/release/cas-server"
-probe="$root/target/release/cas-desktop"
+server="${CARGO_TARGET_DIR:-$root/target}/release/cas-server"
+probe="${CARGO_TARGET_DIR:-$root/target}/release/cas-desktop"
 mkdir -p "$out"
 
 if [ "${NO_BUILD:-0}" != 1 ]; then

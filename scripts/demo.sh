@@ -24,8 +24,9 @@ if [ -f client-web/build.sh ] && [ ! -f client-web/dist/index.html ]; then
   bash client-web/build.sh || echo "web client not built (see client-web/build.sh); serving the placeholder page"
 fi
 cargo build --release --locked -p cas-server -p cas-desktop
+bin="${CARGO_TARGET_DIR:-target}/release"
 if [ ! -f "$archive" ] || [ "$model_in" -nt "$archive" ]; then
-  target/release/cas-server build "$model_in" -o "$archive"
+  "$bin/cas-server" build "$model_in" -o "$archive"
 fi
 # A mesh also gives differential points (served beside it as NAME-dp).
 archives=("$archive")
@@ -33,7 +34,7 @@ case "$model_in" in
   *.obj | *.ply | *.off)
     dp_archive="out/${name}-dp.cas"
     if [ ! -f "$dp_archive" ] || [ "$model_in" -nt "$dp_archive" ]; then
-      target/release/cas-server build --kind differential "$model_in" -o "$dp_archive"
+      "$bin/cas-server" build --kind differential "$model_in" -o "$dp_archive"
     fi
     archives+=("$dp_archive")
     ;;
@@ -42,6 +43,6 @@ static_args=()
 [ -f client-web/dist/index.html ] && static_args=(--static client-web/dist)
 echo
 echo "Serving ${archives[*]} — browser: http://127.0.0.1:8080/?model=${name}   TCP: tcp://127.0.0.1:7878"
-echo "Headless probe: target/release/cas-desktop probe --server tcp://127.0.0.1:7878 --model ${name} --path orbit:3,36 --size 1024x1024"
+echo "Headless probe: $bin/cas-desktop probe --server tcp://127.0.0.1:7878 --model ${name} --path orbit:3,36 --size 1024x1024"
 [ ${#archives[@]} -gt 1 ] && echo "Differential points: http://127.0.0.1:8080/?model=${name}-dp"
-exec target/release/cas-server serve "${archives[@]}" --tcp 127.0.0.1:7878 --http 127.0.0.1:8080 "${static_args[@]}"
+exec "$bin/cas-server" serve "${archives[@]}" --tcp 127.0.0.1:7878 --http 127.0.0.1:8080 "${static_args[@]}"

@@ -17,8 +17,8 @@ out="${1:-$root/out/bandwidth}"
 data="${DATA:-$root/../shared/data}"
 model="${MODEL:-lion-takanawa}"
 port="${PORT:-17980}"
-server="$root/target/release/cas-server"
-tool="$root/target/release/cas-desktop"
+server="${CARGO_TARGET_DIR:-$root/target}/release/cas-server"
+tool="${CARGO_TARGET_DIR:-$root/target}/release/cas-desktop"
 mkdir -p "$out"
 
 if [ "${NO_BUILD:-0}" != 1 ]; then

@@ -16,7 +16,7 @@ set -euo pipefail
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
 out="${1:-$root/out/rd}"
-bin="${CAS_SERVER:-$root/target/release/cas-server}"
+bin="${CAS_SERVER:-${CARGO_TARGET_DIR:-$root/target}/release/cas-server}"
 data="${DATA:-$root/../shared/data}"
 models="${MODELS:-bunny lion autzen}"
 mkdir -p "$out"

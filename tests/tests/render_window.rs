@@ -19,6 +19,14 @@ fn desktop_binary() -> Option<PathBuf> {
     bin.exists().then_some(bin)
 }
 
+/// Skips with a note, or fails when `CAS_WINDOW_REQUIRED=1` (CI) says the window test must run.
+fn skip(why: &str) {
+    if std::env::var("CAS_WINDOW_REQUIRED").is_ok_and(|v| v == "1") {
+        panic!("window test cannot run: {why} (CAS_WINDOW_REQUIRED=1)");
+    }
+    println!("{why}; skipping the window test");
+}
+
 fn have(tool: &str) -> bool {
     Command::new("sh")
         .arg("-c")
@@ -65,12 +73,10 @@ fn viewer_window_shows_a_differential_model() {
 /// Runs the viewer under its own Xvfb display on `model` and checks both screenshots.
 fn viewer_shows(server: &RenderServer, model: &str, display_offset: u32) {
     let Some(bin) = desktop_binary() else {
-        println!("cas-desktop binary not built; skipping the window test");
-        return;
+        return skip("the cas-desktop binary is not built");
     };
     if !have("Xvfb") || !have("import") {
-        println!("Xvfb or ImageMagick import missing; skipping the window test");
-        return;
+        return skip("Xvfb or ImageMagick import is missing");
     }
     let dir = tempfile::tempdir().expect("tempdir");
     let display = format!(":{}", 90 + 2 * (std::process::id() % 9) + display_offset);
