@@ -102,3 +102,40 @@ impl OffscreenTarget {
         })
     }
 }
+
+/// The one render pass both renderers draw a frame in: colour cleared to `background` (linear
+/// RGBA) and drawn into `msaa_color` resolved into `target` (or into `target` directly), depth
+/// cleared to 1 and discarded afterwards.
+pub(crate) fn begin_frame_pass<'e>(
+    encoder: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    target: &TextureView,
+    msaa_color: Option<&TextureView>,
+    depth: &TextureView,
+    background: [f32; 4],
+) -> wgpu::RenderPass<'e> {
+    let [r, g, b, a] = background.map(f64::from);
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: msaa_color.unwrap_or(target),
+            depth_slice: None,
+            resolve_target: msaa_color.map(|_| target),
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Discard,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}

@@ -241,31 +241,15 @@ impl DpRenderer {
                 })
             })
             .clone();
-        let [r, g, b, a] = settings.background.map(f64::from);
         {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("cas dp frame"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: msaa_color.as_ref().unwrap_or(target),
-                    depth_slice: None,
-                    resolve_target: msaa_color.as_ref().map(|_| target),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let mut pass = crate::render::target::begin_frame_pass(
+                encoder,
+                "cas dp frame",
+                target,
+                msaa_color.as_ref(),
+                &depth,
+                settings.background,
+            );
             if slots > 0 {
                 pass.set_pipeline(&self.pipeline);
                 pass.set_bind_group(0, &bind_group, &[]);
