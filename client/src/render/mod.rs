@@ -6,6 +6,7 @@
 
 pub mod cpu_gen;
 pub mod dp;
+mod frame;
 mod gpu;
 pub mod gpu_node;
 #[cfg(not(target_arch = "wasm32"))]

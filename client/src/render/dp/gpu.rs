@@ -11,18 +11,13 @@ use wgpu::{BindGroup, BindGroupLayout, Buffer, BufferUsages, Device, Queue, Rend
 use wgpu::{TextureFormat, TextureView};
 
 use super::geometry::{DpView, frame_uniforms};
-use super::pipeline::{DEPTH_FORMAT, build_pipeline};
+use super::pipeline::build_pipeline;
 use super::store::{DpStore, DpStoreError};
 use super::{DpFrameStats, DpRenderSettings};
 use crate::render::RenderError;
+use crate::render::frame::FrameAttachments;
 
 const RECORD_BYTES: u64 = std::mem::size_of::<DpDraw>() as u64;
-
-struct Attachments {
-    size: [u32; 2],
-    msaa_color: Option<TextureView>,
-    depth: TextureView,
-}
 
 /// See the module docs.
 pub struct DpRenderer {
@@ -36,7 +31,7 @@ pub struct DpRenderer {
     records: Buffer,
     capacity: u64,
     bind_group: Option<BindGroup>,
-    attachments: Option<Attachments>,
+    attachments: FrameAttachments,
     store: DpStore,
     last: DpFrameStats,
 }
@@ -73,7 +68,7 @@ impl DpRenderer {
             records: record_buffer(device, capacity),
             capacity,
             bind_group: None,
-            attachments: None,
+            attachments: FrameAttachments::default(),
             store: DpStore::new(),
             last: DpFrameStats::default(),
             device: device.clone(),
@@ -162,40 +157,6 @@ impl DpRenderer {
         bytes
     }
 
-    fn attachments(&mut self, size: [u32; 2]) -> (Option<TextureView>, TextureView) {
-        if let Some(a) = &self.attachments
-            && a.size == size
-        {
-            return (a.msaa_color.clone(), a.depth.clone());
-        }
-        let texture = |format, label| {
-            self.device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: wgpu::Extent3d {
-                        width: size[0],
-                        height: size[1],
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: self.msaa,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-                    view_formats: &[],
-                })
-                .create_view(&Default::default())
-        };
-        let a = Attachments {
-            size,
-            msaa_color: (self.msaa > 1).then(|| texture(self.format, "cas dp msaa")),
-            depth: texture(DEPTH_FORMAT, "cas dp depth"),
-        };
-        let views = (a.msaa_color.clone(), a.depth.clone());
-        self.attachments = Some(a);
-        views
-    }
-
     /// Encodes one frame into `target` (a `viewport_px`-sized view of the renderer's format):
     /// uploads the changed slots, clears colour and depth, draws every slot.
     pub fn render(
@@ -219,7 +180,9 @@ impl DpRenderer {
                 usage: BufferUsages::COPY_SRC,
             });
         encoder.copy_buffer_to_buffer(&staging, 0, &self.frame, 0, staging.size());
-        let (msaa_color, depth) = self.attachments(viewport_px);
+        let (msaa_color, depth) =
+            self.attachments
+                .views(&self.device, viewport_px, self.format, self.msaa);
         let (device, layout, frame, records) =
             (&self.device, &self.layout, &self.frame, &self.records);
         let bind_group = self
@@ -242,7 +205,7 @@ impl DpRenderer {
             })
             .clone();
         {
-            let mut pass = crate::render::target::begin_frame_pass(
+            let mut pass = crate::render::frame::begin_frame_pass(
                 encoder,
                 "cas dp frame",
                 target,

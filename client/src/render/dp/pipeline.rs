@@ -4,7 +4,7 @@
 
 use wgpu::{BindGroupLayout, Device, RenderPipeline, TextureFormat};
 
-pub const DEPTH_FORMAT: TextureFormat = TextureFormat::Depth32Float;
+pub use crate::render::frame::DEPTH_FORMAT;
 
 /// The bind group layout (0: `DpFrame` uniform, 1: `DpDraw` records) and the pipeline for
 /// `format` targets with `msaa` samples.

@@ -7,20 +7,22 @@
 
 mod buffers;
 mod pipelines;
+mod readback;
 mod stats;
 
 use cas_protocol::msg::Camera;
-use cas_shaders::types::{DrawState, GpuPoint, NodeDraw, Tables};
+use cas_shaders::types::{DrawState, GpuPoint, Tables};
 use wgpu::util::DeviceExt;
 use wgpu::{BindGroup, Buffer, BufferUsages, Device, Queue, TextureFormat, TextureView};
 
 use super::RenderError;
 use super::cpu_gen;
+use super::frame::FrameAttachments;
 use super::node_store::NodeStore;
 use super::settings::{Generation, RenderMode, RenderSettings};
 use super::uniforms::frame_uniforms;
-use buffers::{NodeBuffers, PointBuffer, max_points, point_bytes};
-use pipelines::{DEPTH_FORMAT, PULL_VERTICES, Pipelines};
+use buffers::{NodeBuffers, PointBuffer, max_points};
+use pipelines::{PULL_VERTICES, Pipelines};
 pub use stats::{FrameStats, map_blocking};
 
 const WORKGROUP: u64 = 64;
@@ -40,12 +42,6 @@ struct Generated {
     slots: u32,
 }
 
-struct Attachments {
-    size: [u32; 2],
-    msaa_color: Option<TextureView>,
-    depth: TextureView,
-}
-
 /// See the module docs.
 pub struct Renderer {
     device: Device,
@@ -61,7 +57,7 @@ pub struct Renderer {
     points: PointBuffer,
     state: Buffer,
     bind_groups: Option<BindGroups>,
-    attachments: Option<Attachments>,
+    attachments: FrameAttachments,
     stats: stats::StatsReadback,
     last: FrameStats,
 }
@@ -129,7 +125,7 @@ impl Renderer {
             ),
             stats: stats::StatsReadback::new(device),
             bind_groups: None,
-            attachments: None,
+            attachments: FrameAttachments::default(),
             store: NodeStore::new(),
             last: FrameStats::default(),
             device: device.clone(),
@@ -211,42 +207,6 @@ impl Renderer {
                 nodes: group(&p.nodes_layout, &[frame, &nodes.nodes, &nodes.draws]),
             }
         })
-    }
-
-    /// The multisampled colour (when MSAA is on) and depth views for `size`.
-    fn attachments(&mut self, size: [u32; 2]) -> (Option<TextureView>, TextureView) {
-        if let Some(a) = &self.attachments
-            && a.size == size
-        {
-            return (a.msaa_color.clone(), a.depth.clone());
-        }
-        let texture = |format, usage| {
-            self.device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: None,
-                    size: wgpu::Extent3d {
-                        width: size[0],
-                        height: size[1],
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: self.msaa,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
-                .create_view(&Default::default())
-        };
-        let a = Attachments {
-            size,
-            msaa_color: (self.msaa > 1)
-                .then(|| texture(self.format, wgpu::TextureUsages::RENDER_ATTACHMENT)),
-            depth: texture(DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT),
-        };
-        let views = (a.msaa_color.clone(), a.depth.clone());
-        self.attachments = Some(a);
-        views
     }
 
     /// Encodes only the point generation of a frame (node upload, then the compute pass or
@@ -395,9 +355,11 @@ impl Renderer {
         nodes_group: &BindGroup,
         slots: u32,
     ) {
-        let (msaa_color, depth) = self.attachments(viewport_px);
+        let (msaa_color, depth) =
+            self.attachments
+                .views(&self.device, viewport_px, self.format, self.msaa);
         {
-            let mut pass = super::target::begin_frame_pass(
+            let mut pass = super::frame::begin_frame_pass(
                 encoder,
                 "cas frame",
                 target,
@@ -426,56 +388,5 @@ impl Renderer {
                 }
             }
         }
-    }
-
-    /// Starts reading back the frame's GPU counters; call after submitting `render`'s encoder.
-    pub fn after_submit(&mut self) {
-        self.stats.start_map();
-    }
-
-    /// The GPU counters of the last frame that finished: blocking waits for the GPU. Grows
-    /// the point buffer when that frame asked for more points than fitted, so the caller may
-    /// want to render again (`FrameStats::overflowed`).
-    pub fn poll_stats(&mut self, blocking: bool) -> Result<Option<FrameStats>, RenderError> {
-        let Some(state) = self.stats.poll(&self.device, blocking)? else {
-            return Ok(None);
-        };
-        let mut s = self.last;
-        s.visible_nodes = Some(u64::from(state.visible_nodes));
-        if s.generated_points.is_none() {
-            s.generated_points = Some(u64::from(state.requested));
-        }
-        s.drawn_points = Some(u64::from(state.instance_count));
-        s.overflowed = u64::from(state.requested) > u64::from(state.instance_count)
-            && s.uploaded_point_bytes == 0;
-        if s.overflowed {
-            self.reserve_points(u64::from(state.requested));
-        }
-        self.last = s;
-        Ok(Some(s))
-    }
-
-    /// Reads back the per-slot draw ranges and the generated points of the last frame
-    /// (blocking; for tests and inspection).
-    pub fn read_generated(&self) -> Result<(Vec<NodeDraw>, Vec<GpuPoint>), RenderError> {
-        let slots = self.store.slot_count() as u64;
-        let draws: Vec<NodeDraw> = stats::read_buffer(
-            &self.device,
-            &self.queue,
-            &self.nodes.draws,
-            slots * std::mem::size_of::<NodeDraw>() as u64,
-        )?;
-        let total = draws
-            .iter()
-            .map(|d| u64::from(d.offset) + u64::from(d.count))
-            .max()
-            .unwrap_or(0);
-        let points: Vec<GpuPoint> = stats::read_buffer(
-            &self.device,
-            &self.queue,
-            &self.points.points,
-            total.min(self.points.capacity) * point_bytes(),
-        )?;
-        Ok((draws, points))
     }
 }

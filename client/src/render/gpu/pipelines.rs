@@ -8,7 +8,7 @@ use wgpu::{
 
 use crate::render::settings::RenderMode;
 
-pub const DEPTH_FORMAT: TextureFormat = TextureFormat::Depth32Float;
+pub use crate::render::frame::DEPTH_FORMAT;
 
 fn entry(binding: u32, visibility: ShaderStages, ty: BufferBindingType) -> BindGroupLayoutEntry {
     BindGroupLayoutEntry {
