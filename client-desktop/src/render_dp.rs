@@ -64,8 +64,7 @@ pub fn render(
     primitive: DpPrimitive,
     frames: u32,
 ) -> anyhow::Result<DpRendered> {
-    let (dps, colors): (Vec<_>, Vec<_>) = session.cut_dps().map(|d| (d.node, d.color)).unzip();
-    let colors: Option<Vec<[u8; 3]>> = colors.into_iter().collect();
+    let (dps, colors) = session.cut_dp_arrays();
     let settings = DpRenderSettings {
         primitive,
         ..DpRenderSettings::default()

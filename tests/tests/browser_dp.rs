@@ -68,8 +68,7 @@ fn native_render(server: &WebServer, page: &PageReport) -> RenderedImage {
         .expect("converge");
     let session = client.session().expect("session");
     assert_eq!(session.cut_len(), page.nodes_in_cut, "same view, same cut");
-    let (dps, colors): (Vec<_>, Vec<_>) = session.cut_dps().map(|d| (d.node, d.color)).unzip();
-    let colors: Option<Vec<[u8; 3]>> = colors.into_iter().collect();
+    let (dps, colors) = session.cut_dp_arrays();
     let mut software = DpSoftwareRenderer::new(4);
     software.set_dps(&dps, colors.as_deref()).expect("set");
     let (mut image, _) = software.render(&camera, page.viewport_px, &DpRenderSettings::default());

@@ -62,9 +62,7 @@ fn check(model: &Model, surface: Option<&DpModel>) {
     };
     let camera = surface.camera();
     let (session, bytes) = converge(&served, camera);
-    let drawn: Vec<_> = session.cut_dps().collect();
-    let dps: Vec<_> = drawn.iter().map(|d| d.node).collect();
-    let colors: Option<Vec<[u8; 3]>> = drawn.iter().map(|d| d.color).collect();
+    let (dps, colors) = session.cut_dp_arrays();
     let leaves = served.info().input_points as usize;
     let settings = DpRenderSettings::default();
     let reference = raster::rasterize(&surface.surface, &camera, SIZE, &settings.shading);

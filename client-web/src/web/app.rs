@@ -141,9 +141,7 @@ impl WebApp {
             return;
         };
         if session.is_differential() {
-            let (dps, colors): (Vec<_>, Vec<_>) =
-                session.cut_dps().map(|d| (d.node, d.color)).unzip();
-            let colors: Option<Vec<[u8; 3]>> = colors.into_iter().collect();
+            let (dps, colors) = session.cut_dp_arrays();
             let painter = self
                 .dp
                 .get_or_insert_with(|| DpPainter::new(self.painter.dp_gpu()));

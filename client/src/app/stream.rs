@@ -372,8 +372,7 @@ pub fn sync_dps(
         store.clear();
         return Ok(());
     }
-    let (dps, colors): (Vec<_>, Vec<_>) = session.cut_dps().map(|d| (d.node, d.color)).unzip();
-    let colors: Option<Vec<[u8; 3]>> = colors.into_iter().collect();
+    let (dps, colors) = session.cut_dp_arrays();
     store.set_dps(&dps, colors.as_deref())
 }
 

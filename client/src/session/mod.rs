@@ -147,14 +147,24 @@ impl ClientSession {
 
     /// The cut's differential points with their colours (empty for a statistical model).
     pub fn cut_dps(&self) -> impl Iterator<Item = VisibleDp> + '_ {
-        self.held.cut.iter().filter_map(|c| {
-            let (node, color) = self.codec.slot_dp(self.held.slot_record(c.slot))?;
-            Some(VisibleDp {
-                id: c.id,
-                node,
-                color,
-            })
+        self.held.cut.iter().filter_map(|c| self.dp_of(c))
+    }
+
+    /// The DP of one cut entry (`None` for a statistical model).
+    fn dp_of(&self, c: &held::CutNode) -> Option<VisibleDp> {
+        let (node, color) = self.codec.slot_dp(self.held.slot_record(c.slot))?;
+        Some(VisibleDp {
+            id: c.id,
+            node,
+            color,
         })
+    }
+
+    /// The cut's differential points and their colours as the DP renderers take them
+    /// (colours `None` for a model without colour).
+    pub fn cut_dp_arrays(&self) -> (Vec<DpNode>, Option<Vec<[u8; 3]>>) {
+        let (dps, colors): (Vec<_>, Vec<_>) = self.cut_dps().map(|d| (d.node, d.color)).unzip();
+        (dps, colors.into_iter().collect())
     }
 
     /// The cut's differential points that survive frustum and back-face culling.
@@ -164,14 +174,7 @@ impl ClientSession {
             .cut
             .iter()
             .filter(|c| g.visibility(&c.bounds).is_visible())
-            .filter_map(|c| {
-                let (node, color) = self.codec.slot_dp(self.held.slot_record(c.slot))?;
-                Some(VisibleDp {
-                    id: c.id,
-                    node,
-                    color,
-                })
-            })
+            .filter_map(|c| self.dp_of(c))
             .collect()
     }
 
