@@ -3,8 +3,11 @@
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
+mod archive_common;
+
 use std::path::{Path, PathBuf};
 
+use archive_common::{patch_u32_with_valid_crcs, sections};
 use cas_protocol::quant::ModelKind;
 use cas_protocol::{Codebooks, ModelCodec, NodeId, QuantParams};
 use cas_server::archive::{Archive, ArchiveError, ArchiveParts, write_archive};
@@ -131,20 +134,6 @@ fn archive_without_point_map_opens() {
     assert_eq!(archive.read_point_map().unwrap(), None);
 }
 
-/// Section table rows (id, crc, offset, length) read by the documented layout.
-fn sections(bytes: &[u8]) -> Vec<(u32, u64, u64)> {
-    let count = u32::from_le_bytes(bytes[16..20].try_into().unwrap()) as usize;
-    (0..count)
-        .map(|k| {
-            let row = &bytes[32 + 24 * k..32 + 24 * (k + 1)];
-            let id = u32::from_le_bytes(row[0..4].try_into().unwrap());
-            let offset = u64::from_le_bytes(row[8..16].try_into().unwrap());
-            let length = u64::from_le_bytes(row[16..24].try_into().unwrap());
-            (id, offset, length)
-        })
-        .collect()
-}
-
 #[test]
 fn flipped_byte_in_any_section_is_a_checksum_error() {
     let dir = tempfile::tempdir().unwrap();
@@ -251,31 +240,6 @@ fn wrong_magic_version_or_kind_is_refused() {
         Archive::open(&patched),
         Err(ArchiveError::BadMagic { .. })
     ));
-}
-
-/// Rewrites one u32 of a section and fixes both checksums, so only the semantic checks can
-/// catch it.
-fn patch_u32_with_valid_crcs(bytes: &mut [u8], section_id: u32, index: usize, value: u32) {
-    let count = u32::from_le_bytes(bytes[16..20].try_into().unwrap()) as usize;
-    for k in 0..count {
-        let row = 32 + 24 * k;
-        if u32::from_le_bytes(bytes[row..row + 4].try_into().unwrap()) != section_id {
-            continue;
-        }
-        let offset = u64::from_le_bytes(bytes[row + 8..row + 16].try_into().unwrap()) as usize;
-        let length = u64::from_le_bytes(bytes[row + 16..row + 24].try_into().unwrap()) as usize;
-        let at = offset + 4 * index;
-        bytes[at..at + 4].copy_from_slice(&value.to_le_bytes());
-        let crc = crc32fast::hash(&bytes[offset..offset + length]);
-        bytes[row + 4..row + 8].copy_from_slice(&crc.to_le_bytes());
-    }
-    let table_end = 32 + 24 * count;
-    let mut hasher = crc32fast::Hasher::new();
-    hasher.update(&bytes[0..20]);
-    hasher.update(&bytes[24..32]);
-    hasher.update(&bytes[32..table_end]);
-    let crc = hasher.finalize();
-    bytes[20..24].copy_from_slice(&crc.to_le_bytes());
 }
 
 #[test]

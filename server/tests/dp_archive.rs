@@ -4,8 +4,10 @@
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
+mod archive_common;
 mod dp_common;
 
+use archive_common::{fix_crcs, section, section_row};
 use cas_protocol::dp::{DpDecoder, decode_block};
 use cas_protocol::quant::ModelKind;
 use cas_server::archive::{Archive, ArchiveError, ArchiveKind, ArchiveStats};
@@ -166,39 +168,4 @@ fn damaged_dp_records_are_refused_with_the_section_named() {
     std::fs::write(&bad, &bytes).unwrap();
     let err = Archive::open(&bad).unwrap_err();
     assert!(matches!(err, ArchiveError::MissingSection { .. }), "{err}");
-}
-
-/// (offset, length) of section `id`.
-fn section(bytes: &[u8], id: u32) -> (usize, usize) {
-    let row = section_row(bytes, id);
-    let offset = u64::from_le_bytes(bytes[row + 8..row + 16].try_into().unwrap()) as usize;
-    let length = u64::from_le_bytes(bytes[row + 16..row + 24].try_into().unwrap()) as usize;
-    (offset, length)
-}
-
-fn section_row(bytes: &[u8], id: u32) -> usize {
-    let count = u32::from_le_bytes(bytes[16..20].try_into().unwrap()) as usize;
-    (0..count)
-        .map(|k| 32 + 24 * k)
-        .find(|&row| u32::from_le_bytes(bytes[row..row + 4].try_into().unwrap()) == id)
-        .unwrap()
-}
-
-/// Recomputes every section crc and the header crc.
-fn fix_crcs(bytes: &mut [u8]) {
-    let count = u32::from_le_bytes(bytes[16..20].try_into().unwrap()) as usize;
-    for k in 0..count {
-        let row = 32 + 24 * k;
-        let offset = u64::from_le_bytes(bytes[row + 8..row + 16].try_into().unwrap()) as usize;
-        let length = u64::from_le_bytes(bytes[row + 16..row + 24].try_into().unwrap()) as usize;
-        let crc = crc32fast::hash(&bytes[offset..offset + length]);
-        bytes[row + 4..row + 8].copy_from_slice(&crc.to_le_bytes());
-    }
-    let table_end = 32 + 24 * count;
-    let mut hasher = crc32fast::Hasher::new();
-    hasher.update(&bytes[0..20]);
-    hasher.update(&bytes[24..32]);
-    hasher.update(&bytes[32..table_end]);
-    let crc = hasher.finalize();
-    bytes[20..24].copy_from_slice(&crc.to_le_bytes());
 }
