@@ -9,12 +9,14 @@ mod browser_support;
 
 use std::time::Duration;
 
-use browser_support::{BrowserEnv, DriverSummary, WebServer, browser_env, bunny_archive};
+use browser_support::{
+    BrowserEnv, DriverSummary, WebServer, browser_env, bunny_archive, covered_fraction, load_shot,
+};
 use cas_client::app::stream::{StreamClient, sync_store};
 use cas_client::camera_path::{CameraPath, ModelFrame};
 use cas_client::render::headless::{Backend, HeadlessRenderer};
 use cas_client::render::{RenderSettings, RenderedImage};
-use cas_web::report::{PageReport, VIEW_BACKGROUND_RGB, covered_pixels};
+use cas_web::report::PageReport;
 
 /// Checks every page run shares: it finished, drew, streamed, and logged no error.
 fn check_clean_run(summary: &DriverSummary, backend: &str, generation: &str) -> PageReport {
@@ -47,16 +49,6 @@ fn check_clean_run(summary: &DriverSummary, backend: &str, generation: &str) -> 
     r
 }
 
-/// The page's screenshot as premultiplied-over-background RGBA.
-fn load_shot(path: &std::path::Path) -> RenderedImage {
-    let img = image::open(path).expect("screenshot").to_rgba8();
-    RenderedImage {
-        width: img.width(),
-        height: img.height(),
-        rgba: img.into_raw(),
-    }
-}
-
 /// The desktop renderer's image of the page's final view (GPU where an adapter exists, the
 /// software rasteriser otherwise) composited over the page's background, and what drew it.
 fn desktop_render(server: &WebServer, page: &PageReport) -> (RenderedImage, String) {
@@ -77,14 +69,7 @@ fn desktop_render(server: &WebServer, page: &PageReport) -> (RenderedImage, Stri
     let (mut image, _) = renderer
         .render_image(&camera, page.viewport_px, &RenderSettings::default())
         .expect("render");
-    let bg = VIEW_BACKGROUND_RGB;
-    for p in image.rgba.chunks_exact_mut(4) {
-        let keep = 255 - u32::from(p[3]);
-        for c in 0..3 {
-            p[c] = (u32::from(p[c]) + (u32::from(bg[c]) * keep + 127) / 255).min(255) as u8;
-        }
-        p[3] = 255;
-    }
+    browser_support::over_page_background(&mut image);
     (image, renderer.describe())
 }
 
@@ -92,10 +77,7 @@ fn desktop_render(server: &WebServer, page: &PageReport) -> (RenderedImage, Stri
 fn check_coverage(server: &WebServer, page: &PageReport, shot: &std::path::Path) {
     let page_img = load_shot(shot);
     let (desktop, what) = desktop_render(server, page);
-    let frac = |img: &RenderedImage| {
-        covered_pixels(&img.rgba, VIEW_BACKGROUND_RGB) as f64 / (img.width * img.height) as f64
-    };
-    let (p, d) = (frac(&page_img), frac(&desktop));
+    let (p, d) = (covered_fraction(&page_img), covered_fraction(&desktop));
     println!(
         "coverage: page {p:.4} ({}x{}), desktop {d:.4} ({}x{}, {what})",
         page_img.width, page_img.height, desktop.width, desktop.height

@@ -9,14 +9,14 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use browser_support::{DriverSummary, WebServer, browser_env};
+use browser_support::{DriverSummary, WebServer, browser_env, covered_fraction, load_shot};
 use cas_client::app::stream::StreamClient;
 use cas_client::render::RenderedImage;
 use cas_client::render::dp::{DpRenderSettings, DpSoftwareRenderer};
 use cas_server::cli::build_dp::build_dp_archive;
 use cas_server::cli::progress::NoProgress;
 use cas_server::dp::DpParams;
-use cas_web::report::{PageReport, VIEW_BACKGROUND_RGB, covered_pixels};
+use cas_web::report::PageReport;
 
 /// The bunny's differential archive, built once per test binary.
 fn bunny_dp_archive() -> Option<PathBuf> {
@@ -72,19 +72,8 @@ fn native_render(server: &WebServer, page: &PageReport) -> RenderedImage {
     let mut software = DpSoftwareRenderer::new(4);
     software.set_dps(&dps, colors.as_deref()).expect("set");
     let (mut image, _) = software.render(&camera, page.viewport_px, &DpRenderSettings::default());
-    let bg = VIEW_BACKGROUND_RGB;
-    for p in image.rgba.chunks_exact_mut(4) {
-        let keep = 255 - u32::from(p[3]);
-        for c in 0..3 {
-            p[c] = (u32::from(p[c]) + (u32::from(bg[c]) * keep + 127) / 255).min(255) as u8;
-        }
-        p[3] = 255;
-    }
+    browser_support::over_page_background(&mut image);
     image
-}
-
-fn coverage(img: &RenderedImage) -> f64 {
-    covered_pixels(&img.rgba, VIEW_BACKGROUND_RGB) as f64 / (img.width * img.height) as f64
 }
 
 #[test]
@@ -105,14 +94,9 @@ fn webgpu_and_webgl2_pages_draw_differential_points() {
             |_, _| {},
         );
         let r = check_run(&summary, backend, generation);
-        let img = image::open(&shot).expect("screenshot").to_rgba8();
-        let page = RenderedImage {
-            width: img.width(),
-            height: img.height(),
-            rgba: img.into_raw(),
-        };
+        let page = load_shot(&shot);
         let native = native_render(&server, &r);
-        let (p, n) = (coverage(&page), coverage(&native));
+        let (p, n) = (covered_fraction(&page), covered_fraction(&native));
         println!(
             "{backend} page: {} DPs, {} payload bytes, coverage {p:.4} vs native {n:.4}",
             r.nodes_in_cut, r.payload_bytes

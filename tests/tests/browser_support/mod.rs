@@ -316,3 +316,31 @@ pub fn shot_path(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("screenshot dir");
     dir.join(name)
 }
+
+/// `image` composited over the page's view background, opaque, as a screenshot shows it.
+pub fn over_page_background(image: &mut cas_client::render::RenderedImage) {
+    let bg = cas_web::report::VIEW_BACKGROUND_RGB;
+    for p in image.rgba.chunks_exact_mut(4) {
+        let keep = 255 - u32::from(p[3]);
+        for c in 0..3 {
+            p[c] = (u32::from(p[c]) + (u32::from(bg[c]) * keep + 127) / 255).min(255) as u8;
+        }
+        p[3] = 255;
+    }
+}
+
+/// A page screenshot as an image.
+pub fn load_shot(path: &Path) -> cas_client::render::RenderedImage {
+    let img = image::open(path).expect("screenshot").to_rgba8();
+    cas_client::render::RenderedImage {
+        width: img.width(),
+        height: img.height(),
+        rgba: img.into_raw(),
+    }
+}
+
+/// The fraction of pixels that are not the page's view background.
+pub fn covered_fraction(img: &cas_client::render::RenderedImage) -> f64 {
+    let bg = cas_web::report::VIEW_BACKGROUND_RGB;
+    cas_web::report::covered_pixels(&img.rgba, bg) as f64 / (img.width * img.height) as f64
+}
