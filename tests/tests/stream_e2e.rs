@@ -156,19 +156,27 @@ async fn fly(
     largest_cut
 }
 
-/// Differential points stream the same way: the same mirror, view-dependent and on-demand
-/// refinement, budgets, and the client's cut decodes to DPs.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn differential_bunny_and_teapot_over_tcp_and_websocket() {
-    let models: Vec<(Model, Arc<ServedModel>)> = [BUNNY_DP, TEAPOT_DP]
+/// The models of `list` whose inputs exist, served together; `None` when none does.
+async fn serve(list: [Model; 2]) -> Option<(Vec<(Model, Arc<ServedModel>)>, Server)> {
+    let models: Vec<(Model, Arc<ServedModel>)> = list
         .into_iter()
         .filter_map(|m| served(&m).map(|s| (m, s)))
         .collect();
     if models.is_empty() {
-        return;
+        return None;
     }
     let all: Vec<_> = models.iter().map(|(_, s)| Arc::clone(s)).collect();
     let server = Server::start(&all).await;
+    Some((models, server))
+}
+
+/// Differential points stream the same way: the same mirror, view-dependent and on-demand
+/// refinement, budgets, and the client's cut decodes to DPs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn differential_bunny_and_teapot_over_tcp_and_websocket() {
+    let Some((models, server)) = serve([BUNNY_DP, TEAPOT_DP]).await else {
+        return;
+    };
     for (model, served) in &models {
         assert_eq!(
             served.info().codec.kind,
@@ -199,20 +207,9 @@ async fn differential_bunny_and_teapot_over_tcp_and_websocket() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bunny_and_lion_over_tcp() {
-    let models: Vec<(Model, Arc<ServedModel>)> = [BUNNY, LION]
-        .into_iter()
-        .filter_map(|m| served(&m).map(|s| (m, s)))
-        .collect();
-    if models.is_empty() {
+    let Some((models, server)) = serve([BUNNY, LION]).await else {
         return;
-    }
-    let server = Server::start(
-        &models
-            .iter()
-            .map(|(_, s)| Arc::clone(s))
-            .collect::<Vec<_>>(),
-    )
-    .await;
+    };
     for (model, s) in &models {
         fly(&server.url(false), model, s, ViewMode::ViewDependent, None).await;
     }
@@ -220,20 +217,9 @@ async fn bunny_and_lion_over_tcp() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bunny_and_lion_over_websocket_with_budget_and_window() {
-    let models: Vec<(Model, Arc<ServedModel>)> = [BUNNY, LION]
-        .into_iter()
-        .filter_map(|m| served(&m).map(|s| (m, s)))
-        .collect();
-    if models.is_empty() {
+    let Some((models, server)) = serve([BUNNY, LION]).await else {
         return;
-    }
-    let server = Server::start(
-        &models
-            .iter()
-            .map(|(_, s)| Arc::clone(s))
-            .collect::<Vec<_>>(),
-    )
-    .await;
+    };
     for (model, s) in &models {
         fly(
             &server.url(true),
