@@ -59,12 +59,10 @@ pub fn greedy_cut(
         });
         f64::from(archive.point_count(i)) * v * v
     };
-    let mut cut = vec![0usize];
-    let mut heap = BinaryHeap::new();
     if archive.node_count() == 0 {
         return Vec::new();
     }
-    heap.push(Entry(score(0), 0));
+    let mut heap = BinaryHeap::from([Entry(score(0), 0)]);
     let mut in_cut = vec![false; archive.node_count()];
     in_cut[0] = true;
     let mut len = 1usize;
@@ -80,7 +78,5 @@ pub fn greedy_cut(
         heap.push(Entry(score(a), a));
         heap.push(Entry(score(b), b));
     }
-    cut.clear();
-    cut.extend((0..archive.node_count()).filter(|&i| in_cut[i]));
-    cut
+    (0..archive.node_count()).filter(|&i| in_cut[i]).collect()
 }
