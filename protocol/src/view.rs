@@ -36,6 +36,19 @@ impl Refinement {
     }
 }
 
+/// A verdict and the quantities it was decided on ([`ViewGeometry::decide`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    pub refinement: Refinement,
+    /// Least plane distance of μ_p plus the radius γσ_p¹: ≥ 0 inside the frustum.
+    pub frustum: f32,
+    /// Depth of μ_p, clamped to the near plane.
+    pub depth: f32,
+    /// γσ_p¹·F: above [`SPLIT_ABOVE_PX`]·depth the node is large, below
+    /// [`MERGE_BELOW_PX`]·depth small.
+    pub size: f32,
+}
+
 /// Why a node generates no points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CullReason {
@@ -214,6 +227,25 @@ impl ViewGeometry {
         self.forward
     }
 
+    /// The orthonormal eye basis: right, up, forward.
+    pub fn basis(&self) -> [Vec3; 3] {
+        [self.right, self.up, self.forward]
+    }
+
+    /// Near-plane distance (depths are clamped to it for screen size).
+    pub fn near(&self) -> f32 {
+        self.near
+    }
+
+    /// The camera and viewport this geometry was built from.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    pub fn viewport_px(&self) -> [f32; 2] {
+        self.viewport_px
+    }
+
     /// The six inward frustum planes: near, far, left, right, bottom, top.
     pub fn frustum_planes(&self) -> [Vec4; 6] {
         self.planes
@@ -241,15 +273,21 @@ impl ViewGeometry {
     /// frustum's edges, as plane tests are).
     #[inline]
     pub fn sphere_in_frustum(&self, center: Vec3, radius: f32) -> bool {
+        self.nearest_plane_distance(center) >= -radius
+    }
+
+    /// The least signed distance of a point from the six inward planes (negative outside).
+    #[inline]
+    pub fn nearest_plane_distance(&self, p: Vec3) -> f32 {
         let mut nearest = f32::INFINITY;
         for i in 0..6 {
-            let d = self.plane_x[i] * center.x
-                + self.plane_y[i] * center.y
-                + self.plane_z[i] * center.z
+            let d = self.plane_x[i] * p.x
+                + self.plane_y[i] * p.y
+                + self.plane_z[i] * p.z
                 + self.plane_w[i];
             nearest = nearest.min(d);
         }
-        nearest >= -radius
+        nearest
     }
 
     /// Back-face test of a normal cone placed on a sphere: culled when the angle between the
@@ -267,7 +305,7 @@ impl ViewGeometry {
         let tangent = (dist_sq - radius * radius).max(0.0).sqrt();
         let cos_sum_d = b.cone_cos * tangent - b.cone_sin * radius;
         let sin_sum_d = b.cone_sin * tangent + b.cone_cos * radius;
-        cos_sum_d > 0.0 && b.normal_axis.dot(to_eye) < -sin_sum_d
+        (cos_sum_d > 0.0) & (b.normal_axis.dot(to_eye) < -sin_sum_d)
     }
 
     /// Frustum test first (the common reason), then the normal cone. A node with non-finite
@@ -309,17 +347,35 @@ impl ViewGeometry {
     /// thresholds times the depth so only a split candidate pays a division.
     #[inline]
     pub fn refinement(&self, b: &NodeBounds) -> Refinement {
-        if !self.visibility(b).is_visible() {
-            return Refinement::Culled;
-        }
-        let z = self.depth(b.center).max(self.near);
-        let size = b.gamma_sigma_p.x * self.focal_px;
-        if size > SPLIT_ABOVE_PX * z {
-            Refinement::Large { alpha_px: size / z }
-        } else if size < MERGE_BELOW_PX * z {
+        self.decide(b).refinement
+    }
+
+    /// [`Self::refinement`] with the quantities it was decided on, for a caller that tracks how
+    /// close a verdict came to changing (the server skips nodes a camera step cannot change).
+    /// Every test is evaluated, without short cuts, so the per-node path has few branches.
+    #[inline]
+    pub fn decide(&self, b: &NodeBounds) -> Decision {
+        let radius = b.radius();
+        let nearest = self.nearest_plane_distance(b.center);
+        let depth = self.depth(b.center).max(self.near);
+        let size = radius * self.focal_px;
+        let visible = b.is_finite() & (nearest >= -radius) & !self.cone_faces_away(b);
+        let refinement = if !visible {
+            Refinement::Culled
+        } else if size > SPLIT_ABOVE_PX * depth {
+            Refinement::Large {
+                alpha_px: size / depth,
+            }
+        } else if size < MERGE_BELOW_PX * depth {
             Refinement::Small
         } else {
             Refinement::Keep
+        };
+        Decision {
+            refinement,
+            frustum: nearest + radius,
+            depth,
+            size,
         }
     }
 

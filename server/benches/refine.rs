@@ -1,6 +1,8 @@
 //! Refinement cost per cut node per update (thesis §5.2.3; issue target ≤ 33 ns, i.e. one core
-//! serves ≥ 100 clients at 10 updates/s) for a cut of about 30 K nodes under a slowly orbiting
-//! camera (0.25° per update, the way an interactive client moves).
+//! serves ≥ 100 clients at 10 updates/s) for a cut of about 30 K nodes under an orbiting camera:
+//! 0.25° per update (the way an interactive client moves) and 3° (the load test's orbit), each
+//! with the coherent pass the server runs (nodes a camera step cannot change are skipped) and
+//! with the full pass that tests every node.
 //!
 //! Models: a synthetic balanced plane of 2^17 − 1 nodes, always; and a real archive when
 //! `CAS_REFINE_ARCHIVE=path/to/model.cas` is set (e.g. lion-takanawa as built by
@@ -25,6 +27,7 @@ use glam::Vec3;
 const TARGET_CUT: usize = 30_000;
 const VIEWPORT: [u32; 2] = [1024, 1024];
 const STEP_RAD: f32 = 0.25 * std::f32::consts::PI / 180.0;
+const FAST_STEP_RAD: f32 = 3.0 * std::f32::consts::PI / 180.0;
 const FOV_Y_RAD: f32 = 0.8;
 
 /// Orbit camera around the model centre, `up` the model's up axis.
@@ -86,25 +89,46 @@ fn calibrate(model: &Arc<ServedModel>, orbit: &Orbit) -> (f32, usize) {
     best
 }
 
-/// Mean ns per cut node per update over `updates` orbit steps, plus the bare view-test floor.
+/// One measured run: mean ns per cut node per update, the share of cut nodes tested, ops per
+/// update.
+struct Run {
+    ns_per_node: f64,
+    tested: f64,
+    ops: f64,
+}
+
+/// `updates` orbit steps of `step` radians from a converged cut.
 fn measure(
     model: &Arc<ServedModel>,
     orbit: &Orbit,
     distance: f32,
+    step: f32,
+    full_pass: bool,
     updates: u32,
-) -> (f64, f64, f64) {
+) -> Run {
     let (mut mirror, _) = CutMirror::new(Arc::clone(model));
+    mirror.set_full_pass(full_pass);
     let _ = mirror.apply_view(&orbit.view(0, distance, 0.0));
-    let mut nodes = 0usize;
-    let mut ops = 0usize;
+    let (mut nodes, mut tested, mut ops) = (0usize, 0usize, 0usize);
     let start = Instant::now();
     for i in 1..=updates {
         nodes += mirror.cut_len();
-        let update = mirror.apply_view(&orbit.view(i, distance, i as f32 * STEP_RAD));
+        let update = mirror.apply_view(&orbit.view(i, distance, i as f32 * step));
         ops += update.map(|u| u.ops.len()).unwrap_or(0);
+        tested += mirror.last_tested();
     }
-    let refine_ns = start.elapsed().as_nanos() as f64 / nodes as f64;
-    // Floor: the per-node tests alone over the same final cut.
+    Run {
+        ns_per_node: start.elapsed().as_nanos() as f64 / nodes as f64,
+        tested: tested as f64 / nodes as f64,
+        ops: ops as f64 / f64::from(updates),
+    }
+}
+
+/// The bare per-node view tests (cull + screen size) over the converged cut, ns per node: what
+/// a pass that tests every node pays at least.
+fn view_test_floor(model: &Arc<ServedModel>, orbit: &Orbit, distance: f32, updates: u32) -> f64 {
+    let (mut mirror, _) = CutMirror::new(Arc::clone(model));
+    let _ = mirror.apply_view(&orbit.view(0, distance, 0.0));
     let indices: Vec<u32> = mirror.cut_indices().collect();
     let start = Instant::now();
     let mut visible = 0usize;
@@ -117,22 +141,39 @@ fn measure(
         }
     }
     black_box(visible);
-    let floor_ns = start.elapsed().as_nanos() as f64 / (indices.len() as f64 * f64::from(updates));
-    (refine_ns, floor_ns, ops as f64 / f64::from(updates))
+    start.elapsed().as_nanos() as f64 / (indices.len() as f64 * f64::from(updates))
 }
 
 fn bench_model(c: &mut Criterion, label: &str, model: Arc<ServedModel>, orbit: Orbit) {
     let (distance, cut) = calibrate(&model, &orbit);
-    let (refine_ns, floor_ns, ops) = measure(&model, &orbit, distance, 2000);
     println!(
-        "{label}: {} nodes, cut {cut} at {distance:.2} radii, {:?} {}x{}: refine {refine_ns:.1} ns/node/update \
-         (view tests alone {floor_ns:.1} ns/node, ratio {:.2}), {ops:.1} ops/update",
+        "{label}: {} nodes, cut {cut} at {distance:.2} radii, {} {}x{}, view tests alone {:.1} ns/node",
         model.node_count(),
         std::env::consts::ARCH,
         VIEWPORT[0],
         VIEWPORT[1],
-        refine_ns / floor_ns,
+        view_test_floor(&model, &orbit, distance, 1000),
     );
+    // The machine is shared: each figure is the best of five runs.
+    for (step, name) in [(STEP_RAD, "0.25°"), (FAST_STEP_RAD, "3°")] {
+        for (full, pass) in [(false, "coherent"), (true, "full")] {
+            let r = (0..5)
+                .map(|_| measure(&model, &orbit, distance, step, full, 500))
+                .min_by(|a, b| a.ns_per_node.total_cmp(&b.ns_per_node))
+                .unwrap_or(Run {
+                    ns_per_node: f64::NAN,
+                    tested: f64::NAN,
+                    ops: f64::NAN,
+                });
+            println!(
+                "  {name}/update, {pass} pass: {:.1} ns/node/update, {:.1} % of the cut tested, \
+                 {:.1} ops/update",
+                r.ns_per_node,
+                100.0 * r.tested,
+                r.ops
+            );
+        }
+    }
     let (mut mirror, _) = CutMirror::new(Arc::clone(&model));
     let _ = mirror.apply_view(&orbit.view(0, distance, 0.0));
     let mut group = c.benchmark_group("refine");

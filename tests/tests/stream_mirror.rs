@@ -11,9 +11,10 @@ mod common;
 use std::collections::HashSet;
 use std::sync::Arc;
 
+use cas_client::camera_path::{CameraPath, ModelFrame};
 use cas_client::session::ClientSession;
 use cas_protocol::NodeId;
-use cas_protocol::msg::{ClientMsg, DeltaOp, ViewMode};
+use cas_protocol::msg::{Camera, ClientMsg, DeltaOp, ViewMode};
 use cas_protocol::view::ViewGeometry;
 use cas_server::cut::{CutMirror, ServedModel};
 use common::{BUNNY, LION, Model, check_update, sequence, served, view};
@@ -151,4 +152,63 @@ fn resume_rebuilds_the_mirror_with_no_payload() {
         session.apply(&update).unwrap();
         check_update(&resumed, &session, &update, &v);
     }
+}
+
+/// The server skips cut nodes whose verdict the camera motion cannot have changed; the Updates
+/// must be exactly those of a pass that tests every node, on real trees along slow (0.5° per
+/// update) and fast (3°) orbits, an approach with a wobbling target and a budget.
+fn coherent_equals_full(model: &Model, served: &Arc<ServedModel>) {
+    let frame = ModelFrame::of(&served.info());
+    let axis = model.axis;
+    let mut cameras: Vec<Camera> = Vec::new();
+    for spec in [
+        format!("orbit:1.6,720{axis}"),
+        format!("orbit:2.5,120{axis}"),
+        format!("approach:4,1.2,60{axis}"),
+    ] {
+        let path = CameraPath::parse(&spec).unwrap();
+        cameras.extend(path.cameras(&frame).take(90));
+    }
+    let (mut coherent, _) = CutMirror::new(Arc::clone(served));
+    let (mut full, _) = CutMirror::new(Arc::clone(served));
+    full.set_full_pass(true);
+    let (mut tested, mut cut) = (0usize, 0usize);
+    for (i, mut camera) in cameras.into_iter().enumerate() {
+        if i >= 180 {
+            // Wobble the target on the approach: rotation and translation at once.
+            let w = 0.02 * (i as f32 * 0.7).sin();
+            camera.target = [camera.target[0] + w, camera.target[1] - w, camera.target[2]];
+        }
+        let budget = (i >= 200 && i % 4 == 0).then_some(4096);
+        let v = view(i as u32 + 1, camera, ViewMode::ViewDependent, budget);
+        let a = coherent.apply_view(&v).unwrap();
+        let b = full.apply_view(&v).unwrap();
+        assert_eq!(
+            a, b,
+            "{}: update {i} differs from the full pass",
+            model.name
+        );
+        if i > 0 && i < 90 {
+            tested += coherent.last_tested();
+            cut += full.cut_len();
+        }
+    }
+    println!(
+        "{}: slow orbit tested {tested} of {cut} cut nodes ({:.1} %)",
+        model.name,
+        100.0 * tested as f64 / cut as f64
+    );
+    assert!(tested * 2 < cut, "the slow orbit should skip most nodes");
+}
+
+#[test]
+fn bunny_coherent_pass_equals_the_full_pass() {
+    let Some(served) = served(&BUNNY) else { return };
+    coherent_equals_full(&BUNNY, &served);
+}
+
+#[test]
+fn lion_coherent_pass_equals_the_full_pass() {
+    let Some(served) = served(&LION) else { return };
+    coherent_equals_full(&LION, &served);
 }

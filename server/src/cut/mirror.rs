@@ -15,6 +15,7 @@ use cas_protocol::msg::{DeltaOp, Update, ViewError, cut_digest_term};
 use thiserror::Error;
 
 use super::ServedModel;
+use super::coherence::{Coherence, Margins};
 
 /// Why a View or Resume cannot be applied to a mirror.
 #[derive(Debug, Error, PartialEq)]
@@ -35,25 +36,64 @@ pub enum CutError {
     NotCovering(NodeId),
 }
 
-/// One node of the cut.
+/// One node of the cut: 20 bytes, so the per-update pass streams through memory. The heap
+/// id is the model's `node_id(index)`, looked up only for nodes that change.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct CutEntry {
-    pub id: NodeId,
+    /// Breadth-first index: left children are odd, right children even (the archive's rule).
     pub index: u32,
-    /// Transient, set by the refinement pass: culled or below the merge threshold.
+    /// The update (`Coherence` epoch) whose pose `margin` was measured against.
+    pub epoch: u16,
+    /// Culled or below the merge threshold, as last tested.
     pub mergeable: bool,
-    /// Transient: wants a split this update (the heap holds it).
-    pub candidate: bool,
+    /// A right child whose pair is mergeable but whose parent is large: while `margin` holds,
+    /// so does that, and the pair is not offered to its parent again.
+    pub parent_large: bool,
+    /// How far the node may move in camera space from that pose before the verdicts above
+    /// could change; 0 for a node to test next time (new in the cut, a split candidate).
+    pub view_margin: f32,
+    /// How far the eye may move from that pose before they could change.
+    pub eye_margin: f32,
+    /// The largest distance from the pivot the margins depend on (the node's centre, or its
+    /// parent's).
+    pub dist: f32,
 }
 
 impl CutEntry {
-    pub fn new(id: NodeId, index: u32) -> Self {
+    pub fn new(index: u32) -> Self {
         CutEntry {
-            id,
             index,
+            epoch: 0,
             mergeable: false,
-            candidate: false,
+            parent_large: false,
+            view_margin: 0.0,
+            eye_margin: 0.0,
+            dist: 0.0,
         }
+    }
+
+    #[inline]
+    pub fn margins(&self) -> Margins {
+        Margins {
+            view: self.view_margin,
+            eye: self.eye_margin,
+            dist: self.dist,
+        }
+    }
+
+    /// Records margins measured against the pose of `epoch`.
+    #[inline]
+    pub fn set_margins(&mut self, epoch: u16, m: Margins) {
+        self.epoch = epoch;
+        self.view_margin = m.view;
+        self.eye_margin = m.eye;
+        self.dist = m.dist;
+    }
+
+    /// A right child (heap id odd): the second of a sibling pair.
+    #[inline]
+    pub fn is_right_child(&self) -> bool {
+        self.index != 0 && self.index & 1 == 0
     }
 }
 
@@ -75,22 +115,35 @@ pub struct CutMirror {
     pub(super) heap: BinaryHeap<SplitCandidate>,
     /// Nodes split by the current update, sorted before the cut is rebuilt.
     pub(super) split_nodes: Vec<u32>,
+    /// Positions in `next` of the entries the pass put on the heap, ascending.
+    pub(super) candidate_pos: Vec<u32>,
     pub(super) expand_stack: Vec<u32>,
     pub(super) digest: u64,
     pub(super) seq: u64,
+    /// Recent poses, so nodes a camera step cannot change are skipped.
+    pub(super) coherence: Coherence,
+    /// Test every node every update (the reference the skipping is checked against).
+    pub(super) full_pass: bool,
+    /// Cut nodes the last update tested (the others kept their verdicts).
+    pub(super) tested: usize,
 }
 
 impl CutMirror {
     fn empty(model: Arc<ServedModel>) -> Self {
+        let pivot = model.bounds(0).center;
         CutMirror {
             model,
             cut: Vec::new(),
             next: Vec::new(),
             heap: BinaryHeap::new(),
             split_nodes: Vec::new(),
+            candidate_pos: Vec::new(),
             expand_stack: Vec::new(),
             digest: 0,
             seq: 0,
+            coherence: Coherence::new(pivot),
+            full_pass: false,
+            tested: 0,
         }
     }
 
@@ -123,7 +176,7 @@ impl CutMirror {
             let id = model.node_id(index);
             match model.first_child(index) {
                 Some(fc) if id.depth().unwrap_or(0) < half_depth => stack.extend([fc + 1, fc]),
-                _ => m.push_entry(CutEntry::new(id, index)),
+                _ => m.push_entry(CutEntry::new(index)),
             }
         }
         let update = m.make_update(0, ops, true);
@@ -160,7 +213,7 @@ impl CutMirror {
         let mut stack = vec![0u32];
         while let Some(index) = stack.pop() {
             if named.contains(&index) {
-                m.push_entry(CutEntry::new(model.node_id(index), index));
+                m.push_entry(CutEntry::new(index));
             } else if let Some(fc) = model.first_child(index) {
                 stack.extend([fc + 1, fc]);
             } else {
@@ -175,7 +228,9 @@ impl CutMirror {
     }
 
     fn push_entry(&mut self, entry: CutEntry) {
-        self.digest = self.digest.wrapping_add(cut_digest_term(entry.id));
+        self.digest = self
+            .digest
+            .wrapping_add(cut_digest_term(self.model.node_id(entry.index)));
         self.cut.push(entry);
     }
 
@@ -197,6 +252,19 @@ impl CutMirror {
         update
     }
 
+    /// Turns off the skipping of nodes a camera step cannot change: every update tests every
+    /// cut node. The Updates are the same either way; this is the reference for tests and
+    /// benchmarks.
+    pub fn set_full_pass(&mut self, full: bool) {
+        self.full_pass = full;
+    }
+
+    /// Cut nodes the last View's pass tested; the rest kept a verdict the camera motion could
+    /// not change.
+    pub fn last_tested(&self) -> usize {
+        self.tested
+    }
+
     pub fn model(&self) -> &Arc<ServedModel> {
         &self.model
     }
@@ -212,7 +280,7 @@ impl CutMirror {
 
     /// The cut's node ids in tree order (left to right).
     pub fn cut_ids(&self) -> impl Iterator<Item = NodeId> + '_ {
-        self.cut.iter().map(|e| e.id)
+        self.cut.iter().map(|e| self.model.node_id(e.index))
     }
 
     /// The cut's breadth-first node indices in tree order.
@@ -225,6 +293,9 @@ impl CutMirror {
         size_of::<Self>()
             + (self.cut.capacity() + self.next.capacity()) * size_of::<CutEntry>()
             + self.heap.capacity() * size_of::<SplitCandidate>()
-            + (self.split_nodes.capacity() + self.expand_stack.capacity()) * 4
+            + (self.split_nodes.capacity()
+                + self.candidate_pos.capacity()
+                + self.expand_stack.capacity())
+                * 4
     }
 }

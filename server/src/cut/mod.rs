@@ -3,6 +3,7 @@
 //! with the splits and merges that carry the client's cut to the same state. Models are
 //! decoded once into [`ServedModel`] and shared by all sessions.
 
+mod coherence;
 mod mirror;
 mod model;
 mod refine;

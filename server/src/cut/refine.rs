@@ -1,6 +1,8 @@
 //! View-dependent and on-demand refinement of a mirrored cut (§5.2.3, Fig 5.7(b)).
 //!
-//! One pass walks the cut left to right, testing each node with the shared view math:
+//! One pass walks the cut left to right, in place, testing each node with the shared view math
+//! (skipping the nodes whose verdict the camera has not moved far enough to change, see
+//! [`super::coherence`]):
 //! - culled (frustum sphere γσ_p¹ or normal cone γσ_n¹) or smaller than 1 px: mergeable;
 //! - visible, over 2 px and not a leaf: a split candidate, pushed on a max-heap by α¹.
 //!
@@ -17,52 +19,35 @@
 
 use cas_protocol::frame::MAX_FRAME_BYTES;
 use cas_protocol::msg::{DeltaOp, Update, View, ViewMode, cut_digest_term};
-use cas_protocol::view::{NodeBounds, Refinement, ViewGeometry};
+use cas_protocol::view::{Decision, NodeBounds, Refinement, ViewGeometry};
 
 use super::ServedModel;
+use super::coherence::{Margins, large_margins, verdict_margins};
 use super::mirror::{CutEntry, CutError, CutMirror, SplitCandidate};
 
 /// Payload one update may carry whatever the client's budget: half a frame, so an update
 /// always fits the framing limit with room for its ids.
 pub const MAX_UPDATE_PAYLOAD_BYTES: usize = MAX_FRAME_BYTES / 2;
 
-/// Test outcome of one node for one view.
-#[derive(Clone, Copy, Debug)]
-struct Verdict {
-    mergeable: bool,
-    /// α¹ when the node is visible and above the split threshold (leaf or not).
-    wants_split: Option<f32>,
-}
-
 /// The view as the pass needs it.
 struct Scope {
     geometry: ViewGeometry,
     window_px: Option<[u32; 4]>,
+    /// The coherence epoch of this update when unchanged nodes may be skipped: view-dependent
+    /// mode only (a window freezes nodes whatever their margins say).
+    epoch: Option<u16>,
 }
 
 impl Scope {
+    /// α¹ of a node that is visible, inside the window and above the split threshold.
     #[inline]
-    fn judge(&self, b: &NodeBounds) -> Verdict {
+    fn wants_split(&self, b: &NodeBounds) -> Option<f32> {
         if !self.in_window(b) {
-            // Outside the refinement window a node is frozen: neither merged nor split.
-            return Verdict {
-                mergeable: false,
-                wants_split: None,
-            };
+            return None;
         }
         match self.geometry.refinement(b) {
-            Refinement::Culled | Refinement::Small => Verdict {
-                mergeable: true,
-                wants_split: None,
-            },
-            Refinement::Keep => Verdict {
-                mergeable: false,
-                wants_split: None,
-            },
-            Refinement::Large { alpha_px } => Verdict {
-                mergeable: false,
-                wants_split: Some(alpha_px),
-            },
+            Refinement::Large { alpha_px } => Some(alpha_px),
+            _ => None,
         }
     }
 
@@ -78,12 +63,17 @@ impl CutMirror {
     /// the same state. The view is validated first; nothing changes when it is refused.
     pub fn apply_view(&mut self, view: &View) -> Result<Update, CutError> {
         view.validate()?;
+        let geometry = ViewGeometry::new(&view.camera, view.viewport_px);
+        let window_px = match view.mode {
+            ViewMode::ViewDependent => None,
+            ViewMode::OnDemand { window_px } => Some(window_px),
+        };
+        let epoch =
+            (window_px.is_none() && !self.full_pass).then(|| self.coherence.begin(&geometry));
         let scope = Scope {
-            geometry: ViewGeometry::new(&view.camera, view.viewport_px),
-            window_px: match view.mode {
-                ViewMode::ViewDependent => None,
-                ViewMode::OnDemand { window_px } => Some(window_px),
-            },
+            geometry,
+            window_px,
+            epoch,
         };
         let budget = view.budget_bytes.map_or(MAX_UPDATE_PAYLOAD_BYTES, |b| {
             (b as usize).min(MAX_UPDATE_PAYLOAD_BYTES)
@@ -92,68 +82,158 @@ impl CutMirror {
         let mut ops = Vec::new();
         self.merge_pass(&model, &scope, &mut ops);
         let converged = self.split_from_heap(&model, &scope, budget, &mut ops);
-        if self.split_nodes.is_empty() {
-            std::mem::swap(&mut self.cut, &mut self.next);
-        } else {
+        if !self.split_nodes.is_empty() {
             self.rebuild_with_splits(&model);
         }
         Ok(self.make_update(view.seq, ops, converged))
     }
 
-    /// The left-to-right pass: merges on the output stack, split wishes onto the heap.
+    /// The left-to-right pass, in place: `cut[..top]` is the output stack (merges only shrink
+    /// it, so it never overtakes the read position), split wishes go onto the heap. A node
+    /// whose verdict the camera motion since its last test cannot have changed keeps it
+    /// ([`super::coherence`]) and, while nothing before it merged, is not even written back.
     fn merge_pass(&mut self, model: &ServedModel, scope: &Scope, ops: &mut Vec<DeltaOp>) {
-        self.next.clear();
         self.heap.clear();
         self.split_nodes.clear();
+        self.candidate_pos.clear();
+        self.tested = 0;
+        let mut top = 0usize;
         for i in 0..self.cut.len() {
             let mut entry = self.cut[i];
-            let verdict = scope.judge(model.bounds(entry.index));
-            entry.mergeable = verdict.mergeable;
-            entry.candidate = false;
-            if let Some(alpha) = verdict.wants_split
-                && model.first_child(entry.index).is_some()
-            {
-                entry.candidate = true;
-                self.heap.push(SplitCandidate {
-                    alpha_bits: alpha.to_bits(),
-                    index: entry.index,
-                });
+            let skip = scope.epoch.is_some() && self.coherence.unchanged(&entry);
+            if !skip {
+                self.judge_entry(model, scope, &mut entry, top);
+                self.tested += 1;
             }
-            self.next.push(entry);
-            if entry.mergeable && entry.id.0 & 1 == 1 {
-                self.fold_up(model, scope, ops);
+            if !skip || top != i {
+                self.cut[top] = entry;
             }
+            top += 1;
+            if entry.mergeable && entry.is_right_child() {
+                top = self.fold_up(model, scope, top, ops);
+            }
+        }
+        self.cut.truncate(top);
+    }
+
+    /// Tests one cut node: its verdict, its split wish onto the heap, and the margin that lets
+    /// later updates skip it.
+    #[inline]
+    fn judge_entry(
+        &mut self,
+        model: &ServedModel,
+        scope: &Scope,
+        entry: &mut CutEntry,
+        position: usize,
+    ) {
+        let b = model.bounds(entry.index);
+        let first_child = model.first_child(entry.index);
+        entry.view_margin = 0.0;
+        entry.parent_large = false;
+        if !scope.in_window(b) {
+            // Outside the refinement window a node is frozen: neither merged nor split.
+            entry.mergeable = false;
+            return;
+        }
+        let decision = scope.geometry.decide(b);
+        entry.mergeable = decision.refinement.is_mergeable();
+        if let Refinement::Large { alpha_px } = decision.refinement
+            && first_child.is_some()
+        {
+            self.candidate_pos.push(position as u32);
+            self.heap.push(SplitCandidate {
+                alpha_bits: alpha_px.to_bits(),
+                index: entry.index,
+            });
+        }
+        if let Some(epoch) = scope.epoch {
+            let pivot = self.coherence.pivot();
+            let leaf = first_child.is_none();
+            let m = verdict_margins(&scope.geometry, pivot, b, leaf, &decision);
+            entry.set_margins(epoch, m);
         }
     }
 
-    /// While the top two entries are mergeable siblings (left then right), replace them with
-    /// their parent.
-    fn fold_up(&mut self, model: &ServedModel, scope: &Scope, ops: &mut Vec<DeltaOp>) {
-        while let [.., left, right] = self.next[..] {
-            let is_pair = right.id.0 & 1 == 1 && left.id.0 == right.id.0 ^ 1;
-            if !(is_pair && left.mergeable && right.mergeable) {
-                return;
+    /// While the top two entries of the stack `cut[..top]` are mergeable siblings (left then
+    /// right), replaces them with their parent, unless the parent is large (it would be split
+    /// again at once). Returns the new top.
+    fn fold_up(
+        &mut self,
+        model: &ServedModel,
+        scope: &Scope,
+        mut top: usize,
+        ops: &mut Vec<DeltaOp>,
+    ) -> usize {
+        while top >= 2 {
+            let (left, right) = (self.cut[top - 2], self.cut[top - 1]);
+            let is_pair = right.is_right_child() && left.index + 1 == right.index;
+            if !(is_pair && left.mergeable && right.mergeable) || right.parent_large {
+                break;
             }
             let Some(parent) = model.parent(right.index) else {
-                return;
+                break;
             };
             let parent_bounds = model.bounds(parent);
-            let parent_refinement = scope.geometry.refinement(parent_bounds);
-            if matches!(parent_refinement, Refinement::Large { .. }) {
-                return;
+            let decision = scope.geometry.decide(parent_bounds);
+            if matches!(decision.refinement, Refinement::Large { .. }) {
+                self.remember_parent_large(model, scope, top - 1, parent_bounds, &decision);
+                break;
             }
             let parent_id = model.node_id(parent);
-            self.next.truncate(self.next.len() - 2);
+            top -= 2;
             self.digest = self
                 .digest
-                .wrapping_sub(cut_digest_term(left.id))
-                .wrapping_sub(cut_digest_term(right.id))
+                .wrapping_sub(cut_digest_term(model.node_id(left.index)))
+                .wrapping_sub(cut_digest_term(model.node_id(right.index)))
                 .wrapping_add(cut_digest_term(parent_id));
             ops.push(DeltaOp::Merge { node: parent_id });
-            let mut entry = CutEntry::new(parent_id, parent);
-            entry.mergeable = parent_refinement.is_mergeable() && scope.in_window(parent_bounds);
-            self.next.push(entry);
+            let mut entry = CutEntry::new(parent);
+            entry.mergeable = decision.refinement.is_mergeable() && scope.in_window(parent_bounds);
+            self.cut[top] = entry;
+            top += 1;
         }
+        top
+    }
+
+    /// `cut[right]` is a mergeable right child whose parent is large: marks it so that, while
+    /// both its own verdict and the parent's hold, later passes do not test the parent again.
+    /// The right child's margin is re-measured against this pose and narrowed to the parent's.
+    fn remember_parent_large(
+        &mut self,
+        model: &ServedModel,
+        scope: &Scope,
+        right: usize,
+        parent_bounds: &NodeBounds,
+        parent: &Decision,
+    ) {
+        let Some(epoch) = scope.epoch else {
+            return;
+        };
+        let pivot = self.coherence.pivot();
+        let parent_margins = large_margins(&scope.geometry, pivot, parent_bounds, parent);
+        let Some(right) = self.cut.get_mut(right) else {
+            return;
+        };
+        if parent_margins == Margins::NONE {
+            return;
+        }
+        let own = if right.epoch == epoch {
+            right.margins()
+        } else {
+            let b = model.bounds(right.index);
+            let decision = scope.geometry.decide(b);
+            if !decision.refinement.is_mergeable() {
+                return;
+            }
+            let leaf = model.first_child(right.index).is_none();
+            verdict_margins(&scope.geometry, pivot, b, leaf, &decision)
+        };
+        let both = own.and(parent_margins);
+        if both == Margins::NONE {
+            return;
+        }
+        right.set_margins(epoch, both);
+        right.parent_large = true;
     }
 
     /// Splits by largest α¹ first until the heap is empty (converged) or the payload reached
@@ -187,7 +267,7 @@ impl CutMirror {
             });
             self.split_nodes.push(candidate.index);
             for child in [fc, fc + 1] {
-                if let Some(alpha) = scope.judge(model.bounds(child)).wants_split
+                if let Some(alpha) = scope.wants_split(model.bounds(child))
                     && model.first_child(child).is_some()
                 {
                     self.heap.push(SplitCandidate {
@@ -200,17 +280,24 @@ impl CutMirror {
         true
     }
 
-    /// Writes `next` back into `cut` in tree order, replacing every split node by its
-    /// (possibly further split) children.
+    /// Rewrites the cut in tree order with every split node replaced by its (possibly further
+    /// split) children, through the second buffer. Only the heap's entries can have been split,
+    /// and a candidate is never folded away (it is not mergeable), so the runs between
+    /// candidates are copied whole.
     fn rebuild_with_splits(&mut self, model: &ServedModel) {
         self.split_nodes.sort_unstable();
-        self.cut.clear();
-        for i in 0..self.next.len() {
-            let entry = self.next[i];
-            if !entry.candidate || self.split_nodes.binary_search(&entry.index).is_err() {
-                self.cut.push(entry);
+        self.next.clear();
+        let mut copied = 0usize;
+        for k in 0..self.candidate_pos.len() {
+            let pos = self.candidate_pos[k] as usize;
+            let Some(&entry) = self.cut.get(pos) else {
+                continue;
+            };
+            if self.split_nodes.binary_search(&entry.index).is_err() {
                 continue;
             }
+            self.next.extend_from_slice(&self.cut[copied..pos]);
+            copied = pos + 1;
             self.expand_stack.clear();
             self.expand_stack.push(entry.index);
             while let Some(index) = self.expand_stack.pop() {
@@ -218,9 +305,11 @@ impl CutMirror {
                     Some(fc) if self.split_nodes.binary_search(&index).is_ok() => {
                         self.expand_stack.extend([fc + 1, fc]);
                     }
-                    _ => self.cut.push(CutEntry::new(model.node_id(index), index)),
+                    _ => self.next.push(CutEntry::new(index)),
                 }
             }
         }
+        self.next.extend_from_slice(&self.cut[copied..]);
+        std::mem::swap(&mut self.cut, &mut self.next);
     }
 }

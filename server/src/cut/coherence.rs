@@ -1,0 +1,287 @@
+//! Temporal coherence of refinement (beyond the thesis): a cut node whose verdict the camera
+//! has not moved far enough to change is not tested again.
+//!
+//! Every verdict of the pass is a threshold on a quantity that moves boundedly with the camera:
+//! - frustum: the nearest plane distance n_i·(c − e) + o_i against −r;
+//! - screen size: the depth z = f·(c − e), clamped at the near plane, against r·F/2 and r·F;
+//! - back face: h = max over cone normals n and sphere points p of n·(e − p) against 0, which
+//!   is D·cos(max(0, φ − θ_c)) + r (φ the angle between the cone axis and e − c, D = |e − c|);
+//!   `ViewGeometry::cone_faces_away` is the test h < 0 in a division-free form.
+//!
+//! The first two are linear in the node centre's camera-space position q = B(c − e) (B the eye
+//! basis; the planes are fixed in camera space while the projection is). Writing
+//! c − e = (c − o) + (o − e) for a fixed pivot o (the root's centre), a camera change moves q by
+//! at most ω·|c − o| + τ, where ω bounds how far B turns a unit vector and τ is how far the
+//! pivot moved in camera space. An orbit about the model turns the basis but keeps the pivot
+//! still (τ ≈ 0), so nodes near the middle barely move. h is 1-Lipschitz in the eye: it moves
+//! by at most t = |Δe|.
+//!
+//! So a node tested against an earlier pose keeps its verdict while τ + ω·|c − o| is below its
+//! view margin and t below its eye margin. The skip is exact, not approximate: the Update is the
+//! one a full pass would produce (the tests compare the two).
+
+use cas_protocol::view::{
+    Decision, MERGE_BELOW_PX, NodeBounds, Refinement, SPLIT_ABOVE_PX, ViewGeometry,
+};
+use glam::Vec3;
+
+use super::mirror::CutEntry;
+
+/// How many past poses a margin may refer to; an older node is tested again.
+pub(super) const POSES: usize = 64;
+
+/// Relative slack against f32 rounding in the plane, depth and cone arithmetic (those are a few
+/// operations on magnitudes up to |e| + |c|, so errors stay near 1e-6 of them).
+const RELATIVE_SLACK: f32 = 1e-5;
+/// Slack on the measured rotation (the basis is orthonormal to about 1e-7).
+const TURN_SLACK: f32 = 1e-6;
+
+/// The camera a margin was measured against.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Pose {
+    eye: Vec3,
+    basis: [Vec3; 3],
+    /// The pivot in camera space, B(o − e).
+    pivot: Vec3,
+    /// Field of view, near, far, viewport: any change invalidates every margin.
+    projection: [f32; 5],
+}
+
+/// How far the camera moved from a pose to the current one.
+#[derive(Clone, Copy, Debug)]
+struct Motion {
+    /// τ: the pivot's displacement in camera space.
+    pivot: f32,
+    /// ω: the most the basis turns a unit vector.
+    turn: f32,
+    /// t: the eye's displacement.
+    eye: f32,
+}
+
+impl Motion {
+    const UNKNOWN: Motion = Motion {
+        pivot: f32::INFINITY,
+        turn: f32::INFINITY,
+        eye: f32::INFINITY,
+    };
+}
+
+impl Pose {
+    fn of(g: &ViewGeometry, pivot: Vec3) -> Self {
+        let c = g.camera();
+        let [w, h] = g.viewport_px();
+        let basis = g.basis();
+        let rel = pivot - g.eye();
+        Pose {
+            eye: g.eye(),
+            basis,
+            pivot: Vec3::new(basis[0].dot(rel), basis[1].dot(rel), basis[2].dot(rel)),
+            projection: [c.fov_y_rad, c.near, c.far, w, h],
+        }
+    }
+
+    /// The motion from `self` to `now`; unknown (infinite) when the projection differs.
+    fn motion_to(&self, now: &Pose) -> Motion {
+        if self.projection != now.projection {
+            return Motion::UNKNOWN;
+        }
+        // For a rotation by θ, Σ|Δb_i|² = 8 sin²(θ/2), and the most a unit vector moves is the
+        // chord 2 sin(θ/2); taken from differences, not from acos, which loses precision for
+        // small angles.
+        let sum_sq: f32 = (0..3)
+            .map(|i| (now.basis[i] - self.basis[i]).length_squared())
+            .sum();
+        let scale = self.pivot.length() + now.pivot.length() + self.eye.length() + now.eye.length();
+        let allowance = RELATIVE_SLACK * scale;
+        Motion {
+            pivot: (now.pivot - self.pivot).length() + allowance,
+            turn: (0.5 * sum_sq).sqrt() + TURN_SLACK,
+            eye: (now.eye - self.eye).length() + allowance,
+        }
+    }
+}
+
+/// The poses of recent updates and, for the current one, the motion since each.
+#[derive(Debug)]
+pub(super) struct Coherence {
+    epoch: u16,
+    pivot: Vec3,
+    poses: [Option<Pose>; POSES],
+    motion: [Motion; POSES],
+}
+
+impl Coherence {
+    /// `pivot`: a fixed point of the model (the root's centre), the origin of the distances
+    /// the entries keep.
+    pub fn new(pivot: Vec3) -> Self {
+        Coherence {
+            epoch: 0,
+            pivot,
+            poses: [None; POSES],
+            motion: [Motion::UNKNOWN; POSES],
+        }
+    }
+
+    /// Starts an update for `g`: the epoch its margins will carry.
+    pub fn begin(&mut self, g: &ViewGeometry) -> u16 {
+        self.epoch = self.epoch.wrapping_add(1);
+        let now = Pose::of(g, self.pivot);
+        for (slot, pose) in self.poses.iter().enumerate() {
+            self.motion[slot] = match pose {
+                Some(p) => p.motion_to(&now),
+                None => Motion::UNKNOWN,
+            };
+        }
+        self.poses[slot(self.epoch)] = Some(now);
+        self.epoch
+    }
+
+    /// Whether `entry`'s last verdict still holds for the pose passed to the last `begin`.
+    #[inline]
+    pub fn unchanged(&self, entry: &CutEntry) -> bool {
+        let age = self.epoch.wrapping_sub(entry.epoch) as usize;
+        if age == 0 || age >= POSES {
+            return false;
+        }
+        let m = self.motion[slot(entry.epoch)];
+        // NaN anywhere compares false: tested again.
+        (m.pivot + m.turn * entry.dist < entry.view_margin) & (m.eye < entry.eye_margin)
+    }
+
+    pub fn pivot(&self) -> Vec3 {
+        self.pivot
+    }
+}
+
+fn slot(epoch: u16) -> usize {
+    epoch as usize % POSES
+}
+
+/// How long a verdict holds: while the camera-space motion of the node stays below `view` and
+/// the eye's motion below `eye`. `dist` is |c − o|. All zero: test it every time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Margins {
+    pub view: f32,
+    pub eye: f32,
+    pub dist: f32,
+}
+
+impl Margins {
+    pub const NONE: Margins = Margins {
+        view: 0.0,
+        eye: 0.0,
+        dist: 0.0,
+    };
+
+    /// Positive margins (infinite allowed) with a finite distance, else none.
+    #[inline]
+    fn usable(self) -> Margins {
+        // `!(x > 0)` also catches NaN.
+        if !(self.view > 0.0 && self.eye > 0.0 && self.dist.is_finite()) {
+            return Margins::NONE;
+        }
+        self
+    }
+
+    /// Both verdicts must hold: the smaller margins, the larger distance.
+    pub fn and(self, other: Margins) -> Margins {
+        Margins {
+            view: self.view.min(other.view),
+            eye: self.eye.min(other.eye),
+            dist: self.dist.max(other.dist),
+        }
+        .usable()
+    }
+}
+
+/// How far each deciding quantity of a node is from its threshold, as lengths.
+struct Distances {
+    /// Least plane distance plus radius (≥ 0 inside).
+    frustum: f32,
+    /// The back-face quantity h (< 0 culled).
+    h: f32,
+    to_split: f32,
+    to_merge: f32,
+    /// |c − o|.
+    dist: f32,
+    /// Rounding allowance taken off every margin.
+    slack: f32,
+}
+
+#[inline]
+fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Distances {
+    let eye = g.eye();
+    let to_eye = eye - b.center;
+    let radius = b.radius();
+    let along = b.normal_axis.dot(to_eye);
+    let across = b.normal_axis.cross(to_eye).length();
+    let past_cone = across * b.cone_cos - along * b.cone_sin > 0.0;
+    let h = if past_cone {
+        along * b.cone_cos + across * b.cone_sin + radius
+    } else {
+        to_eye.length() + radius
+    };
+    Distances {
+        frustum: d.frustum,
+        h,
+        // Screen size: the depth against the split (r·F/2) and merge (r·F) depths.
+        to_split: (d.depth - d.size / SPLIT_ABOVE_PX).abs(),
+        to_merge: (d.depth - d.size / MERGE_BELOW_PX).abs(),
+        dist: (b.center - pivot).length(),
+        slack: RELATIVE_SLACK * (to_eye.length() + radius + eye.length() + b.center.length()),
+    }
+}
+
+/// How far the camera may move before `b`'s mergeable verdict (and, for an inner node, its
+/// "stays" verdict) could change. None for a split candidate (its α¹ orders the splits) and
+/// for non-finite bounds.
+#[inline]
+pub(super) fn verdict_margins(
+    g: &ViewGeometry,
+    pivot: Vec3,
+    b: &NodeBounds,
+    leaf: bool,
+    d: &Decision,
+) -> Margins {
+    let q = distances(g, pivot, b, d);
+    let (view, eye) = match d.refinement {
+        // Stays culled while one of its reasons stays; the frustum's when it has both.
+        Refinement::Culled if q.frustum < 0.0 => (-q.frustum, f32::INFINITY),
+        Refinement::Culled => (f32::INFINITY, -q.h),
+        // Stays mergeable while small (culled is mergeable too).
+        Refinement::Small => (q.to_merge, f32::INFINITY),
+        // A leaf is never split: only the merge threshold and culling matter.
+        Refinement::Keep | Refinement::Large { .. } if leaf => {
+            (q.frustum.min(q.to_merge), q.h.abs())
+        }
+        Refinement::Keep => (q.frustum.min(q.to_merge).min(q.to_split), q.h.abs()),
+        Refinement::Large { .. } => (0.0, 0.0),
+    };
+    Margins {
+        view: view - q.slack,
+        eye: eye - q.slack,
+        dist: q.dist,
+    }
+    .usable()
+}
+
+/// For a node decided large (visible, above the split threshold): how far the camera may move
+/// before it could stop being so.
+#[inline]
+pub(super) fn large_margins(
+    g: &ViewGeometry,
+    pivot: Vec3,
+    b: &NodeBounds,
+    d: &Decision,
+) -> Margins {
+    if !matches!(d.refinement, Refinement::Large { .. }) {
+        return Margins::NONE;
+    }
+    let q = distances(g, pivot, b, d);
+    Margins {
+        view: q.frustum.min(q.to_split) - q.slack,
+        eye: q.h.abs() - q.slack,
+        dist: q.dist,
+    }
+    .usable()
+}
