@@ -9,7 +9,8 @@
 #                                                        with scripts/bandwidth.sh for the archive)
 # Env:   DATA, CLIENTS (200), DURATION (seconds, 20), FPS (10), SIZE (1024x1024), PATH_SPEC
 #        (orbit:2.5,120,axis=z), PORT (17980), MODEL (lion-takanawa; autzen-full if built),
-#        NO_BUILD=1 to skip `cargo build --release`.
+#        NO_BUILD=1 to skip `cargo build --release`, SERVER_CPUS / TOOL_CPUS (taskset CPU lists,
+#        e.g. 0 and 1) to keep the server and the probe sessions off each other's cores.
 set -euo pipefail
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -38,7 +39,11 @@ if (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; then
   echo "port $port is already in use; set PORT" >&2
   exit 1
 fi
-"$server" -q serve "$archive" --tcp "127.0.0.1:$port" --no-http --max-clients 1000 &
+# taskset execs the command, so $! stays the server's pid (its CPU time is read from /proc).
+server_pin=() tool_pin=()
+[ -n "${SERVER_CPUS:-}" ] && server_pin=(taskset -c "$SERVER_CPUS")
+[ -n "${TOOL_CPUS:-}" ] && tool_pin=(taskset -c "$TOOL_CPUS")
+"${server_pin[@]}" "$server" -q serve "$archive" --tcp "127.0.0.1:$port" --no-http --max-clients 1000 &
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT
 for _ in $(seq 100); do
@@ -46,7 +51,7 @@ for _ in $(seq 100); do
   sleep 0.1
 done
 
-"$tool" load --server "tcp://127.0.0.1:$port" --model "$model" \
+"${tool_pin[@]}" "$tool" load --server "tcp://127.0.0.1:$port" --model "$model" \
   --path "${PATH_SPEC:-orbit:2.5,120,axis=z}" --size "${SIZE:-1024x1024}" \
   --clients "${CLIENTS:-200}" --seconds "${DURATION:-20}" --fps "${FPS:-10}" \
   --server-pid "$server_pid" | tee "$out/load-$model.json"

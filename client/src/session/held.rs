@@ -3,10 +3,61 @@
 //! data decoded once, so drawing a frame scans the cut without hashing or decoding.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasher, Hasher};
 
 use cas_protocol::NodeId;
 use cas_protocol::msg::cut_digest_term;
 use cas_protocol::view::NodeBounds;
+
+/// Hashes heap ids with one keyed splitmix64 finalizer: the held map is looked up several
+/// times per op, and SipHash was the larger part of applying an Update. The key comes from the
+/// standard library's per-process random keys, so a server cannot choose colliding ids.
+#[derive(Clone, Debug)]
+struct IdHash {
+    key: u64,
+}
+
+impl IdHash {
+    fn new() -> Self {
+        IdHash {
+            key: std::collections::hash_map::RandomState::new().hash_one(0x9e37_79b9_7f4a_7c15u64),
+        }
+    }
+}
+
+impl BuildHasher for IdHash {
+    type Hasher = IdHasher;
+
+    fn build_hasher(&self) -> IdHasher {
+        IdHasher { state: self.key }
+    }
+}
+
+#[derive(Debug)]
+struct IdHasher {
+    state: u64,
+}
+
+impl Hasher for IdHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        // Not used by NodeId (one u64); kept correct for any other input.
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        let mut z = (self.state ^ v).wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        self.state = z ^ (z >> 31);
+    }
+
+    fn finish(&self) -> u64 {
+        self.state
+    }
+}
 
 /// Marks a held node that is an ancestor of the cut, not in it.
 const NOT_IN_CUT: u32 = u32::MAX;
@@ -28,7 +79,7 @@ pub(super) struct CutNode {
 #[derive(Debug)]
 pub(super) struct HeldSet {
     record_len: usize,
-    held: HashMap<NodeId, Held>,
+    held: HashMap<NodeId, Held, IdHash>,
     records: Vec<u8>,
     free_slots: Vec<u32>,
     pub cut: Vec<CutNode>,
@@ -39,7 +90,7 @@ impl HeldSet {
     pub fn new(record_len: usize) -> Self {
         HeldSet {
             record_len,
-            held: HashMap::new(),
+            held: HashMap::with_hasher(IdHash::new()),
             records: Vec::new(),
             free_slots: Vec::new(),
             cut: Vec::new(),
