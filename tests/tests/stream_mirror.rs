@@ -17,7 +17,7 @@ use cas_protocol::NodeId;
 use cas_protocol::msg::{Camera, ClientMsg, DeltaOp, ViewMode};
 use cas_protocol::view::ViewGeometry;
 use cas_server::cut::{CutMirror, ServedModel};
-use common::{BUNNY, LION, Model, check_update, sequence, served, view};
+use common::{BUNNY, BUNNY_DP, LION, Model, check_update, sequence, served, view};
 
 /// Streams `model` along approach/orbit/retreat; returns the largest cut seen.
 fn stream(model: &Model, served: &Arc<ServedModel>, mode: ViewMode, budget: Option<u32>) -> usize {
@@ -211,4 +211,12 @@ fn bunny_coherent_pass_equals_the_full_pass() {
 fn lion_coherent_pass_equals_the_full_pass() {
     let Some(served) = served(&LION) else { return };
     coherent_equals_full(&LION, &served);
+}
+
+#[test]
+fn bunny_dp_coherent_pass_equals_the_full_pass() {
+    let Some(served) = served(&BUNNY_DP) else {
+        return;
+    };
+    coherent_equals_full(&BUNNY_DP, &served);
 }

@@ -1,8 +1,9 @@
 //! The server's mirror of one client's tree cut (§5.2.3, Fig 5.7(a)): the cut nodes in tree
-//! order (left to right), each with its heap id and breadth-first index so parent, children
-//! and sibling are O(1). The thesis threads a `next` pointer through the tree nodes; here the
-//! cut is a dense array rewritten into a second, reused buffer on every update, which keeps the
-//! per-update pass sequential in memory and free of allocation.
+//! order (left to right), each by its breadth-first index, so parent, children, sibling and
+//! heap id are O(1) lookups in the model. The thesis threads a `next` pointer through the tree
+//! nodes; here the cut is a dense array that the per-update pass compacts in place (merges only
+//! shrink it) and that splits rewrite through a second, reused buffer: the pass stays
+//! sequential in memory and free of allocation.
 //!
 //! The client holds the cut and every ancestor of it (the held set), so a merge needs no
 //! payload and a Resume re-sends nothing.
@@ -110,7 +111,8 @@ pub(super) struct SplitCandidate {
 pub struct CutMirror {
     pub(super) model: Arc<ServedModel>,
     pub(super) cut: Vec<CutEntry>,
-    /// Second buffer of the pass; swapped with `cut` (capacity kept).
+    /// Second buffer, for rebuilding the cut when splits land; swapped with `cut` (capacity
+    /// kept).
     pub(super) next: Vec<CutEntry>,
     pub(super) heap: BinaryHeap<SplitCandidate>,
     /// Nodes split by the current update, sorted before the cut is rebuilt.
