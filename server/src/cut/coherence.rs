@@ -212,6 +212,7 @@ struct Distances {
 fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Distances {
     let eye = g.eye();
     let to_eye = eye - b.center;
+    let eye_dist = to_eye.length();
     let radius = b.radius();
     let along = b.normal_axis.dot(to_eye);
     let across = b.normal_axis.cross(to_eye).length();
@@ -219,7 +220,7 @@ fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Dis
     let h = if past_cone {
         along * b.cone_cos + across * b.cone_sin + radius
     } else {
-        to_eye.length() + radius
+        eye_dist + radius
     };
     Distances {
         frustum: d.frustum,
@@ -228,7 +229,7 @@ fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Dis
         to_split: (d.depth - d.size / SPLIT_ABOVE_PX).abs(),
         to_merge: (d.depth - d.size / MERGE_BELOW_PX).abs(),
         dist: (b.center - pivot).length(),
-        slack: RELATIVE_SLACK * (to_eye.length() + radius + eye.length() + b.center.length()),
+        slack: RELATIVE_SLACK * (eye_dist + radius + eye.length() + b.center.length()),
     }
 }
 
