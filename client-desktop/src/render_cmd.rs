@@ -12,6 +12,7 @@ use cas_client::app::stream::{StreamClient, sync_store};
 use cas_client::render::headless::{Backend, HeadlessRenderer};
 use cas_client::render::orbit::{OrbitCamera, UpAxis};
 use cas_client::render::{RenderMode, RenderSettings, Sampling};
+use cas_client::session::ClientSession;
 use cas_protocol::msg::Camera;
 use clap::{Args, ValueEnum};
 use glam::Vec3;
@@ -162,44 +163,91 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     let views_sent = client.converge(&camera, size, None, Duration::from_secs(args.timeout_s))?;
     let converge_s = started.elapsed().as_secs_f64();
     let session = client.session().context("no session")?;
-    if session.is_differential() {
-        let software = args.backend == BackendArg::Software;
-        let dp = render_dp::render(
-            session,
-            &camera,
-            size,
-            software,
-            args.dp_primitive.into(),
-            args.frames,
-        )?;
-        dp.image.save_png(&args.out)?;
-        return Ok(RenderReport {
-            model: info.name.clone(),
-            server: args.server.clone(),
-            size,
-            camera,
-            backend: if software { "software" } else { "gpu" }.to_owned(),
-            device: dp.device,
-            views_sent,
-            updates: client.stats.updates,
-            splits: client.stats.splits,
-            merges: client.stats.merges,
-            payload_bytes: client.stats.payload_bytes,
-            bytes_received: client.link().bytes_in(),
-            bytes_sent: client.link().bytes_out(),
-            converge_s,
-            cut_len: session.cut_len(),
-            nodes_drawn: dp.drawn,
-            visible_nodes: Some(dp.dps),
-            generated_points: None,
-            uploaded_node_bytes: dp.uploaded_bytes,
-            uploaded_point_bytes: 0,
-            render_s: dp.render_s,
-            frame_ms: dp.frame_ms,
-            covered_pixels: dp.image.covered_pixels(),
-            out: args.out.clone(),
-        });
-    }
+    let drawn = if session.is_differential() {
+        draw_dp(args, session, &camera, size)?
+    } else {
+        draw_points(args, session, &camera, size)?
+    };
+    Ok(RenderReport {
+        model: info.name.clone(),
+        server: args.server.clone(),
+        size,
+        camera,
+        backend: drawn.backend,
+        device: drawn.device,
+        views_sent,
+        updates: client.stats.updates,
+        splits: client.stats.splits,
+        merges: client.stats.merges,
+        payload_bytes: client.stats.payload_bytes,
+        bytes_received: client.link().bytes_in(),
+        bytes_sent: client.link().bytes_out(),
+        converge_s,
+        cut_len: session.cut_len(),
+        nodes_drawn: drawn.nodes_drawn,
+        visible_nodes: drawn.visible_nodes,
+        generated_points: drawn.generated_points,
+        uploaded_node_bytes: drawn.uploaded_node_bytes,
+        uploaded_point_bytes: drawn.uploaded_point_bytes,
+        render_s: drawn.render_s,
+        frame_ms: drawn.frame_ms,
+        covered_pixels: drawn.covered_pixels,
+        out: args.out.clone(),
+    })
+}
+
+/// What one renderer drew, for the report.
+struct Drawn {
+    backend: String,
+    device: String,
+    nodes_drawn: u64,
+    visible_nodes: Option<u64>,
+    generated_points: Option<u64>,
+    uploaded_node_bytes: u64,
+    uploaded_point_bytes: u64,
+    render_s: f64,
+    frame_ms: Option<f64>,
+    covered_pixels: usize,
+}
+
+/// Differential points: the DP renderer (or its software rasteriser), image saved.
+fn draw_dp(
+    args: &RenderArgs,
+    session: &ClientSession,
+    camera: &Camera,
+    size: [u32; 2],
+) -> anyhow::Result<Drawn> {
+    let software = args.backend == BackendArg::Software;
+    let dp = render_dp::render(
+        session,
+        camera,
+        size,
+        software,
+        args.dp_primitive.into(),
+        args.frames,
+    )?;
+    dp.image.save_png(&args.out)?;
+    Ok(Drawn {
+        backend: if software { "software" } else { "gpu" }.to_owned(),
+        device: dp.device,
+        nodes_drawn: dp.drawn,
+        visible_nodes: Some(dp.dps),
+        generated_points: None,
+        uploaded_node_bytes: dp.uploaded_bytes,
+        uploaded_point_bytes: 0,
+        render_s: dp.render_s,
+        frame_ms: dp.frame_ms,
+        covered_pixels: dp.image.covered_pixels(),
+    })
+}
+
+/// Statistical points: the headless point renderer, image saved.
+fn draw_points(
+    args: &RenderArgs,
+    session: &ClientSession,
+    camera: &Camera,
+    size: [u32; 2],
+) -> anyhow::Result<Drawn> {
     let backend = match args.backend {
         BackendArg::Gpu => Backend::Gpu,
         BackendArg::Cpu => Backend::Cpu,
@@ -239,34 +287,21 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         ..RenderSettings::default()
     };
     let t = Instant::now();
-    let (image, stats) = renderer.render_image(&camera, size, &settings)?;
+    let (image, stats) = renderer.render_image(camera, size, &settings)?;
     let render_s = t.elapsed().as_secs_f64();
     image.save_png(&args.out)?;
     let frame_ms = if args.frames > 0 {
         let t = Instant::now();
         for _ in 0..args.frames {
-            renderer.render_image(&camera, size, &settings)?;
+            renderer.render_image(camera, size, &settings)?;
         }
         Some(t.elapsed().as_secs_f64() * 1e3 / f64::from(args.frames))
     } else {
         None
     };
-    Ok(RenderReport {
-        model: info.name.clone(),
-        server: args.server.clone(),
-        size,
-        camera,
+    Ok(Drawn {
         backend: format!("{:?}", args.backend).to_lowercase(),
         device: renderer.describe(),
-        views_sent,
-        updates: client.stats.updates,
-        splits: client.stats.splits,
-        merges: client.stats.merges,
-        payload_bytes: client.stats.payload_bytes,
-        bytes_received: client.link().bytes_in(),
-        bytes_sent: client.link().bytes_out(),
-        converge_s,
-        cut_len: session.cut_len(),
         nodes_drawn: stats.nodes,
         visible_nodes: stats.visible_nodes,
         generated_points: stats.generated_points,
@@ -275,7 +310,6 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         render_s,
         frame_ms,
         covered_pixels: image.covered_pixels(),
-        out: args.out.clone(),
     })
 }
 
