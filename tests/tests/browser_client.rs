@@ -53,11 +53,7 @@ fn check_clean_run(summary: &DriverSummary, backend: &str, generation: &str) -> 
 /// software rasteriser otherwise) composited over the page's background, and what drew it.
 fn desktop_render(server: &WebServer, page: &PageReport) -> (RenderedImage, String) {
     let camera = page.camera.expect("the page reports its camera");
-    let mut client = StreamClient::connect(&server.tcp_url(), "browser-test").expect("connect");
-    client.open("bunny").expect("open");
-    client
-        .converge(&camera, page.viewport_px, None, Duration::from_secs(120))
-        .expect("converge");
+    let client = server.native_client_at("bunny", page, "browser-test");
     let mut renderer = HeadlessRenderer::new(Backend::Gpu)
         .or_else(|e| {
             println!("no GPU adapter for the desktop render ({e}); using the software rasteriser");

@@ -7,10 +7,8 @@ mod browser_support;
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use std::time::Duration;
 
 use browser_support::{DriverSummary, WebServer, browser_env, covered_fraction, load_shot};
-use cas_client::app::stream::StreamClient;
 use cas_client::render::RenderedImage;
 use cas_client::render::dp::{DpRenderSettings, DpSoftwareRenderer};
 use cas_server::cli::build_dp::build_dp_archive;
@@ -61,11 +59,7 @@ fn check_run(summary: &DriverSummary, backend: &str, generation: &str) -> PageRe
 /// A native client's DP render of the page's final view, over the page's background.
 fn native_render(server: &WebServer, page: &PageReport) -> RenderedImage {
     let camera = page.camera.expect("the page reports its camera");
-    let mut client = StreamClient::connect(&server.tcp_url(), "browser-dp-test").expect("connect");
-    client.open("bunny-dp").expect("open");
-    client
-        .converge(&camera, page.viewport_px, None, Duration::from_secs(120))
-        .expect("converge");
+    let client = server.native_client_at("bunny-dp", page, "browser-dp-test");
     let session = client.session().expect("session");
     assert_eq!(session.cut_len(), page.nodes_in_cut, "same view, same cut");
     let (dps, colors) = session.cut_dp_arrays();

@@ -12,6 +12,7 @@ use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::Duration;
 
+use cas_client::app::stream::StreamClient;
 use cas_server::cli::build::{BuildOptions, build_archive};
 use cas_server::cli::progress::NoProgress;
 use cas_server::import::ImportOptions;
@@ -180,6 +181,17 @@ impl WebServer {
 
     pub fn tcp_url(&self) -> String {
         format!("tcp://{}", self.tcp)
+    }
+
+    /// A native client (over TCP) that has streamed `model` to the view a page reported last.
+    pub fn native_client_at(&self, model: &str, page: &PageReport, name: &str) -> StreamClient {
+        let camera = page.camera.expect("the page reports its camera");
+        let mut client = StreamClient::connect(&self.tcp_url(), name).expect("connect");
+        client.open(model).expect("open");
+        client
+            .converge(&camera, page.viewport_px, None, Duration::from_secs(120))
+            .expect("converge");
+        client
     }
 
     /// Stops the process's server abruptly (no Bye, no graceful close).
