@@ -27,8 +27,10 @@ use glam::Vec3;
 
 use super::mirror::CutEntry;
 
-/// How many past poses a margin may refer to; an older node is tested again.
+/// How many past poses a margin may refer to; an older node is tested again. Divides 256, so
+/// an epoch's slot survives the u8 wrap.
 pub(super) const POSES: usize = 64;
+const _: () = assert!(256 % POSES == 0);
 
 /// Relative slack against f32 rounding in the plane, depth and cone arithmetic (those are a few
 /// operations on magnitudes up to |e| + |c|, so errors stay near 1e-6 of them).
@@ -104,7 +106,7 @@ impl Pose {
 /// The poses of recent updates and, for the current one, the motion since each.
 #[derive(Debug)]
 pub(super) struct Coherence {
-    epoch: u16,
+    epoch: u8,
     pivot: Vec3,
     poses: [Option<Pose>; POSES],
     motion: [Motion; POSES],
@@ -123,7 +125,7 @@ impl Coherence {
     }
 
     /// Starts an update for `g`: the epoch its margins will carry.
-    pub fn begin(&mut self, g: &ViewGeometry) -> u16 {
+    pub fn begin(&mut self, g: &ViewGeometry) -> u8 {
         self.epoch = self.epoch.wrapping_add(1);
         let now = Pose::of(g, self.pivot);
         for (slot, pose) in self.poses.iter().enumerate() {
@@ -145,7 +147,7 @@ impl Coherence {
         }
         let m = self.motion[slot(entry.epoch)];
         // NaN anywhere compares false: tested again.
-        (m.pivot + m.turn * entry.dist < entry.view_margin) & (m.eye < entry.eye_margin)
+        (m.pivot + m.turn * entry.dist() < entry.view_margin()) & (m.eye < entry.eye_margin())
     }
 
     pub fn pivot(&self) -> Vec3 {
@@ -153,7 +155,7 @@ impl Coherence {
     }
 }
 
-fn slot(epoch: u16) -> usize {
+fn slot(epoch: u8) -> usize {
     epoch as usize % POSES
 }
 
@@ -217,7 +219,11 @@ fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Dis
     let along = b.normal_axis.dot(to_eye);
     let across = b.normal_axis.cross(to_eye).length();
     let past_cone = across * b.cone_cos - along * b.cone_sin > 0.0;
-    let h = if past_cone {
+    let h = if b.cone_cos <= 0.0 && b.cone_sin >= 0.0 && radius >= 0.0 {
+        // A cone of π/2 or wider is never back-face culled (`cone_faces_away`: cos(θ+β)·d =
+        // cos θ·t − sin θ·r ≤ 0), wherever the eye goes: its verdict does not depend on the eye at all.
+        f32::INFINITY
+    } else if past_cone {
         along * b.cone_cos + across * b.cone_sin + radius
     } else {
         eye_dist + radius

@@ -2,8 +2,8 @@
 //! order (left to right), each by its breadth-first index, so parent, children, sibling and
 //! heap id are O(1) lookups in the model. The thesis threads a `next` pointer through the tree
 //! nodes; here the cut is a dense array that the per-update pass compacts in place (merges only
-//! shrink it) and that splits rewrite through a second, reused buffer: the pass stays
-//! sequential in memory and free of allocation.
+//! shrink it) and that splits then expand in place: the pass stays sequential in memory and
+//! free of allocation, and a client costs one cut-sized buffer.
 //!
 //! The client holds the cut and every ancestor of it (the held set), so a merge needs no
 //! payload and a Resume re-sends nothing.
@@ -37,58 +37,151 @@ pub enum CutError {
     NotCovering(NodeId),
 }
 
-/// One node of the cut: 20 bytes, so the per-update pass streams through memory. The heap
-/// id is the model's `node_id(index)`, looked up only for nodes that change.
+/// One node of the cut: 12 bytes, so the per-update pass streams through as little memory as
+/// possible (it reads every entry of every client's cut each update, and that read was the
+/// larger part of its time). The heap id is the model's `node_id(index)`, looked up only for
+/// nodes that change. The margins are kept as the upper 16 bits of an f32 ([`Short`]), rounded
+/// towards the safe side: a margin down, the distance up.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct CutEntry {
     /// Breadth-first index: left children are odd, right children even (the archive's rule).
     pub index: u32,
-    /// The update (`Coherence` epoch) whose pose `margin` was measured against.
-    pub epoch: u16,
-    /// Culled or below the merge threshold, as last tested.
-    pub mergeable: bool,
-    /// A right child whose pair is mergeable but whose parent is large: while `margin` holds,
-    /// so does that, and the pair is not offered to its parent again.
-    pub parent_large: bool,
-    /// How far the node may move in camera space from that pose before the verdicts above
+    /// How far the node may move in camera space from that pose before the verdicts below
     /// could change; 0 for a node to test next time (new in the cut, a split candidate).
-    pub view_margin: f32,
+    view_margin: Short,
     /// How far the eye may move from that pose before they could change.
-    pub eye_margin: f32,
+    eye_margin: Short,
     /// The largest distance from the pivot the margins depend on (the node's centre, or its
     /// parent's).
-    pub dist: f32,
+    dist: Short,
+    /// The update (`Coherence` epoch, modulo 256) whose pose the margins were measured
+    /// against. Every pass visits every entry and tests one older than `coherence::POSES`
+    /// updates, so an epoch is never older than 256.
+    pub epoch: u8,
+    flags: u8,
+}
+
+const _: () = assert!(size_of::<CutEntry>() == 12);
+
+/// Culled or below the merge threshold, as last tested.
+const MERGEABLE: u8 = 1;
+/// A right child whose pair is mergeable but whose parent is large: while the margins hold,
+/// so does that, and the pair is not offered to its parent again.
+const PARENT_LARGE: u8 = 2;
+
+/// A non-negative f32 kept in its upper 16 bits (sign, exponent, 7 mantissa bits: 0.8 %
+/// relative precision, the full range and infinity).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Short(u16);
+
+impl Short {
+    const ZERO: Short = Short(0);
+    const INFINITY: Short = Short(0x7f80);
+
+    /// Rounded towards zero; NaN and negatives become 0.
+    #[inline]
+    fn down(v: f32) -> Short {
+        // `!(v > 0)` also catches NaN.
+        if !(v > 0.0) {
+            return Short::ZERO;
+        }
+        Short((v.to_bits() >> 16) as u16)
+    }
+
+    /// Rounded up (to infinity when nothing larger fits); NaN becomes infinity.
+    #[inline]
+    fn up(v: f32) -> Short {
+        if !(v > 0.0) {
+            return if v.is_nan() {
+                Short::INFINITY
+            } else {
+                Short::ZERO
+            };
+        }
+        let bits = v.to_bits();
+        let high = (bits >> 16) as u16;
+        if bits & 0xffff == 0 || high >= Short::INFINITY.0 {
+            Short(high.min(Short::INFINITY.0))
+        } else {
+            Short(high + 1)
+        }
+    }
+
+    #[inline]
+    fn get(self) -> f32 {
+        f32::from_bits(u32::from(self.0) << 16)
+    }
 }
 
 impl CutEntry {
     pub fn new(index: u32) -> Self {
         CutEntry {
             index,
+            view_margin: Short::ZERO,
+            eye_margin: Short::ZERO,
+            dist: Short::ZERO,
             epoch: 0,
-            mergeable: false,
-            parent_large: false,
-            view_margin: 0.0,
-            eye_margin: 0.0,
-            dist: 0.0,
+            flags: 0,
         }
+    }
+
+    #[inline]
+    pub fn view_margin(&self) -> f32 {
+        self.view_margin.get()
+    }
+
+    #[inline]
+    pub fn eye_margin(&self) -> f32 {
+        self.eye_margin.get()
+    }
+
+    #[inline]
+    pub fn dist(&self) -> f32 {
+        self.dist.get()
+    }
+
+    #[inline]
+    pub fn mergeable(&self) -> bool {
+        self.flags & MERGEABLE != 0
+    }
+
+    #[inline]
+    pub fn set_mergeable(&mut self, on: bool) {
+        self.flags = (self.flags & !MERGEABLE) | if on { MERGEABLE } else { 0 };
+    }
+
+    #[inline]
+    pub fn parent_large(&self) -> bool {
+        self.flags & PARENT_LARGE != 0
+    }
+
+    #[inline]
+    pub fn set_parent_large(&mut self, on: bool) {
+        self.flags = (self.flags & !PARENT_LARGE) | if on { PARENT_LARGE } else { 0 };
+    }
+
+    /// Forgets the margins: the node is tested next time.
+    #[inline]
+    pub fn clear_margins(&mut self) {
+        self.view_margin = Short::ZERO;
     }
 
     #[inline]
     pub fn margins(&self) -> Margins {
         Margins {
-            view: self.view_margin,
-            eye: self.eye_margin,
-            dist: self.dist,
+            view: self.view_margin(),
+            eye: self.eye_margin(),
+            dist: self.dist(),
         }
     }
 
-    /// Records margins measured against the pose of `epoch`.
+    /// Records margins measured against the pose of `epoch`, each rounded to the safe side.
     #[inline]
-    pub fn set_margins(&mut self, epoch: u16, m: Margins) {
+    pub fn set_margins(&mut self, epoch: u8, m: Margins) {
         self.epoch = epoch;
-        self.view_margin = m.view;
-        self.eye_margin = m.eye;
-        self.dist = m.dist;
+        self.view_margin = Short::down(m.view);
+        self.eye_margin = Short::down(m.eye);
+        self.dist = Short::up(m.dist);
     }
 
     /// A right child (heap id odd): the second of a sibling pair.
@@ -106,18 +199,28 @@ pub(super) struct SplitCandidate {
     pub index: u32,
 }
 
+/// One split node's replacement in the rebuilt cut: `next[start..start + len]` takes the place
+/// of `cut[pos]`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Expansion {
+    pub pos: u32,
+    pub start: u32,
+    pub len: u32,
+}
+
 /// The server's copy of one client's cut.
 #[derive(Debug)]
 pub struct CutMirror {
     pub(super) model: Arc<ServedModel>,
     pub(super) cut: Vec<CutEntry>,
-    /// Second buffer, for rebuilding the cut when splits land; swapped with `cut` (capacity
-    /// kept).
+    /// The entries that replace the split nodes when the cut is rebuilt (capacity kept).
     pub(super) next: Vec<CutEntry>,
+    /// Where each of those expansions goes, ascending by position.
+    pub(super) expansions: Vec<Expansion>,
     pub(super) heap: BinaryHeap<SplitCandidate>,
     /// Nodes split by the current update, sorted before the cut is rebuilt.
     pub(super) split_nodes: Vec<u32>,
-    /// Positions in `next` of the entries the pass put on the heap, ascending.
+    /// Positions in the compacted cut of the entries the pass put on the heap, ascending.
     pub(super) candidate_pos: Vec<u32>,
     pub(super) expand_stack: Vec<u32>,
     pub(super) digest: u64,
@@ -137,6 +240,7 @@ impl CutMirror {
             model,
             cut: Vec::new(),
             next: Vec::new(),
+            expansions: Vec::new(),
             heap: BinaryHeap::new(),
             split_nodes: Vec::new(),
             candidate_pos: Vec::new(),
@@ -294,10 +398,38 @@ impl CutMirror {
     pub fn memory_bytes(&self) -> usize {
         size_of::<Self>()
             + (self.cut.capacity() + self.next.capacity()) * size_of::<CutEntry>()
+            + self.expansions.capacity() * size_of::<Expansion>()
             + self.heap.capacity() * size_of::<SplitCandidate>()
             + (self.split_nodes.capacity()
                 + self.candidate_pos.capacity()
                 + self.expand_stack.capacity())
                 * 4
+    }
+}
+
+#[cfg(test)]
+mod short_tests {
+    use super::Short;
+
+    #[test]
+    fn short_floats_round_to_the_safe_side() {
+        for v in [1e-30f32, 0.001, 0.1, 1.0, 3.3, 1234.567, 6.5e37, f32::MAX] {
+            let (down, up) = (Short::down(v).get(), Short::up(v).get());
+            assert!(
+                down <= v && down >= v * (1.0 - 1.0 / 128.0),
+                "{v}: down {down}"
+            );
+            assert!(
+                up >= v && (up <= v * (1.0 + 1.0 / 128.0) || up.is_infinite()),
+                "{v}: up {up}"
+            );
+        }
+        // Exact values stay exact; infinity survives; NaN and negatives go to the safe end.
+        assert_eq!((Short::down(0.5).get(), Short::up(0.5).get()), (0.5, 0.5));
+        assert_eq!(Short::down(f32::INFINITY).get(), f32::INFINITY);
+        assert_eq!(Short::up(f32::INFINITY).get(), f32::INFINITY);
+        assert_eq!(Short::down(f32::NAN).get(), 0.0);
+        assert_eq!(Short::up(f32::NAN).get(), f32::INFINITY);
+        assert_eq!((Short::down(-1.0).get(), Short::up(-1.0).get()), (0.0, 0.0));
     }
 }

@@ -23,7 +23,7 @@ use cas_protocol::view::{Decision, NodeBounds, Refinement, ViewGeometry};
 
 use super::ServedModel;
 use super::coherence::{Margins, large_margins, verdict_margins};
-use super::mirror::{CutEntry, CutError, CutMirror, SplitCandidate};
+use super::mirror::{CutEntry, CutError, CutMirror, Expansion, SplitCandidate};
 
 /// Payload one update may carry whatever the client's budget: half a frame, so an update
 /// always fits the framing limit with room for its ids.
@@ -35,7 +35,7 @@ struct Scope {
     window_px: Option<[u32; 4]>,
     /// The coherence epoch of this update when unchanged nodes may be skipped: view-dependent
     /// mode only (a window freezes nodes whatever their margins say).
-    epoch: Option<u16>,
+    epoch: Option<u8>,
 }
 
 impl Scope {
@@ -109,7 +109,7 @@ impl CutMirror {
                 self.cut[top] = entry;
             }
             top += 1;
-            if entry.mergeable && entry.is_right_child() {
+            if entry.mergeable() && entry.is_right_child() {
                 top = self.fold_up(model, scope, top, ops);
             }
         }
@@ -128,15 +128,15 @@ impl CutMirror {
     ) {
         let b = model.bounds(entry.index);
         let first_child = model.first_child(entry.index);
-        entry.view_margin = 0.0;
-        entry.parent_large = false;
+        entry.clear_margins();
+        entry.set_parent_large(false);
         if !scope.in_window(b) {
             // Outside the refinement window a node is frozen: neither merged nor split.
-            entry.mergeable = false;
+            entry.set_mergeable(false);
             return;
         }
         let decision = scope.geometry.decide(b);
-        entry.mergeable = decision.refinement.is_mergeable();
+        entry.set_mergeable(decision.refinement.is_mergeable());
         if let Refinement::Large { alpha_px } = decision.refinement
             && first_child.is_some()
         {
@@ -167,7 +167,7 @@ impl CutMirror {
         while top >= 2 {
             let (left, right) = (self.cut[top - 2], self.cut[top - 1]);
             let is_pair = right.is_right_child() && left.index + 1 == right.index;
-            if !(is_pair && left.mergeable && right.mergeable) || right.parent_large {
+            if !(is_pair && left.mergeable() && right.mergeable()) || right.parent_large() {
                 break;
             }
             let Some(parent) = model.parent(right.index) else {
@@ -188,7 +188,9 @@ impl CutMirror {
                 .wrapping_add(cut_digest_term(parent_id));
             ops.push(DeltaOp::Merge { node: parent_id });
             let mut entry = CutEntry::new(parent);
-            entry.mergeable = decision.refinement.is_mergeable() && scope.in_window(parent_bounds);
+            entry.set_mergeable(
+                decision.refinement.is_mergeable() && scope.in_window(parent_bounds),
+            );
             self.cut[top] = entry;
             top += 1;
         }
@@ -233,7 +235,7 @@ impl CutMirror {
             return;
         }
         right.set_margins(epoch, both);
-        right.parent_large = true;
+        right.set_parent_large(true);
     }
 
     /// Splits by largest α¹ first until the heap is empty (converged) or the payload reached
@@ -281,13 +283,16 @@ impl CutMirror {
     }
 
     /// Rewrites the cut in tree order with every split node replaced by its (possibly further
-    /// split) children, through the second buffer. Only the heap's entries can have been split,
-    /// and a candidate is never folded away (it is not mergeable), so the runs between
-    /// candidates are copied whole.
+    /// split) children, in place: the expansions are built in the small `next` buffer, then the
+    /// cut grows by what they add and its runs move right, last run first. Only the heap's
+    /// entries can have been split, and a candidate is never folded away (it is not
+    /// mergeable), so the runs between candidates move whole. In place rather than through a
+    /// second cut-sized buffer: the server holds one cut per client, and a second copy of each
+    /// doubled the memory every update streams through.
     fn rebuild_with_splits(&mut self, model: &ServedModel) {
         self.split_nodes.sort_unstable();
         self.next.clear();
-        let mut copied = 0usize;
+        self.expansions.clear();
         for k in 0..self.candidate_pos.len() {
             let pos = self.candidate_pos[k] as usize;
             let Some(&entry) = self.cut.get(pos) else {
@@ -296,8 +301,7 @@ impl CutMirror {
             if self.split_nodes.binary_search(&entry.index).is_err() {
                 continue;
             }
-            self.next.extend_from_slice(&self.cut[copied..pos]);
-            copied = pos + 1;
+            let start = self.next.len();
             self.expand_stack.clear();
             self.expand_stack.push(entry.index);
             while let Some(index) = self.expand_stack.pop() {
@@ -308,8 +312,26 @@ impl CutMirror {
                     _ => self.next.push(CutEntry::new(index)),
                 }
             }
+            self.expansions.push(Expansion {
+                pos: pos as u32,
+                start: start as u32,
+                len: (self.next.len() - start) as u32,
+            });
         }
-        self.next.extend_from_slice(&self.cut[copied..]);
-        std::mem::swap(&mut self.cut, &mut self.next);
+        // Each expansion replaces one entry.
+        let added = self.next.len() - self.expansions.len();
+        let old_len = self.cut.len();
+        self.cut.resize(old_len + added, CutEntry::new(0));
+        let (mut read_end, mut write_end) = (old_len, old_len + added);
+        for e in self.expansions.iter().rev() {
+            let (pos, start, len) = (e.pos as usize, e.start as usize, e.len as usize);
+            let run = read_end - (pos + 1);
+            self.cut.copy_within(pos + 1..read_end, write_end - run);
+            write_end -= run;
+            self.cut[write_end - len..write_end].copy_from_slice(&self.next[start..start + len]);
+            write_end -= len;
+            read_end = pos;
+        }
+        debug_assert_eq!(read_end, write_end, "the runs before the first split stay");
     }
 }
