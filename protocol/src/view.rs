@@ -89,19 +89,42 @@ pub struct NodeBounds {
 
 impl NodeBounds {
     pub fn from_node(node: &SpNode) -> Self {
-        let half_angle = GAMMA * node.sigma_n.x;
-        let (cone_sin, cone_cos) =
-            if half_angle.is_finite() && half_angle < std::f32::consts::FRAC_PI_2 {
-                half_angle.max(0.0).sin_cos()
-            } else {
-                (1.0, 0.0)
-            };
+        Self::from_parts(node.mu_p, node.sigma_p, node.frame_n[2], node.sigma_n.x)
+    }
+
+    /// [`Self::from_node`] from the four fields it reads: μ_p, σ_p, f_n³ and σ_n¹.
+    #[inline]
+    pub fn from_parts(mu_p: Vec3, sigma_p: Vec3, axis: Vec3, sigma_n1: f32) -> Self {
+        let (cone_sin, cone_cos) = Self::cone_of(GAMMA * sigma_n1);
+        Self::with_cone(mu_p, sigma_p, axis, (cone_sin, cone_cos))
+    }
+
+    /// [`Self::from_parts`] with the cone's (sin, cos) already taken by [`Self::cone_of`]
+    /// (γσ_n¹): a decoder that looks them up per σ_n class.
+    #[inline]
+    pub fn with_cone(
+        mu_p: Vec3,
+        sigma_p: Vec3,
+        axis: Vec3,
+        (cone_sin, cone_cos): (f32, f32),
+    ) -> Self {
         NodeBounds {
-            center: node.mu_p,
-            gamma_sigma_p: node.sigma_p * GAMMA,
-            normal_axis: node.frame_n[2],
+            center: mu_p,
+            gamma_sigma_p: sigma_p * GAMMA,
+            normal_axis: axis,
             cone_sin,
             cone_cos,
+        }
+    }
+
+    /// (sin, cos) of a cone half-angle; π/2 or wider (or not finite) is stored as (1, 0), a
+    /// cone that is never back-face culled.
+    #[inline]
+    pub fn cone_of(half_angle: f32) -> (f32, f32) {
+        if half_angle.is_finite() && half_angle < std::f32::consts::FRAC_PI_2 {
+            half_angle.max(0.0).sin_cos()
+        } else {
+            (1.0, 0.0)
         }
     }
 
@@ -109,12 +132,7 @@ impl NodeBounds {
     /// and cone of a node's whole subtree on the server, of its own patch on a client). Screen
     /// size is then the sphere's: all three extents are `radius`.
     pub fn from_sphere_cone(center: Vec3, radius: f32, axis: Vec3, half_angle: f32) -> Self {
-        let (cone_sin, cone_cos) =
-            if half_angle.is_finite() && half_angle < std::f32::consts::FRAC_PI_2 {
-                half_angle.max(0.0).sin_cos()
-            } else {
-                (1.0, 0.0)
-            };
+        let (cone_sin, cone_cos) = Self::cone_of(half_angle);
         NodeBounds {
             center,
             gamma_sigma_p: Vec3::splat(radius),

@@ -8,6 +8,7 @@ use cas_protocol::quant::{ModelCodec, ModelKind, QuantParams};
 use cas_protocol::sp::frame_code::{FrameBits, FrameCodec};
 use cas_protocol::sp::position_code::max_position_error;
 use cas_protocol::sp::{SpColor, SpDecoder, SpEncoder, SpNode};
+use cas_protocol::view::NodeBounds;
 use common::{angle_between, frame_defect, frame_from_angles, uniform_f32, uniform_f64};
 use glam::{Vec2, Vec3};
 use proptest::prelude::*;
@@ -177,6 +178,46 @@ proptest! {
         prop_assert!((again.mu_p - decoded.mu_p).length() <= 1e-6 * (1.0 + decoded.mu_p.length()));
         prop_assert!(angle_between(again.frame_p[2], decoded.frame_p[2]) < 1e-4);
         prop_assert!(angle_between(again.frame_n[2], decoded.frame_n[2]) < 1e-4);
+    }
+}
+
+/// Bit-exact comparison of culling data (NaN-safe).
+fn bounds_bits(b: &NodeBounds) -> [u32; 11] {
+    let v = [b.center, b.gamma_sigma_p, b.normal_axis];
+    let mut out = [0u32; 11];
+    for (i, x) in v.iter().flat_map(|v| v.to_array()).enumerate() {
+        out[i] = x.to_bits();
+    }
+    out[9] = b.cone_sin.to_bits();
+    out[10] = b.cone_cos.to_bits();
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    #[test]
+    fn bounds_only_decoding_equals_the_full_decode(
+        (model, node) in model_and_node(),
+        noise in proptest::collection::vec(any::<u8>(), 17),
+        flip in any::<bool>(),
+    ) {
+        // Valid records, and records with random bytes (class indices out of range included):
+        // the same bounds bit for bit, or the same error.
+        let decoder = SpDecoder::new(&model);
+        let mut bytes = Vec::new();
+        SpEncoder::new(&model).encode_nearest(&node, &mut bytes);
+        if flip {
+            let n = bytes.len();
+            bytes.copy_from_slice(&noise[..n]);
+        }
+        let full = decoder.decode(&bytes).map(|n| bounds_bits(&NodeBounds::from_node(&n)));
+        let fast = decoder.decode_bounds(&bytes).map(|b| bounds_bits(&b));
+        prop_assert_eq!(full, fast);
+        prop_assert_eq!(
+            decoder.decode(&bytes[1..]).err(),
+            decoder.decode_bounds(&bytes[1..]).err()
+        );
     }
 }
 

@@ -75,10 +75,10 @@ impl NodeCodec {
                 payload
                     .chunks_exact(len)
                     .map(|record| {
-                        let node = decoder
-                            .decode(record)
+                        let bounds = decoder
+                            .decode_bounds(record)
                             .map_err(|source| SessionError::BadRecord { seq, op, source })?;
-                        Ok((record.to_vec(), NodeBounds::from_node(&node)))
+                        Ok((record.to_vec(), bounds))
                     })
                     .collect()
             }
@@ -117,7 +117,7 @@ impl NodeCodec {
     /// Culling data of a held slot (it was checked when it arrived).
     pub fn slot_bounds(&self, slot: &[u8]) -> Option<NodeBounds> {
         match self {
-            NodeCodec::Statistical(d) => d.decode(slot).ok().map(|n| NodeBounds::from_node(&n)),
+            NodeCodec::Statistical(d) => d.decode_bounds(slot).ok(),
             NodeCodec::Differential { .. } => {
                 self.slot_dp(slot).map(|(n, _)| NodeBounds::from_dp(&n))
             }

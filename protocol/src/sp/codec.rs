@@ -25,7 +25,9 @@ use super::frame_code::{FrameBits, FrameCodec};
 use super::position_code::PositionQuantizer;
 use super::{SpColor, SpNode};
 use crate::codebook::{MAX_SIGMA_C_CLASSES, MAX_SIGMA_N_CLASSES, MAX_SIGMA_P_CLASSES};
+use crate::point_count::GAMMA;
 use crate::quant::ModelCodec;
+use crate::view::NodeBounds;
 
 pub const SP_NODE_BYTES: usize = 13;
 pub const SP_COLOR_BYTES: usize = 4;
@@ -157,6 +159,8 @@ pub struct SpDecoder {
     sigma_p: Vec<Vec3>,
     sigma_n: Vec<Vec2>,
     sigma_c: Vec<Vec3>,
+    /// (sin, cos) of each σ_n class's cone half-angle γσ_n¹, for [`SpDecoder::decode_bounds`].
+    cones: Vec<(f32, f32)>,
     has_color: bool,
 }
 
@@ -180,6 +184,11 @@ impl SpDecoder {
             sigma_p: books.sigma_p.iter().map(|s| Vec3::from(*s)).collect(),
             sigma_n: books.sigma_n.iter().map(|s| Vec2::from(*s)).collect(),
             sigma_c: books.sigma_c.iter().map(|s| Vec3::from(*s)).collect(),
+            cones: books
+                .sigma_n
+                .iter()
+                .map(|s| NodeBounds::cone_of(GAMMA * s[0]))
+                .collect(),
             has_color: codec.has_color,
         }
     }
@@ -188,8 +197,9 @@ impl SpDecoder {
         record_len(self.has_color)
     }
 
-    /// Decodes one record of exactly `record_len()` bytes.
-    pub fn decode(&self, record: &[u8]) -> Result<SpNode, CodecError> {
+    /// The 13-byte node part of a record of exactly `record_len()` bytes, as an integer.
+    #[inline]
+    fn node_bits(&self, record: &[u8]) -> Result<u128, CodecError> {
         let expected = self.record_len();
         if record.len() != expected {
             return Err(CodecError::WrongLength {
@@ -199,7 +209,12 @@ impl SpDecoder {
         }
         let mut wide = [0u8; 16];
         wide[16 - SP_NODE_BYTES..].copy_from_slice(&record[..SP_NODE_BYTES]);
-        let bits = u128::from_be_bytes(wide);
+        Ok(u128::from_be_bytes(wide))
+    }
+
+    /// Decodes one record of exactly `record_len()` bytes.
+    pub fn decode(&self, record: &[u8]) -> Result<SpNode, CodecError> {
+        let bits = self.node_bits(record)?;
         let field = |shift: u32, width: u32| ((bits >> shift) & ((1u128 << width) - 1)) as u32;
         let sigma_p = class(&self.sigma_p, field(12, 12), "sigma_p")?;
         let sigma_n = class(&self.sigma_n, field(0, 12), "sigma_n")?;
@@ -231,5 +246,32 @@ impl SpDecoder {
             sigma_n,
             color,
         })
+    }
+
+    /// `NodeBounds::from_node(&self.decode(record)?)`, decoding only what culling reads (μ_p,
+    /// σ_p, f_n³, σ_n¹) and with the cone's sine and cosine looked up per σ_n class: a client
+    /// decodes every node it receives, and most of a full decode is the frames and colour it
+    /// does not need for that. Refuses exactly the records `decode` refuses.
+    pub fn decode_bounds(&self, record: &[u8]) -> Result<NodeBounds, CodecError> {
+        let bits = self.node_bits(record)?;
+        let field = |shift: u32, width: u32| ((bits >> shift) & ((1u128 << width) - 1)) as u32;
+        let sigma_p = class(&self.sigma_p, field(12, 12), "sigma_p")?;
+        // One cone per σ_n class: the same range check as `decode`'s.
+        let cone = class(&self.cones, field(0, 12), "sigma_n")?;
+        if self.has_color {
+            let mut word = [0u8; SP_COLOR_BYTES];
+            word.copy_from_slice(&record[SP_NODE_BYTES..]);
+            class(
+                &self.sigma_c,
+                (u32::from_be_bytes(word) >> 16) & 0x3f,
+                "sigma_c",
+            )?;
+        }
+        Ok(NodeBounds::with_cone(
+            self.position.decode(self.position.unpack(field(72, 32))),
+            sigma_p,
+            self.frame.decode_axis3(self.frame.unpack(field(24, 24))),
+            cone,
+        ))
     }
 }

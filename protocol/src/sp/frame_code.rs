@@ -111,6 +111,14 @@ impl FrameCodec {
         [f1, f2, f3]
     }
 
+    /// f³ alone, equal to `decode(code)[2]` (what culling needs), without f¹ and f².
+    #[inline]
+    pub fn decode_axis3(&self, code: FrameCode) -> Vec3 {
+        let (s_t, c_t) = self.theta.sin_cos(code.theta);
+        let (s_p, c_p) = self.phi.sin_cos(code.phi);
+        Vec3::new(c_p * s_t, s_p * s_t, c_t)
+    }
+
     /// x̂′ and ŷ′ of the module doc for the quantized f³ `(theta, phi)`.
     #[inline]
     fn tangent_basis(&self, theta: u32, phi: u32) -> [Vec3; 2] {

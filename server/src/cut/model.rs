@@ -116,8 +116,7 @@ impl ServedModel {
             .enumerate()
             .map(|(index, record)| {
                 decoder
-                    .decode(record)
-                    .map(|n| NodeBounds::from_node(&n))
+                    .decode_bounds(record)
                     .map_err(|source| ModelError::Record {
                         model: name.to_owned(),
                         index,
