@@ -292,3 +292,41 @@ pub(super) fn large_margins(
     }
     .usable()
 }
+
+#[cfg(test)]
+mod tests {
+    use cas_protocol::msg::Camera;
+
+    use super::*;
+
+    #[test]
+    fn only_a_cone_that_can_be_culled_depends_on_the_eye() {
+        let camera = Camera {
+            eye: [0.0, 0.0, 5.0],
+            target: [0.0; 3],
+            up: [0.0, 1.0, 0.0],
+            fov_y_rad: 0.8,
+            near: 0.01,
+            far: 100.0,
+        };
+        let g = ViewGeometry::new(&camera, [1024, 1024]);
+        // A visible leaf seen nearly edge-on (axis almost across the line of sight), so its
+        // back-face quantity is small: with a narrow cone the eye may barely move.
+        let axis = Vec3::new(1.0, 0.0, 0.02).normalize();
+        for (half_angle, eye_is_free) in [(0.3f32, false), (std::f32::consts::FRAC_PI_2, true)] {
+            let b = NodeBounds::from_sphere_cone(Vec3::ZERO, 0.01, axis, half_angle);
+            let d = g.decide(&b);
+            assert!(!d.refinement.is_mergeable(), "visible");
+            let m = verdict_margins(&g, Vec3::ZERO, &b, true, &d);
+            assert!(m.view > 0.0, "{m:?}");
+            assert_eq!(
+                m.eye.is_infinite(),
+                eye_is_free,
+                "half-angle {half_angle}: {m:?}"
+            );
+            if !eye_is_free {
+                assert!(m.eye < 5.0, "{m:?}");
+            }
+        }
+    }
+}
