@@ -103,6 +103,20 @@ impl Pose {
     }
 }
 
+/// What an entry's margins say about the current pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Check {
+    /// Every verdict holds: the entry is skipped.
+    Holds,
+    /// The camera-space motion is within the view margin, so the frustum and screen-size
+    /// verdicts hold (with `view_left` of that margin left from this pose on), but the eye
+    /// moved past the back-face margin: only the back-face test needs doing again
+    /// ([`retest_back_face`]).
+    EyeOnly { view_left: f32 },
+    /// Test the node.
+    Test,
+}
+
 /// The poses of recent updates and, for the current one, the motion since each.
 #[derive(Debug)]
 pub(super) struct Coherence {
@@ -138,16 +152,24 @@ impl Coherence {
         self.epoch
     }
 
-    /// Whether `entry`'s last verdict still holds for the pose passed to the last `begin`.
+    /// What `entry`'s margins say about the pose passed to the last `begin`.
     #[inline]
-    pub fn unchanged(&self, entry: &CutEntry) -> bool {
+    pub fn check(&self, entry: &CutEntry) -> Check {
         let age = self.epoch.wrapping_sub(entry.epoch) as usize;
         if age == 0 || age >= POSES {
-            return false;
+            return Check::Test;
         }
         let m = self.motion[slot(entry.epoch)];
+        let view_used = m.pivot + m.turn * entry.dist();
         // NaN anywhere compares false: tested again.
-        (m.pivot + m.turn * entry.dist() < entry.view_margin()) & (m.eye < entry.eye_margin())
+        let view_holds = view_used < entry.view_margin();
+        match (view_holds, m.eye < entry.eye_margin()) {
+            (true, true) => Check::Holds,
+            (true, false) => Check::EyeOnly {
+                view_left: entry.view_margin() - view_used,
+            },
+            _ => Check::Test,
+        }
     }
 
     pub fn pivot(&self) -> Vec3 {
@@ -210,8 +232,10 @@ struct Distances {
     slack: f32,
 }
 
+/// The back-face quantity h of `b` from the current eye, and the rounding allowance of the
+/// margins measured from it.
 #[inline]
-fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Distances {
+fn back_face(g: &ViewGeometry, b: &NodeBounds) -> (f32, f32) {
     let eye = g.eye();
     let to_eye = eye - b.center;
     let eye_dist = to_eye.length();
@@ -228,6 +252,13 @@ fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Dis
     } else {
         eye_dist + radius
     };
+    let slack = RELATIVE_SLACK * (eye_dist + radius + eye.length() + b.center.length());
+    (h, slack)
+}
+
+#[inline]
+fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Distances {
+    let (h, slack) = back_face(g, b);
     Distances {
         frustum: d.frustum,
         h,
@@ -235,8 +266,42 @@ fn distances(g: &ViewGeometry, pivot: Vec3, b: &NodeBounds, d: &Decision) -> Dis
         to_split: (d.depth - d.size / SPLIT_ABOVE_PX).abs(),
         to_merge: (d.depth - d.size / MERGE_BELOW_PX).abs(),
         dist: (b.center - pivot).length(),
-        slack: RELATIVE_SLACK * (eye_dist + radius + eye.length() + b.center.length()),
+        slack,
     }
+}
+
+/// For an entry in [`Check::EyeOnly`]: tests the back face alone. `was_culled`: its verdict
+/// was a back-face cull (else it was visible, which its frustum and screen-size verdicts
+/// still are). When the back-face verdict is unchanged so is the node's whole verdict, and
+/// the new margins (measured from this pose) are returned: the view margin's remainder and
+/// the eye margin from the new h. `None` when it flipped: the node needs its whole test.
+/// The test is the one `ViewGeometry::decide` makes, so the outcome is the full test's.
+#[inline]
+pub(super) fn retest_back_face(
+    g: &ViewGeometry,
+    b: &NodeBounds,
+    was_culled: bool,
+    view_left: f32,
+    dist: f32,
+) -> Option<Margins> {
+    if g.cone_faces_away(b) != was_culled {
+        return None;
+    }
+    let (h, slack) = back_face(g, b);
+    // As `verdict_margins`: a back-face cull holds while h stays negative, whatever the
+    // view does; a visible node keeps its view verdicts for the rest of their margin.
+    let (view, eye) = if was_culled {
+        (f32::INFINITY, -h)
+    } else {
+        (view_left, h.abs())
+    };
+    let m = Margins {
+        view,
+        eye: eye - slack,
+        dist,
+    }
+    .usable();
+    (m != Margins::NONE).then_some(m)
 }
 
 /// How far the camera may move before `b`'s mergeable verdict (and, for an inner node, its

@@ -22,7 +22,7 @@ use cas_protocol::msg::{DeltaOp, Update, View, ViewMode, cut_digest_term};
 use cas_protocol::view::{Decision, NodeBounds, Refinement, ViewGeometry};
 
 use super::ServedModel;
-use super::coherence::{Margins, large_margins, verdict_margins};
+use super::coherence::{Check, Margins, large_margins, retest_back_face, verdict_margins};
 use super::mirror::{CutEntry, CutError, CutMirror, Expansion, SplitCandidate};
 
 /// Payload one update may carry whatever the client's budget: half a frame, so an update
@@ -100,12 +100,26 @@ impl CutMirror {
         let mut top = 0usize;
         for i in 0..self.cut.len() {
             let mut entry = self.cut[i];
-            let skip = scope.epoch.is_some() && self.coherence.unchanged(&entry);
-            if !skip {
-                self.judge_entry(model, scope, &mut entry, top);
-                self.tested += 1;
-            }
-            if !skip || top != i {
+            let check = match scope.epoch {
+                Some(_) => self.coherence.check(&entry),
+                None => Check::Test,
+            };
+            let rewritten = match check {
+                Check::Holds => false,
+                // A right child whose parent is large also relies on the parent's margins.
+                Check::EyeOnly { view_left }
+                    if !entry.parent_large()
+                        && self.retest_back_face(model, scope, &mut entry, view_left) =>
+                {
+                    true
+                }
+                Check::EyeOnly { .. } | Check::Test => {
+                    self.judge_entry(model, scope, &mut entry, top);
+                    true
+                }
+            };
+            self.tested += usize::from(rewritten);
+            if rewritten || top != i {
                 self.cut[top] = entry;
             }
             top += 1;
@@ -151,6 +165,33 @@ impl CutMirror {
             let leaf = first_child.is_none();
             let m = verdict_margins(&scope.geometry, pivot, b, leaf, &decision);
             entry.set_margins(epoch, m);
+        }
+    }
+
+    /// An entry whose view verdicts hold but whose eye moved past its back-face margin: when
+    /// the back-face test alone says the same as before, the verdict stands and the entry takes
+    /// margins measured from this pose (true); otherwise nothing changes (false) and the entry
+    /// needs its whole test. Culled with a finite eye margin means culled by the back face
+    /// (frustum culls and small nodes do not depend on the eye).
+    #[inline]
+    fn retest_back_face(
+        &self,
+        model: &ServedModel,
+        scope: &Scope,
+        entry: &mut CutEntry,
+        view_left: f32,
+    ) -> bool {
+        let (Some(epoch), None) = (scope.epoch, scope.window_px) else {
+            return false;
+        };
+        let b = model.bounds(entry.index);
+        let was_culled = entry.mergeable();
+        match retest_back_face(&scope.geometry, b, was_culled, view_left, entry.dist()) {
+            Some(m) => {
+                entry.set_margins(epoch, m);
+                true
+            }
+            None => false,
         }
     }
 
