@@ -89,18 +89,12 @@ pub struct NodeBounds {
 
 impl NodeBounds {
     pub fn from_node(node: &SpNode) -> Self {
-        Self::from_parts(node.mu_p, node.sigma_p, node.frame_n[2], node.sigma_n.x)
+        let cone = Self::cone_of(GAMMA * node.sigma_n.x);
+        Self::with_cone(node.mu_p, node.sigma_p, node.frame_n[2], cone)
     }
 
-    /// [`Self::from_node`] from the four fields it reads: μ_p, σ_p, f_n³ and σ_n¹.
-    #[inline]
-    pub fn from_parts(mu_p: Vec3, sigma_p: Vec3, axis: Vec3, sigma_n1: f32) -> Self {
-        let (cone_sin, cone_cos) = Self::cone_of(GAMMA * sigma_n1);
-        Self::with_cone(mu_p, sigma_p, axis, (cone_sin, cone_cos))
-    }
-
-    /// [`Self::from_parts`] with the cone's (sin, cos) already taken by [`Self::cone_of`]
-    /// (γσ_n¹): a decoder that looks them up per σ_n class.
+    /// [`Self::from_node`] from the fields it reads (μ_p, σ_p, f_n³) and the cone's (sin, cos)
+    /// already taken by [`Self::cone_of`] (γσ_n¹): a decoder that looks them up per σ_n class.
     #[inline]
     pub fn with_cone(
         mu_p: Vec3,

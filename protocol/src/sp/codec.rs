@@ -212,6 +212,15 @@ impl SpDecoder {
         Ok(u128::from_be_bytes(wide))
     }
 
+    /// The colour word of a record with colour (length already checked) and its σ_c class.
+    #[inline]
+    fn color_word(&self, record: &[u8]) -> Result<(u32, Vec3), CodecError> {
+        let mut word = [0u8; SP_COLOR_BYTES];
+        word.copy_from_slice(&record[SP_NODE_BYTES..]);
+        let word = u32::from_be_bytes(word);
+        Ok((word, class(&self.sigma_c, (word >> 16) & 0x3f, "sigma_c")?))
+    }
+
     /// Decodes one record of exactly `record_len()` bytes.
     pub fn decode(&self, record: &[u8]) -> Result<SpNode, CodecError> {
         let bits = self.node_bits(record)?;
@@ -219,10 +228,7 @@ impl SpDecoder {
         let sigma_p = class(&self.sigma_p, field(12, 12), "sigma_p")?;
         let sigma_n = class(&self.sigma_n, field(0, 12), "sigma_n")?;
         let color = if self.has_color {
-            let mut word = [0u8; SP_COLOR_BYTES];
-            word.copy_from_slice(&record[SP_NODE_BYTES..]);
-            let word = u32::from_be_bytes(word);
-            let sigma_c = class(&self.sigma_c, (word >> 16) & 0x3f, "sigma_c")?;
+            let (word, sigma_c) = self.color_word(record)?;
             let [br, bg, bb] = COLOR_CHANNEL_BITS;
             let mu_c = Vec3::new(
                 channel_value(word >> (16 - br), br),
@@ -259,13 +265,7 @@ impl SpDecoder {
         // One cone per σ_n class: the same range check as `decode`'s.
         let cone = class(&self.cones, field(0, 12), "sigma_n")?;
         if self.has_color {
-            let mut word = [0u8; SP_COLOR_BYTES];
-            word.copy_from_slice(&record[SP_NODE_BYTES..]);
-            class(
-                &self.sigma_c,
-                (u32::from_be_bytes(word) >> 16) & 0x3f,
-                "sigma_c",
-            )?;
+            self.color_word(record)?;
         }
         Ok(NodeBounds::with_cone(
             self.position.decode(self.position.unpack(field(72, 32))),

@@ -360,21 +360,12 @@ pub(super) fn large_margins(
 
 #[cfg(test)]
 mod tests {
-    use cas_protocol::msg::Camera;
-
     use super::*;
+    use crate::cut::tests::camera;
 
     #[test]
     fn only_a_cone_that_can_be_culled_depends_on_the_eye() {
-        let camera = Camera {
-            eye: [0.0, 0.0, 5.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
-            fov_y_rad: 0.8,
-            near: 0.01,
-            far: 100.0,
-        };
-        let g = ViewGeometry::new(&camera, [1024, 1024]);
+        let g = ViewGeometry::new(&camera([0.0, 0.0, 5.0], [0.0; 3]), [1024, 1024]);
         // A visible leaf seen nearly edge-on (axis almost across the line of sight), so its
         // back-face quantity is small: with a narrow cone the eye may barely move.
         let axis = Vec3::new(1.0, 0.0, 0.02).normalize();

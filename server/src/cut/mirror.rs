@@ -141,13 +141,18 @@ impl CutEntry {
     }
 
     #[inline]
+    fn set_flag(&mut self, flag: u8, on: bool) {
+        self.flags = (self.flags & !flag) | if on { flag } else { 0 };
+    }
+
+    #[inline]
     pub fn mergeable(&self) -> bool {
         self.flags & MERGEABLE != 0
     }
 
     #[inline]
     pub fn set_mergeable(&mut self, on: bool) {
-        self.flags = (self.flags & !MERGEABLE) | if on { MERGEABLE } else { 0 };
+        self.set_flag(MERGEABLE, on);
     }
 
     #[inline]
@@ -157,7 +162,7 @@ impl CutEntry {
 
     #[inline]
     pub fn set_parent_large(&mut self, on: bool) {
-        self.flags = (self.flags & !PARENT_LARGE) | if on { PARENT_LARGE } else { 0 };
+        self.set_flag(PARENT_LARGE, on);
     }
 
     /// Forgets the margins: the node is tested next time.
@@ -199,8 +204,8 @@ pub(super) struct SplitCandidate {
     pub index: u32,
 }
 
-/// One split node's replacement in the rebuilt cut: `next[start..start + len]` takes the place
-/// of `cut[pos]`.
+/// One split node's replacement in the rebuilt cut: `expanded[start..start + len]` takes the
+/// place of `cut[pos]`.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Expansion {
     pub pos: u32,
@@ -214,7 +219,7 @@ pub struct CutMirror {
     pub(super) model: Arc<ServedModel>,
     pub(super) cut: Vec<CutEntry>,
     /// The entries that replace the split nodes when the cut is rebuilt (capacity kept).
-    pub(super) next: Vec<CutEntry>,
+    pub(super) expanded: Vec<CutEntry>,
     /// Where each of those expansions goes, ascending by position.
     pub(super) expansions: Vec<Expansion>,
     pub(super) heap: BinaryHeap<SplitCandidate>,
@@ -239,7 +244,7 @@ impl CutMirror {
         CutMirror {
             model,
             cut: Vec::new(),
-            next: Vec::new(),
+            expanded: Vec::new(),
             expansions: Vec::new(),
             heap: BinaryHeap::new(),
             split_nodes: Vec::new(),
@@ -397,7 +402,7 @@ impl CutMirror {
     /// Heap bytes this session holds (the per-session memory cap compares this).
     pub fn memory_bytes(&self) -> usize {
         size_of::<Self>()
-            + (self.cut.capacity() + self.next.capacity()) * size_of::<CutEntry>()
+            + (self.cut.capacity() + self.expanded.capacity()) * size_of::<CutEntry>()
             + self.expansions.capacity() * size_of::<Expansion>()
             + self.heap.capacity() * size_of::<SplitCandidate>()
             + (self.split_nodes.capacity()

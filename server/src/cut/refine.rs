@@ -181,7 +181,8 @@ impl CutMirror {
         entry: &mut CutEntry,
         view_left: f32,
     ) -> bool {
-        let (Some(epoch), None) = (scope.epoch, scope.window_px) else {
+        // No epoch in on-demand mode or a full pass: nothing is skipped there.
+        let Some(epoch) = scope.epoch else {
             return false;
         };
         let b = model.bounds(entry.index);
@@ -324,7 +325,7 @@ impl CutMirror {
     }
 
     /// Rewrites the cut in tree order with every split node replaced by its (possibly further
-    /// split) children, in place: the expansions are built in the small `next` buffer, then the
+    /// split) children, in place: the expansions are built in the small `expanded` buffer, then the
     /// cut grows by what they add and its runs move right, last run first. Only the heap's
     /// entries can have been split, and a candidate is never folded away (it is not
     /// mergeable), so the runs between candidates move whole. In place rather than through a
@@ -332,7 +333,7 @@ impl CutMirror {
     /// doubled the memory every update streams through.
     fn rebuild_with_splits(&mut self, model: &ServedModel) {
         self.split_nodes.sort_unstable();
-        self.next.clear();
+        self.expanded.clear();
         self.expansions.clear();
         for k in 0..self.candidate_pos.len() {
             let pos = self.candidate_pos[k] as usize;
@@ -342,7 +343,7 @@ impl CutMirror {
             if self.split_nodes.binary_search(&entry.index).is_err() {
                 continue;
             }
-            let start = self.next.len();
+            let start = self.expanded.len();
             self.expand_stack.clear();
             self.expand_stack.push(entry.index);
             while let Some(index) = self.expand_stack.pop() {
@@ -350,17 +351,17 @@ impl CutMirror {
                     Some(fc) if self.split_nodes.binary_search(&index).is_ok() => {
                         self.expand_stack.extend([fc + 1, fc]);
                     }
-                    _ => self.next.push(CutEntry::new(index)),
+                    _ => self.expanded.push(CutEntry::new(index)),
                 }
             }
             self.expansions.push(Expansion {
                 pos: pos as u32,
                 start: start as u32,
-                len: (self.next.len() - start) as u32,
+                len: (self.expanded.len() - start) as u32,
             });
         }
         // Each expansion replaces one entry.
-        let added = self.next.len() - self.expansions.len();
+        let added = self.expanded.len() - self.expansions.len();
         let old_len = self.cut.len();
         self.cut.resize(old_len + added, CutEntry::new(0));
         let (mut read_end, mut write_end) = (old_len, old_len + added);
@@ -369,7 +370,8 @@ impl CutMirror {
             let run = read_end - (pos + 1);
             self.cut.copy_within(pos + 1..read_end, write_end - run);
             write_end -= run;
-            self.cut[write_end - len..write_end].copy_from_slice(&self.next[start..start + len]);
+            self.cut[write_end - len..write_end]
+                .copy_from_slice(&self.expanded[start..start + len]);
             write_end -= len;
             read_end = pos;
         }

@@ -15,7 +15,7 @@ fn model() -> Arc<ServedModel> {
     Arc::new(plane_model("plane", DEPTH, 16).unwrap())
 }
 
-fn camera(eye: [f32; 3], target: [f32; 3]) -> Camera {
+pub(super) fn camera(eye: [f32; 3], target: [f32; 3]) -> Camera {
     Camera {
         eye,
         target,
