@@ -2,13 +2,16 @@
 # Loopback load test of the streaming server (issue "streaming server", Benchmarks): serves
 # lion-takanawa with the release binary and runs `cas-desktop load`: CLIENTS concurrent probe
 # sessions (default 200), each orbiting the model at FPS Views per second, for DURATION seconds. Prints
-# one JSON line: p50/p99 update latency, updates/s, bytes/s, server CPU cores (from /proc) and
-# RSS. Loopback only; clients and duration are bounded by the tool.
+# one JSON line: p50/p99 update latency as the clients see it and as the server's /metrics
+# histogram does, updates/s, bytes/s, server CPU cores (from /proc), RSS, and how many of the
+# slow updates came in shared stalls (all sessions late at once) and what a pause meter (a
+# thread waking every millisecond) saw of the machine's own stalls. Every timed update goes to
+# OUT_DIR/load-MODEL-latencies.csv. Loopback only; clients and duration are bounded by the tool.
 #
 # Usage: scripts/load.sh [OUT_DIR]                       (default OUT_DIR: out/bandwidth, shared
 #                                                        with scripts/bandwidth.sh for the archive)
 # Env:   DATA, CLIENTS (200), DURATION (seconds, 20), FPS (10), SIZE (1024x1024), PATH_SPEC
-#        (orbit:2.5,120,axis=z), PORT (17980), MODEL (lion-takanawa; autzen-full if built),
+#        (orbit:2.5,120,axis=z), PORT (17980; PORT+1 serves /metrics), MODEL (lion-takanawa; autzen-full if built),
 #        NO_BUILD=1 to skip `cargo build --release`, SERVER_CPUS / TOOL_CPUS (taskset CPU lists,
 #        e.g. 0 and 1) to keep the server and the probe sessions off each other's cores.
 set -euo pipefail
@@ -35,15 +38,19 @@ if [ ! -f "$archive" ]; then
   "$server" -q build "$input" -o "$archive" --no-point-map
 fi
 
-if (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; then
-  echo "port $port is already in use; set PORT" >&2
-  exit 1
-fi
+http_port=$((port + 1))
+for p in "$port" "$http_port"; do
+  if (exec 3<>"/dev/tcp/127.0.0.1/$p") 2>/dev/null; then
+    echo "port $p is already in use; set PORT" >&2
+    exit 1
+  fi
+done
 # taskset execs the command, so $! stays the server's pid (its CPU time is read from /proc).
 server_pin=() tool_pin=()
 [ -n "${SERVER_CPUS:-}" ] && server_pin=(taskset -c "$SERVER_CPUS")
 [ -n "${TOOL_CPUS:-}" ] && tool_pin=(taskset -c "$TOOL_CPUS")
-"${server_pin[@]}" "$server" -q serve "$archive" --tcp "127.0.0.1:$port" --no-http --max-clients 1000 &
+"${server_pin[@]}" "$server" -q serve "$archive" --tcp "127.0.0.1:$port" \
+  --http "127.0.0.1:$http_port" --max-clients 1000 &
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT
 for _ in $(seq 100); do
@@ -54,4 +61,5 @@ done
 "${tool_pin[@]}" "$tool" load --server "tcp://127.0.0.1:$port" --model "$model" \
   --path "${PATH_SPEC:-orbit:2.5,120,axis=z}" --size "${SIZE:-1024x1024}" \
   --clients "${CLIENTS:-200}" --seconds "${DURATION:-20}" --fps "${FPS:-10}" \
-  --server-pid "$server_pid" | tee "$out/load-$model.json"
+  --server-pid "$server_pid" --metrics "http://127.0.0.1:$http_port/metrics" \
+  --latencies "$out/load-$model-latencies.csv" --pause-meter | tee "$out/load-$model.json"

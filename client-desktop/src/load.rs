@@ -2,9 +2,14 @@
 //! flying the same camera path, each starting at a different frame, at a fixed View rate.
 //! Every session is opened and fully refined first; the clock starts when all are ready.
 //! Reports update latency percentiles, bytes per second and, given the server's pid, the CPU
-//! the server used (from `/proc`). Loopback only and bounded in clients and time: it is a
-//! measurement tool, not a traffic generator.
+//! the server used (from `/proc`), and, given its `/metrics` URL, the server's own latency
+//! (View taken → Update written) over the same updates. It also says whether the slow updates
+//! came in shared stalls (every session late at once: a paused process or CPU) or alone
+//! (`stalls`). Loopback only and bounded in clients and time: it is a measurement tool, not a
+//! traffic generator.
 
+use std::io::Write as _;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -14,6 +19,9 @@ use clap::Args;
 use serde::Serialize;
 use tokio::sync::{Barrier, watch};
 
+use crate::pause_meter::{PauseMeter, PauseReport};
+use crate::scrape::{self, Histogram};
+use crate::stalls::{self, Sample, StallReport};
 use crate::stream::{Stream, StreamArgs};
 
 pub const MAX_CLIENTS: usize = 1000;
@@ -33,12 +41,22 @@ pub struct LoadArgs {
     /// Process id of the server, to report its CPU time and memory.
     #[arg(long)]
     pub server_pid: Option<u32>,
+    /// The server's metrics page (http://127.0.0.1:PORT/metrics), to report its own latency.
+    #[arg(long, value_name = "URL")]
+    pub metrics: Option<String>,
+    /// Write every timed update as CSV (client, sent_s, update_ms) to this file.
+    #[arg(long, value_name = "FILE")]
+    pub latencies: Option<PathBuf>,
+    /// Run a pause meter through the timed phase (a thread waking every millisecond) and
+    /// report how late it woke: the machine's own stalls.
+    #[arg(long)]
+    pub pause_meter: bool,
 }
 
 #[derive(Default)]
 struct ClientResult {
     first_update_ms: f64,
-    latencies_ms: Vec<f64>,
+    samples: Vec<Sample>,
     bytes_in: u64,
     not_converged: u64,
 }
@@ -62,6 +80,14 @@ struct LoadReport {
     server_cpu_cores: Option<f64>,
     server_rss_mib: Option<f64>,
     load_tool_cpu_cores: Option<f64>,
+    /// From the server's histogram over the timed phase (bucket bounds, so upper bounds).
+    server_updates: Option<u64>,
+    server_p50_update_ms_at_most: Option<f64>,
+    server_p99_update_ms_at_most: Option<f64>,
+    #[serde(flatten)]
+    stalls: StallReport,
+    #[serde(flatten)]
+    pauses: Option<PauseReport>,
 }
 
 fn ensure_loopback(url: &str) -> anyhow::Result<()> {
@@ -107,14 +133,14 @@ async fn one_client(
     args: StreamArgs,
     index: usize,
     ready: Arc<Barrier>,
-    mut go: watch::Receiver<Option<Instant>>,
+    mut go: watch::Receiver<Option<(Instant, Instant)>>,
 ) -> anyhow::Result<ClientResult> {
     let warmed = warm_up(&args, index).await;
     // Every task reaches the barrier, failed or not, so the others are not held forever.
     ready.wait().await;
     let (mut stream, mut frame, first_ms) = warmed?;
-    let deadline = match *go.wait_for(Option::is_some).await? {
-        Some(deadline) => deadline,
+    let (started, deadline) = match *go.wait_for(Option::is_some).await? {
+        Some(times) => times,
         None => bail!("no start signal"),
     };
     let mut result = ClientResult {
@@ -129,10 +155,14 @@ async fn one_client(
         tokio::time::sleep_until(next_at.into()).await;
         next_at += pace;
         let camera = args.path.camera(frame, &stream.frame);
+        let sent_s = started.elapsed().as_secs_f64();
         let stats = stream
             .step(camera, args.size, args.mode, args.budget)
             .await?;
-        result.latencies_ms.push(stats.update_ms);
+        result.samples.push(Sample {
+            sent_s,
+            update_ms: stats.update_ms,
+        });
         result.not_converged += u64::from(!stats.converged);
         frame = (frame + 1) % args.path.frames;
     }
@@ -141,7 +171,25 @@ async fn one_client(
     Ok(result)
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+/// A percentile bound of the server's histogram in milliseconds; JSON has no infinity, so a
+/// percentile past the last finite bucket is reported as absent.
+fn server_ms(histogram: Option<&Histogram>, p: f64) -> Option<f64> {
+    histogram?
+        .percentile_at_most(p)
+        .filter(|s| s.is_finite())
+        .map(|s| s * 1e3)
+}
+
+fn write_latencies(path: &std::path::Path, samples: &[(usize, Sample)]) -> std::io::Result<()> {
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(out, "client,sent_s,update_ms")?;
+    for (client, s) in samples {
+        writeln!(out, "{client},{:.6},{:.3}", s.sent_s, s.update_ms)?;
+    }
+    out.flush()
+}
+
+pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
     }
@@ -151,6 +199,9 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
     ensure_loopback(&args.stream.server)?;
+    if let Some(url) = &args.metrics {
+        scrape::check_url(url)?;
+    }
     if args.clients == 0 || args.clients > MAX_CLIENTS {
         bail!("--clients must be 1..={MAX_CLIENTS}");
     }
@@ -173,19 +224,31 @@ pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
         .collect();
     ready.wait().await;
     let warm_up_seconds = warm_start.elapsed().as_secs_f64();
+    // After every session's warm-up, so the server's figures cover the timed updates only.
+    let metrics_before = match &args.metrics {
+        Some(url) => Some(scrape::fetch(url).await?),
+        None => None,
+    };
     let server_cpu_before = pid.as_deref().and_then(cpu_seconds);
     let self_cpu_before = cpu_seconds("self");
+    let meter = match args.pause_meter {
+        true => Some(PauseMeter::start().context("starting the pause meter")?),
+        false => None,
+    };
     let started = Instant::now();
-    go_tx.send(Some(started + Duration::from_secs_f64(args.seconds)))?;
-    let mut latencies = Vec::new();
+    go_tx.send(Some((
+        started,
+        started + Duration::from_secs_f64(args.seconds),
+    )))?;
+    let mut samples: Vec<(usize, Sample)> = Vec::new();
     let mut first = Vec::new();
     let mut bytes_in = 0u64;
     let mut not_converged = 0u64;
     let mut failed = 0usize;
-    for task in tasks {
+    for (client, task) in tasks.into_iter().enumerate() {
         match task.await.context("client task")? {
             Ok(r) => {
-                latencies.extend(r.latencies_ms);
+                samples.extend(r.samples.into_iter().map(|s| (client, s)));
                 first.push(r.first_update_ms);
                 bytes_in += r.bytes_in;
                 not_converged += r.not_converged;
@@ -197,6 +260,19 @@ pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
         }
     }
     let elapsed = started.elapsed().as_secs_f64();
+    let pauses = meter.map(PauseMeter::finish);
+    let server_cpu_after = pid.as_deref().and_then(cpu_seconds);
+    let self_cpu_after = cpu_seconds("self");
+    let server_histogram = match (&args.metrics, &metrics_before) {
+        (Some(url), Some(before)) => Some(scrape::fetch(url).await?.since(before)?),
+        _ => None,
+    };
+    if let Some(path) = &args.latencies {
+        write_latencies(path, &samples).with_context(|| format!("writing {}", path.display()))?;
+    }
+    let stall_samples: Vec<Sample> = samples.iter().map(|&(_, s)| s).collect();
+    let stalls = stalls::analyse(&stall_samples, 1.0 / args.stream.fps.max(0.1));
+    let mut latencies: Vec<f64> = stall_samples.iter().map(|s| s.update_ms).collect();
     latencies.sort_by(f64::total_cmp);
     first.sort_by(f64::total_cmp);
     let cores = |before: Option<f64>, after: Option<f64>| Some((after? - before?) / elapsed);
@@ -214,9 +290,14 @@ pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
         bytes_in_per_sec: bytes_in as f64 / elapsed,
         updates_not_converged: not_converged,
         failed_clients: failed,
-        server_cpu_cores: cores(server_cpu_before, pid.as_deref().and_then(cpu_seconds)),
+        server_cpu_cores: cores(server_cpu_before, server_cpu_after),
         server_rss_mib: args.server_pid.and_then(rss_mib),
-        load_tool_cpu_cores: cores(self_cpu_before, cpu_seconds("self")),
+        load_tool_cpu_cores: cores(self_cpu_before, self_cpu_after),
+        server_updates: server_histogram.as_ref().map(Histogram::count),
+        server_p50_update_ms_at_most: server_ms(server_histogram.as_ref(), 50.0),
+        server_p99_update_ms_at_most: server_ms(server_histogram.as_ref(), 99.0),
+        stalls,
+        pauses,
     };
     println!("{}", serde_json::to_string(&report)?);
     if failed > 0 {

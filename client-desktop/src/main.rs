@@ -3,9 +3,12 @@
 //! `load` runs many probes at once against a local server.
 
 mod load;
+mod pause_meter;
 mod probe;
 mod render_cmd;
 mod render_dp;
+mod scrape;
+mod stalls;
 mod stream;
 mod view_cmd;
 
