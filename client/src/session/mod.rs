@@ -11,6 +11,9 @@
 mod apply;
 mod held;
 mod payload;
+mod shared_decoder;
+
+use std::sync::Arc;
 
 use cas_protocol::dp::{DpCodecError, DpNode};
 use cas_protocol::msg::{Camera, ClientMsg, ModelInfo};
@@ -115,7 +118,7 @@ pub struct VisibleDp {
 #[derive(Debug)]
 pub struct ClientSession {
     info: ModelInfo,
-    decoder: SpDecoder,
+    decoder: Arc<SpDecoder>,
     codec: NodeCodec,
     record_len: usize,
     held: HeldSet,
@@ -127,8 +130,8 @@ impl ClientSession {
     /// Statistical and differential models alike; a differential model whose codec cannot
     /// decode makes every Update fail with [`SessionError::UnusableCodec`].
     pub fn new(info: ModelInfo) -> Self {
-        let decoder = SpDecoder::new(&info.codec);
-        let codec = NodeCodec::new(&info.codec);
+        let decoder = shared_decoder::sp_decoder(&info.codec);
+        let codec = NodeCodec::new(&info.codec, &decoder);
         let record_len = codec.slot_len();
         ClientSession {
             info,

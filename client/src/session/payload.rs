@@ -3,6 +3,8 @@
 //! (`cas_protocol::dp::group`) holding exactly the op's nodes, stored per node as a padded
 //! slot (the 14- or 15-byte record, zero padding, then RGB) so the held set keeps fixed slots.
 
+use std::sync::Arc;
+
 use cas_protocol::ModelCodec;
 use cas_protocol::dp::{DP_MAX_RECORD_BYTES, DpCodecError, DpDecoder, DpNode, decode_block};
 use cas_protocol::quant::ModelKind;
@@ -18,7 +20,7 @@ pub const DP_SLOT_BYTES: usize = DP_MAX_RECORD_BYTES + 3;
 #[derive(Debug)]
 #[allow(clippy::large_enum_variant)] // one per session; the decoders hold their lookup tables
 pub(super) enum NodeCodec {
-    Statistical(SpDecoder),
+    Statistical(Arc<SpDecoder>),
     Differential {
         decoder: DpDecoder,
         has_color: bool,
@@ -28,9 +30,10 @@ pub(super) enum NodeCodec {
 }
 
 impl NodeCodec {
-    pub fn new(codec: &ModelCodec) -> Self {
+    /// `sp`: the session's statistical decoder for `codec` (shared, see `shared_decoder`).
+    pub fn new(codec: &ModelCodec, sp: &Arc<SpDecoder>) -> Self {
         match codec.kind {
-            ModelKind::Statistical => NodeCodec::Statistical(SpDecoder::new(codec)),
+            ModelKind::Statistical => NodeCodec::Statistical(Arc::clone(sp)),
             ModelKind::Differential => match &codec.dp {
                 None => NodeCodec::Unusable("the model info has no DP codec parameters".into()),
                 Some(params) => match DpDecoder::new(&codec.quant, params) {

@@ -300,3 +300,31 @@ fn visible_nodes_follow_the_camera() {
         (0, 3, 0)
     );
 }
+
+#[test]
+fn sessions_of_one_model_share_decoder_tables() {
+    // A codec no other test uses: tests run in parallel and would share its tables.
+    let unique = || {
+        let mut i = info();
+        i.codec.codebooks.sigma_p[0] = [0.125, 0.05, 0.01];
+        i
+    };
+    let a = ClientSession::new(unique());
+    let b = ClientSession::new(unique());
+    assert!(Arc::ptr_eq(&a.decoder, &b.decoder));
+    assert!(matches!(&a.codec, NodeCodec::Statistical(d) if Arc::ptr_eq(d, &a.decoder)));
+    let mut other = info();
+    other.codec.codebooks.sigma_p[0] = [0.2, 0.05, 0.01];
+    let c = ClientSession::new(other);
+    assert!(!Arc::ptr_eq(&a.decoder, &c.decoder));
+    // The shared tables decode exactly what a session's own would.
+    let own = SpDecoder::new(&unique().codec);
+    let rec = record(0.25);
+    assert_eq!(a.decoder.decode(&rec).ok(), own.decode(&rec).ok());
+    // Once every session of a model is gone its tables go too; a new session builds its own.
+    let weak = Arc::downgrade(&a.decoder);
+    drop((a, b));
+    assert!(weak.upgrade().is_none());
+    let d = ClientSession::new(unique());
+    assert_eq!(d.decoder.decode(&rec).ok(), own.decode(&rec).ok());
+}
