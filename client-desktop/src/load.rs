@@ -151,7 +151,10 @@ async fn one_client(
     // Spread the sends over one frame interval.
     let mut next_at = Instant::now() + pace.mul_f64((index % 97) as f64 / 97.0);
     let start_bytes = stream.bytes_in();
-    while next_at < deadline {
+    // A session whose updates come slower than its pace sends the next View at once, and
+    // every session stops at the deadline: an overloaded server serves fewer updates than
+    // asked instead of stretching the run.
+    while next_at < deadline && Instant::now() < deadline {
         tokio::time::sleep_until(next_at.into()).await;
         next_at += pace;
         let camera = args.path.camera(frame, &stream.frame);

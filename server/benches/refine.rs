@@ -9,6 +9,10 @@
 //! `scripts/bandwidth.sh`). Baseline in the same run: the bare per-node view tests (cull +
 //! screen size) over the same cut, which any refinement must pay.
 //!
+//! `CAS_REFINE_CUT=N` aims the camera at a cut of about N nodes instead (a large archive such
+//! as autzen-full converges to ~400 K at the load test's distance), and
+//! `CAS_REFINE_UPDATES=N` sets the updates per measured run (500).
+//!
 //! `cargo bench -p cas-server --bench refine`
 
 use std::hint::black_box;
@@ -25,10 +29,20 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use glam::Vec3;
 
 const TARGET_CUT: usize = 30_000;
+const UPDATES: u32 = 500;
 const VIEWPORT: [u32; 2] = [1024, 1024];
 const STEP_RAD: f32 = 0.25 * std::f32::consts::PI / 180.0;
 const FAST_STEP_RAD: f32 = 3.0 * std::f32::consts::PI / 180.0;
 const FOV_Y_RAD: f32 = 0.8;
+
+/// A positive integer from the environment, or `default`.
+fn env_count(name: &str, default: usize) -> usize {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(default)
+}
 
 /// Orbit camera around the model centre, `up` the model's up axis.
 struct Orbit {
@@ -74,15 +88,17 @@ impl Orbit {
     }
 }
 
-/// Distance (in bounding radii) whose converged cut is closest to [`TARGET_CUT`].
+/// Distance (in bounding radii) whose converged cut is closest to [`TARGET_CUT`] (or
+/// `CAS_REFINE_CUT`).
 fn calibrate(model: &Arc<ServedModel>, orbit: &Orbit) -> (f32, usize) {
+    let target = env_count("CAS_REFINE_CUT", TARGET_CUT);
     let mut best = (1.0, 0usize);
     for step in 0..40 {
         let d = 0.4 * 1.12f32.powi(step);
         let (mut m, _) = CutMirror::new(Arc::clone(model));
         let _ = m.apply_view(&orbit.view(1, d, 0.0));
         let len = m.cut_len();
-        if len.abs_diff(TARGET_CUT) < best.1.abs_diff(TARGET_CUT) {
+        if len.abs_diff(target) < best.1.abs_diff(target) {
             best = (d, len);
         }
     }
@@ -154,11 +170,13 @@ fn bench_model(c: &mut Criterion, label: &str, model: Arc<ServedModel>, orbit: O
         VIEWPORT[1],
         view_test_floor(&model, &orbit, distance, 1000),
     );
+    let updates =
+        u32::try_from(env_count("CAS_REFINE_UPDATES", UPDATES as usize)).unwrap_or(UPDATES);
     // The machine is shared: each figure is the best of five runs.
     for (step, name) in [(STEP_RAD, "0.25°"), (FAST_STEP_RAD, "3°")] {
         for (full, pass) in [(false, "coherent"), (true, "full")] {
             let r = (0..5)
-                .map(|_| measure(&model, &orbit, distance, step, full, 500))
+                .map(|_| measure(&model, &orbit, distance, step, full, updates))
                 .min_by(|a, b| a.ns_per_node.total_cmp(&b.ns_per_node))
                 .unwrap_or(Run {
                     ns_per_node: f64::NAN,
