@@ -80,7 +80,9 @@ struct LoadReport {
     server_cpu_cores: Option<f64>,
     server_rss_mib: Option<f64>,
     load_tool_cpu_cores: Option<f64>,
-    /// From the server's histogram over the timed phase (bucket bounds, so upper bounds).
+    /// From the server's histogram over the timed phase (bucket bounds, so upper bounds). All
+    /// absent without `--metrics`; a percentile alone is absent when it lies past the last
+    /// finite bucket (2.5 s).
     server_updates: Option<u64>,
     server_p50_update_ms_at_most: Option<f64>,
     server_p99_update_ms_at_most: Option<f64>,
