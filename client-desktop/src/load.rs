@@ -92,10 +92,15 @@ struct LoadReport {
     pauses: Option<PauseReport>,
 }
 
+/// The hosts `load` talks to: this machine only.
+pub(crate) fn is_loopback_host(host: &str) -> bool {
+    matches!(host, "127.0.0.1" | "localhost" | "[::1]")
+}
+
 fn ensure_loopback(url: &str) -> anyhow::Result<()> {
     let endpoint = Endpoint::parse(url)?;
     let host = endpoint.authority().rsplit_once(':').map_or("", |(h, _)| h);
-    if !matches!(host, "127.0.0.1" | "localhost" | "[::1]") {
+    if !is_loopback_host(host) {
         bail!("load runs against a loopback server only (got host {host:?})");
     }
     Ok(())

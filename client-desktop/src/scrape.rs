@@ -62,14 +62,15 @@ impl Histogram {
             .buckets
             .iter()
             .zip(&earlier.buckets)
-            .map(
-                |(&(bound, now), &(b, then))| match bound == b && now >= then {
-                    true => Ok((bound, now - then)),
-                    false => Err(anyhow::anyhow!(
+            .map(|(&(bound, now), &(b, then))| {
+                if bound == b && now >= then {
+                    Ok((bound, now - then))
+                } else {
+                    Err(anyhow::anyhow!(
                         "the histogram went backwards (server restarted?)"
-                    )),
-                },
-            )
+                    ))
+                }
+            })
             .collect::<anyhow::Result<_>>()?;
         Ok(Histogram { buckets })
     }
@@ -99,11 +100,12 @@ fn split_url(url: &str) -> anyhow::Result<(&str, &str)> {
     let rest = url
         .strip_prefix("http://")
         .with_context(|| format!("metrics URL {url:?}: expected http://HOST:PORT/metrics"))?;
-    let (authority, path) = rest
-        .split_once('/')
-        .map_or((rest, "/"), |(a, _)| (a, &rest[a.len()..]));
+    let (authority, path) = match rest.find('/') {
+        Some(slash) => rest.split_at(slash),
+        None => (rest, "/"),
+    };
     let host = authority.rsplit_once(':').map_or(authority, |(h, _)| h);
-    if !matches!(host, "127.0.0.1" | "localhost" | "[::1]") {
+    if !crate::load::is_loopback_host(host) {
         bail!("metrics are read from a loopback server only (got host {host:?})");
     }
     Ok((authority, path))
