@@ -68,6 +68,9 @@ const MERGEABLE: u8 = 1;
 /// A right child whose pair is mergeable but whose parent is large: while the margins hold,
 /// so does that, and the pair is not offered to its parent again.
 const PARENT_LARGE: u8 = 2;
+/// The node has no children. Kept in the entry so a test never reads the model's child array
+/// (at ~400 K cut nodes of a 2 M-node model, that read is a cache miss per tested node).
+const LEAF: u8 = 4;
 
 /// A non-negative f32 kept in its upper 16 bits (sign, exponent, 7 mantissa bits: 0.8 %
 /// relative precision, the full range and infinity).
@@ -114,15 +117,21 @@ impl Short {
 }
 
 impl CutEntry {
-    pub fn new(index: u32) -> Self {
+    /// A node new in the cut, to be tested next time; `leaf`: it has no children.
+    pub fn new(index: u32, leaf: bool) -> Self {
         CutEntry {
             index,
             view_margin: Short::ZERO,
             eye_margin: Short::ZERO,
             dist: Short::ZERO,
             epoch: 0,
-            flags: 0,
+            flags: if leaf { LEAF } else { 0 },
         }
+    }
+
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.flags & LEAF != 0
     }
 
     #[inline]
@@ -285,9 +294,10 @@ impl CutMirror {
         let mut stack = vec![0u32];
         while let Some(index) = stack.pop() {
             let id = model.node_id(index);
-            match model.first_child(index) {
+            let first_child = model.first_child(index);
+            match first_child {
                 Some(fc) if id.depth().unwrap_or(0) < half_depth => stack.extend([fc + 1, fc]),
-                _ => m.push_entry(CutEntry::new(index)),
+                _ => m.push_entry(CutEntry::new(index, first_child.is_none())),
             }
         }
         let update = m.make_update(0, ops, true);
@@ -323,9 +333,10 @@ impl CutMirror {
         // (fewer than the cut's size) unless a leaf turns out uncovered.
         let mut stack = vec![0u32];
         while let Some(index) = stack.pop() {
+            let first_child = model.first_child(index);
             if named.contains(&index) {
-                m.push_entry(CutEntry::new(index));
-            } else if let Some(fc) = model.first_child(index) {
+                m.push_entry(CutEntry::new(index, first_child.is_none()));
+            } else if let Some(fc) = first_child {
                 stack.extend([fc + 1, fc]);
             } else {
                 return Err(CutError::NotCovering(model.node_id(index)));

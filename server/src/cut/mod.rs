@@ -6,6 +6,7 @@
 mod coherence;
 mod mirror;
 mod model;
+mod prefetch;
 mod refine;
 pub mod synthetic;
 

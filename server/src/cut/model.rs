@@ -57,6 +57,10 @@ enum Payloads {
     Blocks { bytes: Vec<u8>, start: Vec<u32> },
 }
 
+/// Culling data above this size is asked for ahead of the pass: a few times the per-core L2
+/// of current servers (1–2 MiB).
+const PREFETCH_ABOVE_BYTES: usize = 8 << 20;
+
 /// One streamable model. Node indices are breadth-first positions (root 0).
 #[derive(Debug)]
 pub struct ServedModel {
@@ -292,6 +296,42 @@ impl ServedModel {
         match self.first_child.get(index as usize) {
             Some(&fc) if fc != 0 => Some(fc),
             _ => None,
+        }
+    }
+
+    /// Whether the culling data is too large to stay cached between updates, so that a pass
+    /// gains by asking for it ahead ([`super::prefetch`]). A heuristic: measured, the look-ahead
+    /// takes autzen-full's 88 MB from 40 to 27 ns per cut node at 3° per update, and costs
+    /// lion-takanawa's 2.8 MB (which stays in cache) 30 % more.
+    #[inline]
+    pub(super) fn culling_outgrows_cache(&self) -> bool {
+        self.bounds.len() * size_of::<NodeBounds>() > PREFETCH_ABOVE_BYTES
+    }
+
+    /// Asks for the child-array slot of `index` ahead of a `first_child` call (a split
+    /// candidate's, read once the pass is over).
+    #[inline]
+    pub(super) fn prefetch_first_child(&self, index: u32) {
+        if let Some(slot) = self.first_child.get(index as usize) {
+            super::prefetch::prefetch(slot);
+        }
+    }
+
+    /// Asks for what splitting a node with first child `fc` reads: the children's culling
+    /// data, child slots and records.
+    #[inline]
+    pub(super) fn prefetch_children(&self, fc: u32) {
+        use super::prefetch::prefetch;
+        let i = fc as usize;
+        if let Some(pair) = self.bounds.get(i..i + 2) {
+            prefetch(&pair[0]);
+            prefetch(&pair[1]);
+        }
+        if let Some(slot) = self.first_child.get(i) {
+            prefetch(slot);
+        }
+        if let Some(first) = self.sibling_records(fc).first() {
+            prefetch(first);
         }
     }
 

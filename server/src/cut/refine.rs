@@ -17,6 +17,7 @@
 //! (`converged = false`) and the next View continues where this one stopped. On-demand mode
 //! leaves every node whose projected sphere misses the window as it is.
 
+use cas_protocol::NodeId;
 use cas_protocol::frame::MAX_FRAME_BYTES;
 use cas_protocol::msg::{DeltaOp, Update, View, ViewMode, cut_digest_term};
 use cas_protocol::view::{Decision, NodeBounds, Refinement, ViewGeometry};
@@ -24,6 +25,12 @@ use cas_protocol::view::{Decision, NodeBounds, Refinement, ViewGeometry};
 use super::ServedModel;
 use super::coherence::{Check, Margins, large_margins, retest_back_face, verdict_margins};
 use super::mirror::{CutEntry, CutError, CutMirror, Expansion, SplitCandidate};
+use super::prefetch::prefetch;
+
+/// How many entries ahead the pass asks for the culling data of a node it will test: enough
+/// for a miss to memory to land before the pass gets there, few enough that the lines are
+/// still cached when it does.
+const PREFETCH_AHEAD: usize = 32;
 
 /// Payload one update may carry whatever the client's budget: half a frame, so an update
 /// always fits the framing limit with room for its ids.
@@ -98,7 +105,15 @@ impl CutMirror {
         self.candidate_pos.clear();
         self.tested = 0;
         let mut top = 0usize;
+        let look_ahead = model.culling_outgrows_cache();
         for i in 0..self.cut.len() {
+            // Entries past `i` are not yet overwritten (the stack top never passes `i`).
+            if look_ahead
+                && let Some(ahead) = self.cut.get(i + PREFETCH_AHEAD)
+                && (scope.epoch.is_none() || self.coherence.check(ahead) != Check::Holds)
+            {
+                prefetch(model.bounds(ahead.index));
+            }
             let mut entry = self.cut[i];
             let check = match scope.epoch {
                 Some(_) => self.coherence.check(&entry),
@@ -141,7 +156,7 @@ impl CutMirror {
         position: usize,
     ) {
         let b = model.bounds(entry.index);
-        let first_child = model.first_child(entry.index);
+        let leaf = entry.is_leaf();
         entry.clear_margins();
         entry.set_parent_large(false);
         if !scope.in_window(b) {
@@ -152,9 +167,11 @@ impl CutMirror {
         let decision = scope.geometry.decide(b);
         entry.set_mergeable(decision.refinement.is_mergeable());
         if let Refinement::Large { alpha_px } = decision.refinement
-            && first_child.is_some()
+            && !leaf
         {
             self.candidate_pos.push(position as u32);
+            // The split reads the node's children after the pass.
+            model.prefetch_first_child(entry.index);
             self.heap.push(SplitCandidate {
                 alpha_bits: alpha_px.to_bits(),
                 index: entry.index,
@@ -162,7 +179,6 @@ impl CutMirror {
         }
         if let Some(epoch) = scope.epoch {
             let pivot = self.coherence.pivot();
-            let leaf = first_child.is_none();
             let m = verdict_margins(&scope.geometry, pivot, b, leaf, &decision);
             entry.set_margins(epoch, m);
         }
@@ -221,15 +237,17 @@ impl CutMirror {
                 self.remember_parent_large(model, scope, top - 1, parent_bounds, &decision);
                 break;
             }
-            let parent_id = model.node_id(parent);
+            // Heap ids: the pair is 2p and 2p + 1, so one lookup names all three.
+            let left_id = model.node_id(left.index);
+            let parent_id = NodeId(left_id.0 >> 1);
             top -= 2;
             self.digest = self
                 .digest
-                .wrapping_sub(cut_digest_term(model.node_id(left.index)))
-                .wrapping_sub(cut_digest_term(model.node_id(right.index)))
+                .wrapping_sub(cut_digest_term(left_id))
+                .wrapping_sub(cut_digest_term(NodeId(left_id.0 | 1)))
                 .wrapping_add(cut_digest_term(parent_id));
             ops.push(DeltaOp::Merge { node: parent_id });
-            let mut entry = CutEntry::new(parent);
+            let mut entry = CutEntry::new(parent, false);
             entry.set_mergeable(
                 decision.refinement.is_mergeable() && scope.in_window(parent_bounds),
             );
@@ -269,8 +287,7 @@ impl CutMirror {
             if !decision.refinement.is_mergeable() {
                 return;
             }
-            let leaf = model.first_child(right.index).is_none();
-            verdict_margins(&scope.geometry, pivot, b, leaf, &decision)
+            verdict_margins(&scope.geometry, pivot, b, right.is_leaf(), &decision)
         };
         let both = own.and(parent_margins);
         if both == Margins::NONE {
@@ -300,13 +317,15 @@ impl CutMirror {
             }
             let children = model.sibling_records(fc);
             payload_bytes += children.len();
+            // Heap ids: the children of n are 2n and 2n + 1.
+            let id = model.node_id(candidate.index);
             self.digest = self
                 .digest
-                .wrapping_sub(cut_digest_term(model.node_id(candidate.index)))
-                .wrapping_add(cut_digest_term(model.node_id(fc)))
-                .wrapping_add(cut_digest_term(model.node_id(fc + 1)));
+                .wrapping_sub(cut_digest_term(id))
+                .wrapping_add(cut_digest_term(NodeId(id.0 << 1)))
+                .wrapping_add(cut_digest_term(NodeId((id.0 << 1) | 1)));
             ops.push(DeltaOp::Split {
-                node: model.node_id(candidate.index),
+                node: id,
                 children: children.to_vec(),
             });
             self.split_nodes.push(candidate.index);
@@ -319,6 +338,12 @@ impl CutMirror {
                         index: child,
                     });
                 }
+            }
+            // The next split's reads, while this one's op is built.
+            if let Some(next) = self.heap.peek()
+                && let Some(next_fc) = model.first_child(next.index)
+            {
+                model.prefetch_children(next_fc);
             }
         }
         true
@@ -347,11 +372,14 @@ impl CutMirror {
             self.expand_stack.clear();
             self.expand_stack.push(entry.index);
             while let Some(index) = self.expand_stack.pop() {
-                match model.first_child(index) {
+                let first_child = model.first_child(index);
+                match first_child {
                     Some(fc) if self.split_nodes.binary_search(&index).is_ok() => {
                         self.expand_stack.extend([fc + 1, fc]);
                     }
-                    _ => self.expanded.push(CutEntry::new(index)),
+                    _ => self
+                        .expanded
+                        .push(CutEntry::new(index, first_child.is_none())),
                 }
             }
             self.expansions.push(Expansion {
@@ -363,7 +391,7 @@ impl CutMirror {
         // Each expansion replaces one entry.
         let added = self.expanded.len() - self.expansions.len();
         let old_len = self.cut.len();
-        self.cut.resize(old_len + added, CutEntry::new(0));
+        self.cut.resize(old_len + added, CutEntry::new(0, false));
         let (mut read_end, mut write_end) = (old_len, old_len + added);
         for e in self.expansions.iter().rev() {
             let (pos, start, len) = (e.pos as usize, e.start as usize, e.len as usize);

@@ -353,6 +353,20 @@ fn memory_is_bounded_by_the_cut() {
 #[test]
 fn coherent_pass_equals_the_full_pass() {
     let model = model();
+    assert!(!model.culling_outgrows_cache());
+    assert_coherent_equals_full(model);
+}
+
+/// The same with a model whose culling data is large enough for the pass to ask for it ahead
+/// (a hint that must change nothing).
+#[test]
+fn coherent_pass_with_look_ahead_equals_the_full_pass() {
+    let model = Arc::new(plane_model("large plane", 18, 16).unwrap());
+    assert!(model.culling_outgrows_cache());
+    assert_coherent_equals_full(model);
+}
+
+fn assert_coherent_equals_full(model: Arc<ServedModel>) {
     let (mut coherent, _) = CutMirror::new(Arc::clone(&model));
     let (mut full, _) = CutMirror::new(Arc::clone(&model));
     full.set_full_pass(true);
