@@ -60,6 +60,26 @@ fn print(text: &str) -> anyhow::Result<()> {
         .context("writing to stdout")
 }
 
+/// glibc raises its mmap threshold to the size of each large block freed, after which blocks
+/// of that size come from the heap arenas and stay there once freed: every session's first
+/// Update on a large model (tens of MB of ops and frame, freed right after sending) then stays
+/// in the server's RSS. A fixed threshold keeps blocks of 1 MiB and more mmapped, so they go
+/// back to the system when freed (10 autzen-full clients: 482 → 246 MiB). Serving only: the
+/// builder's large temporaries are better kept in the heap.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn release_large_blocks() {
+    #[allow(unsafe_code)]
+    // SAFETY: mallopt sets an allocator parameter and nothing else; it is called before the
+    // server starts its threads.
+    let set = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20) };
+    if set != 1 {
+        tracing::debug!("mallopt(M_MMAP_THRESHOLD) refused; large blocks may stay resident");
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn release_large_blocks() {}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     init_logging(&cli);
@@ -79,6 +99,9 @@ fn main() -> anyhow::Result<()> {
                 .with_context(|| format!("evaluating {}", args.archive.display()))?;
             print(&text)
         }
-        Command::Serve(args) => cas_server::serve::run_serve(args.clone()),
+        Command::Serve(args) => {
+            release_large_blocks();
+            cas_server::serve::run_serve(args.clone())
+        }
     }
 }

@@ -32,6 +32,9 @@ use super::prefetch::prefetch;
 /// still cached when it does.
 const PREFETCH_AHEAD: usize = 32;
 
+/// Entries a buffer keeps whatever the last update used (16 K cut entries: 192 KB).
+const KEEP_ENTRIES: usize = 16 << 10;
+
 /// Payload one update may carry whatever the client's budget: half a frame, so an update
 /// always fits the framing limit with room for its ids.
 pub const MAX_UPDATE_PAYLOAD_BYTES: usize = MAX_FRAME_BYTES / 2;
@@ -92,6 +95,7 @@ impl CutMirror {
         if !self.split_nodes.is_empty() {
             self.rebuild_with_splits(&model);
         }
+        self.trim_buffers();
         Ok(self.make_update(view.seq, ops, converged))
     }
 
@@ -103,6 +107,9 @@ impl CutMirror {
         self.heap.clear();
         self.split_nodes.clear();
         self.candidate_pos.clear();
+        // Cleared here too (not only by the rebuild) so their lengths are this update's.
+        self.expanded.clear();
+        self.expansions.clear();
         self.tested = 0;
         let mut top = 0usize;
         let look_ahead = model.culling_outgrows_cache();
@@ -295,6 +302,32 @@ impl CutMirror {
         }
         right.set_margins(epoch, both);
         right.set_parent_large(true);
+    }
+
+    /// Gives back what one large update left in the buffers: a session's first update on a
+    /// big model splits hundreds of thousands of nodes, and its scratch buffers would keep that
+    /// size (~8 MB on autzen-full) for the session's life, as would the cut after the client
+    /// zooms out. A buffer keeps twice what this update used, and at least [`KEEP_ENTRIES`],
+    /// so steady updates never reallocate.
+    fn trim_buffers(&mut self) {
+        /// Each of these buffers still holds what this update put in it.
+        fn trim<T>(v: &mut Vec<T>) {
+            if v.capacity() > KEEP_ENTRIES.max(4 * v.len()) {
+                v.shrink_to(KEEP_ENTRIES.max(2 * v.len()));
+            }
+        }
+        trim(&mut self.cut);
+        trim(&mut self.expanded);
+        trim(&mut self.expansions);
+        trim(&mut self.split_nodes);
+        trim(&mut self.candidate_pos);
+        trim(&mut self.expand_stack);
+        // The heap now holds what a budget left over; its peak was at most that plus the
+        // pass's candidates and this update's splits (two children pushed per split).
+        let used = self.heap.len() + self.candidate_pos.len() + 2 * self.split_nodes.len();
+        if self.heap.capacity() > KEEP_ENTRIES.max(4 * used) {
+            self.heap.shrink_to(KEEP_ENTRIES.max(2 * used));
+        }
     }
 
     /// Splits by largest α¹ first until the heap is empty (converged) or the payload reached

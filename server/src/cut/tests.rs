@@ -347,6 +347,36 @@ fn memory_is_bounded_by_the_cut() {
     assert!(per_node < 200, "{per_node} bytes per cut node");
 }
 
+/// A large first update (and a large cut the client then zooms out of) leaves no large
+/// buffers behind.
+#[test]
+fn memory_follows_the_cut_down() {
+    let model = Arc::new(plane_model("large plane", 18, 16).unwrap());
+    let (mut mirror, _) = CutMirror::new(Arc::clone(&model));
+    let mut near = view(1, camera([0.0, 0.0, 1.2], [0.0; 3]));
+    near.viewport_px = [4096, 4096];
+    let close = mirror.apply_view(&near).unwrap();
+    assert!(close.ops.len() > 100_000, "{} ops", close.ops.len());
+    let large_cut = mirror.cut_len();
+    // Cut entries plus the trimmed buffers' floor.
+    let floor = 16_384 * (12 * 2 + 12 + 4 * 4 + 8);
+    assert!(
+        mirror.memory_bytes() < 2 * 12 * large_cut + floor,
+        "{} bytes for a cut of {large_cut}",
+        mirror.memory_bytes()
+    );
+    mirror
+        .apply_view(&view(2, camera([0.0, 0.0, 40.0], [0.0; 3])))
+        .unwrap();
+    assert!(mirror.cut_len() * 50 < large_cut, "{}", mirror.cut_len());
+    assert!(
+        mirror.memory_bytes() < floor + 4096,
+        "{} bytes after zooming out to {} nodes",
+        mirror.memory_bytes(),
+        mirror.cut_len()
+    );
+}
+
 /// Skipping nodes a camera step cannot change gives the Updates a full pass gives: along slow
 /// and fast orbits, a jittered approach, projection changes, budgets and an on-demand window in
 /// between. And it does skip: small steps test a fraction of the cut.
