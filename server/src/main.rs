@@ -64,8 +64,8 @@ fn print(text: &str) -> anyhow::Result<()> {
 /// of that size come from the heap arenas and stay there once freed: every session's first
 /// Update on a large model (tens of MB of ops and frame, freed right after sending) then stays
 /// in the server's RSS. A fixed threshold keeps blocks of 1 MiB and more mmapped, so they go
-/// back to the system when freed (10 autzen-full clients: 482 → 246 MiB). Serving only: the
-/// builder's large temporaries are better kept in the heap.
+/// back to the system when freed (10 autzen-full clients: 482 → 246 MiB). Serving only; the
+/// builder keeps glibc's default (not measured with this).
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 fn release_large_blocks() {
     #[allow(unsafe_code)]

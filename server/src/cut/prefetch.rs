@@ -3,9 +3,10 @@
 //! (88 MB for autzen-full's 2 M nodes), so each test would otherwise wait for its own miss.
 //! Asking for those lines early lets the misses overlap.
 
-/// Asks the processor to bring the cache lines of `value` in (its first and its last: a
-/// 44-byte `NodeBounds` straddles two lines more often than not). A hint only: nothing is read
-/// architecturally, and where the target has no such instruction it does nothing.
+/// Asks the processor to bring the cache lines of `value` in: its first and its last, which
+/// covers a value of up to 65 bytes (a 44-byte `NodeBounds` straddles two lines more often than
+/// not). A hint only: nothing is read architecturally, and where the target has no such
+/// instruction it does nothing.
 #[inline(always)]
 pub(super) fn prefetch<T>(value: &T) {
     #[cfg(target_arch = "x86_64")]
