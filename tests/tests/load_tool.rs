@@ -7,15 +7,18 @@
 
 mod render_common;
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::process::Command;
 
 use render_common::*;
 
-fn desktop_binary() -> Option<PathBuf> {
-    let exe = std::env::current_exe().ok()?;
-    let bin = exe.parent()?.parent()?.join("cas-desktop");
-    bin.exists().then_some(bin)
+/// `cas-desktop load` against `server` on bunny's orbit, `clients` sessions for `seconds`.
+fn load(bin: &Path, server: &RenderServer, clients: &str, seconds: &str) -> Command {
+    let mut cmd = Command::new(bin);
+    cmd.args(["load", "--server", &server.url(), "--model", "bunny"])
+        .args(["--path", "orbit:2.5,30", "--size", "256x256"])
+        .args(["--clients", clients, "--seconds", seconds]);
+    cmd
 }
 
 #[test]
@@ -35,17 +38,8 @@ fn load_reports_client_and_server_latency_for_the_same_updates() {
     let dir = tempfile::tempdir().expect("tempdir");
     let csv = dir.path().join("latencies.csv");
     let metrics = format!("http://{}/metrics", server.http_addr);
-    let out = Command::new(&bin)
-        .args(["load", "--server", &server.url(), "--model", "bunny"])
-        .args([
-            "--path",
-            "orbit:2.5,30",
-            "--size",
-            "256x256",
-            "--clients",
-            "3",
-        ])
-        .args(["--seconds", "1.5", "--fps", "10", "--metrics", &metrics])
+    let out = load(&bin, &server, "3", "1.5")
+        .args(["--fps", "10", "--metrics", &metrics])
         .arg("--latencies")
         .arg(&csv)
         .arg("--pause-meter")
@@ -91,16 +85,7 @@ fn load_reports_client_and_server_latency_for_the_same_updates() {
     assert_eq!(count, updates);
     assert_eq!(clients.len(), 3);
     // A refused metrics URL is a clear error, not a report without its figures.
-    let refused = Command::new(&bin)
-        .args(["load", "--server", &server.url(), "--model", "bunny"])
-        .args([
-            "--path",
-            "orbit:2.5,30",
-            "--clients",
-            "1",
-            "--seconds",
-            "0.2",
-        ])
+    let refused = load(&bin, &server, "1", "0.2")
         .args(["--metrics", "http://10.0.0.1:9/metrics"])
         .output()
         .expect("run cas-desktop load");

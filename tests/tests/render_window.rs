@@ -6,18 +6,10 @@
 
 mod render_common;
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use render_common::*;
-
-fn desktop_binary() -> Option<PathBuf> {
-    let exe = std::env::current_exe().ok()?;
-    let dir = exe.parent()?.parent()?;
-    let bin = dir.join("cas-desktop");
-    bin.exists().then_some(bin)
-}
 
 /// Skips with a note, or fails when `CAS_WINDOW_REQUIRED=1` (CI) says the window test must run.
 fn skip(why: &str) {

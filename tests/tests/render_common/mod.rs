@@ -22,6 +22,13 @@ use cas_server::import::{ImportOptions, import_paths};
 use cas_server::net::{self, Limits, Listeners, ModelEntry, ServerState};
 use glam::Vec3;
 
+/// The built `cas-desktop` binary next to this test's target directory, if it is there.
+pub fn desktop_binary() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let bin = exe.parent()?.parent()?.join("cas-desktop");
+    bin.exists().then_some(bin)
+}
+
 /// `../shared/data/REL` from the workspace root, or `None` (with a note) when absent.
 pub fn shared_data(rel: &str) -> Option<PathBuf> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
