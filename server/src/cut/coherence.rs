@@ -25,7 +25,7 @@ use cas_protocol::view::{
 };
 use glam::Vec3;
 
-use super::mirror::CutEntry;
+use super::entry::CutEntry;
 
 /// How many past poses a margin may refer to; an older node is tested again. Divides 256, so
 /// an epoch's slot survives the u8 wrap.

@@ -24,7 +24,8 @@ use cas_protocol::view::{Decision, NodeBounds, Refinement, ViewGeometry};
 
 use super::ServedModel;
 use super::coherence::{Check, Margins, large_margins, retest_back_face, verdict_margins};
-use super::mirror::{CutEntry, CutError, CutMirror, Expansion, SplitCandidate};
+use super::entry::CutEntry;
+use super::mirror::{CutError, CutMirror, Expansion, SplitCandidate};
 use super::prefetch::prefetch;
 
 /// How many entries ahead the pass asks for the culling data of a node it will test: enough
