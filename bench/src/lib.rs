@@ -1,0 +1,8 @@
+//! Measurement tools that are not part of the viewer: readers for the peers' real file formats
+//! (QSplat 1.0 `.qs`, COPC), models of how their viewers stream those files, and the commands
+//! that compare them with our statistical points byte for byte.
+
+pub mod copc;
+pub mod ours;
+pub mod qsplat;
+pub mod sweep;
