@@ -105,11 +105,7 @@ impl Stream {
         let mut conn = Connection::connect(server)
             .await
             .with_context(|| format!("connecting to {server}"))?;
-        conn.send(&ClientMsg::Hello {
-            version: PROTOCOL_VERSION,
-            client_name: client_name.into(),
-        })
-        .await?;
+        conn.send(&ClientMsg::hello(client_name)).await?;
         match conn.recv().await? {
             ServerMsg::Welcome { version, .. } if version == PROTOCOL_VERSION => {}
             ServerMsg::Welcome { version, .. } => {

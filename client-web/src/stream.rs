@@ -8,8 +8,7 @@
 
 use cas_client::session::ClientSession;
 use cas_protocol::msg::{
-    Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, ServerMsg, Update,
-    View, ViewMode,
+    Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, ServerMsg, Update, View, ViewMode,
 };
 use cas_protocol::quant::ModelKind;
 
@@ -252,10 +251,7 @@ impl<T: Transport> WebStream<T> {
                 if self.status == Status::Connecting {
                     self.status = Status::Handshake;
                 }
-                self.send(&ClientMsg::Hello {
-                    version: PROTOCOL_VERSION,
-                    client_name: self.client_name.clone(),
-                });
+                self.send(&ClientMsg::hello(self.client_name.clone()));
             }
             Some(LinkPhase::Closed(why)) => {
                 // Whatever arrived before the close is still worth applying.

@@ -54,6 +54,10 @@ pub struct ServeArgs {
     /// Name sent in Welcome.
     #[arg(long, default_value = "cas-server")]
     pub name: String,
+    /// Send every Update plain, even to clients that read packed ones (to measure what
+    /// packing saves).
+    #[arg(long)]
+    pub plain_updates: bool,
 }
 
 impl ServeArgs {
@@ -87,12 +91,13 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         );
         models.push(entry);
     }
-    let state = ServerState::new(
+    let mut state = ServerState::new(
         args.name.clone(),
         models,
         args.limits(),
         args.static_dir.clone(),
     )?;
+    state.packed_updates = !args.plain_updates;
     let state = Arc::new(state);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

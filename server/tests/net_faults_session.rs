@@ -24,6 +24,7 @@ async fn wrong_protocol_version_and_missing_hello_are_refused() {
             .send(&ClientMsg::Hello {
                 version: 99,
                 client_name: "future".into(),
+                packed_updates: true,
             })
             .await;
         client.expect_error(ErrorCode::BadVersion).await;

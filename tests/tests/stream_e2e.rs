@@ -16,9 +16,7 @@ use std::time::Duration;
 
 use cas_client::connection::Connection;
 use cas_client::session::ClientSession;
-use cas_protocol::msg::{
-    ClientMsg, DeltaOp, PROTOCOL_VERSION, ServerMsg, Update, ViewMode, encode_server,
-};
+use cas_protocol::msg::{ClientMsg, DeltaOp, ServerMsg, Update, ViewMode, encode_server};
 use cas_server::cut::{CutMirror, ServedModel};
 use cas_server::net::{self, Limits, Listeners, ModelEntry, ServerState};
 use common::{BUNNY, BUNNY_DP, LION, Model, TEAPOT_DP, check_update, sequence, served, view};
@@ -104,12 +102,7 @@ async fn hello(url: &str) -> Connection {
         .await
         .unwrap()
         .unwrap();
-    conn.send(&ClientMsg::Hello {
-        version: PROTOCOL_VERSION,
-        client_name: "e2e".into(),
-    })
-    .await
-    .unwrap();
+    conn.send(&ClientMsg::hello("e2e")).await.unwrap();
     assert!(matches!(recv(&mut conn).await, ServerMsg::Welcome { .. }));
     conn
 }

@@ -131,6 +131,7 @@ fn welcome() -> ServerMsg {
     ServerMsg::Welcome {
         version: PROTOCOL_VERSION,
         server_name: "test".into(),
+        packed_updates: true,
         models: vec![ModelSummary {
             name: "plane".into(),
             kind: ModelKind::Statistical,

@@ -10,8 +10,7 @@
 use std::time::{Duration, Instant};
 
 use cas_protocol::msg::{
-    Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, ServerMsg, Update,
-    View, ViewMode,
+    Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, ServerMsg, Update, View, ViewMode,
 };
 use cas_protocol::{NodeId, SpNode};
 use thiserror::Error;
@@ -135,10 +134,7 @@ impl StreamClient {
     /// Starts connecting (TCP or WebSocket, by the URL) and returns at once with Hello queued.
     pub fn start(url: &str, client_name: &str) -> Result<Connecting, StreamError> {
         let mut link = Link::open(url)?;
-        link.send(&ClientMsg::Hello {
-            version: PROTOCOL_VERSION,
-            client_name: client_name.into(),
-        })?;
+        link.send(&ClientMsg::hello(client_name))?;
         Ok(Connecting { link })
     }
 

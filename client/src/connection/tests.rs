@@ -22,6 +22,7 @@ fn welcome() -> ServerMsg {
         version: 1,
         server_name: "fake".into(),
         models: Vec::new(),
+        packed_updates: true,
     }
 }
 
@@ -92,10 +93,7 @@ async fn tcp_round_trip_counts_every_byte_and_reassembles_split_frames() {
     let mut conn = Connection::connect(&format!("tcp://{addr}"))
         .await
         .expect("connect");
-    let hello = ClientMsg::Hello {
-        version: 1,
-        client_name: "t".into(),
-    };
+    let hello = ClientMsg::hello("t");
     conn.send(&hello).await.expect("send");
     assert_eq!(conn.recv().await.expect("welcome"), welcome());
     assert_eq!(

@@ -16,6 +16,9 @@ pub enum ClientMsg {
     Hello {
         version: u32,
         client_name: String,
+        /// The client reads packed Updates (`crate::msg::packed`); the server then sends them
+        /// whenever they are smaller.
+        packed_updates: bool,
     },
     OpenModel {
         name: String,
@@ -31,6 +34,17 @@ pub enum ClientMsg {
         nonce: u64,
     },
     Bye,
+}
+
+impl ClientMsg {
+    /// The Hello of this protocol version, asking for packed Updates.
+    pub fn hello(client_name: impl Into<String>) -> Self {
+        ClientMsg::Hello {
+            version: crate::msg::PROTOCOL_VERSION,
+            client_name: client_name.into(),
+            packed_updates: true,
+        }
+    }
 }
 
 /// Pinhole camera in MODEL-LOCAL coordinates (the frame of `SpNode::mu_p`).

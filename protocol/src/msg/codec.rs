@@ -1,12 +1,17 @@
 //! bincode 2 encoding of the messages, under a size limit so a hostile length inside a message
 //! cannot make the decoder allocate more than a frame could carry. Trailing bytes after a
 //! message are an error: a payload is exactly one message.
+//!
+//! A server payload is a [`ServerWire`]: a plain message, or an Update in its packed form
+//! (`super::packed`), which a session sends once the client's Hello asked for it.
+//! [`decode_server`] unpacks it, so a client sees an [`ServerMsg::Update`] either way.
 
 use bincode::config::{Configuration, Limit, LittleEndian, Varint};
 use thiserror::Error;
 
 use super::client::ClientMsg;
-use super::server::ServerMsg;
+use super::packed::{PackError, RecordLayout, pack_update, unpack_update};
+use super::server::{ServerMsg, Update};
 use crate::frame::MAX_FRAME_BYTES;
 
 type WireConfig = Configuration<LittleEndian, Varint, Limit<MAX_FRAME_BYTES>>;
@@ -22,6 +27,22 @@ pub enum DecodeError {
     Malformed(#[from] bincode::error::DecodeError),
     #[error("{extra} trailing bytes after the message")]
     TrailingBytes { extra: usize },
+    #[error("malformed packed update: {0}")]
+    Packed(#[from] PackError),
+}
+
+/// What a server payload holds: a message as it is, or an Update packed.
+#[derive(serde::Deserialize)]
+enum ServerWire {
+    Msg(ServerMsg),
+    Packed(Vec<u8>),
+}
+
+/// [`ServerWire`] for encoding, by reference.
+#[derive(serde::Serialize)]
+enum ServerWireRef<'a> {
+    Msg(&'a ServerMsg),
+    Packed(&'a [u8]),
 }
 
 /// A message that cannot be encoded (only when it exceeds the size limit).
@@ -52,11 +73,35 @@ pub fn decode_client(payload: &[u8]) -> Result<ClientMsg, DecodeError> {
 }
 
 pub fn encode_server(msg: &ServerMsg) -> Result<Vec<u8>, EncodeError> {
-    encode(msg)
+    encode(&ServerWireRef::Msg(msg))
+}
+
+/// `update` packed for a client that asked for packed Updates; plain when it cannot be packed
+/// or packing would not make it smaller.
+pub fn encode_update_packed(update: Update, layout: RecordLayout) -> Result<Vec<u8>, EncodeError> {
+    let msg = ServerMsg::Update(update);
+    let plain = encode_server(&msg)?;
+    let ServerMsg::Update(update) = &msg else {
+        return Ok(plain);
+    };
+    match pack_update(update, layout) {
+        Some(packed) if packed.len() + 8 < plain.len() => {
+            let wire = encode(&ServerWireRef::Packed(&packed))?;
+            Ok(if wire.len() < plain.len() {
+                wire
+            } else {
+                plain
+            })
+        }
+        _ => Ok(plain),
+    }
 }
 
 pub fn decode_server(payload: &[u8]) -> Result<ServerMsg, DecodeError> {
-    decode(payload)
+    match decode(payload)? {
+        ServerWire::Msg(msg) => Ok(msg),
+        ServerWire::Packed(bytes) => Ok(ServerMsg::Update(unpack_update(&bytes)?)),
+    }
 }
 
 #[cfg(test)]
@@ -72,6 +117,7 @@ mod tests {
             ClientMsg::Hello {
                 version: 1,
                 client_name: "probe".into(),
+                packed_updates: true,
             },
             ClientMsg::OpenModel {
                 name: "bunny".into(),
@@ -121,6 +167,7 @@ mod tests {
             ServerMsg::Welcome {
                 version: 1,
                 server_name: "cas".into(),
+                packed_updates: false,
                 models: vec![ModelSummary {
                     name: "bunny".into(),
                     kind: ModelKind::Statistical,
@@ -223,6 +270,7 @@ mod tests {
         let bytes = encode_client(&ClientMsg::Hello {
             version: 1,
             client_name: "abc".into(),
+            packed_updates: false,
         })
         .expect("encode");
         for cut in 0..bytes.len() {

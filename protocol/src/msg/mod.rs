@@ -7,14 +7,17 @@
 mod client;
 mod codec;
 mod digest;
+pub mod packed;
 mod server;
 
 pub use client::{Camera, ClientMsg, MAX_VIEWPORT_PX, View, ViewError, ViewMode};
 pub use codec::{
     DecodeError, EncodeError, decode_client, decode_server, encode_client, encode_server,
+    encode_update_packed,
 };
 pub use digest::{cut_digest, cut_digest_term, splitmix64};
+pub use packed::{PackError, RecordLayout};
 pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
 
 /// Version both ends put in Hello/Welcome; a mismatch is answered with [`ErrorCode::BadVersion`].
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;

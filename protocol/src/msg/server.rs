@@ -13,6 +13,9 @@ pub enum ServerMsg {
         version: u32,
         server_name: String,
         models: Vec<ModelSummary>,
+        /// Whether this session's Updates may come packed (the client asked and the server
+        /// agrees).
+        packed_updates: bool,
     },
     ModelInfo(ModelInfo),
     Update(Update),

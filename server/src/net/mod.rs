@@ -88,6 +88,8 @@ pub struct ServerState {
     pub metrics: Metrics,
     /// Served at `/` when set; otherwise a placeholder page.
     pub static_dir: Option<PathBuf>,
+    /// Send packed Updates to clients that ask for them (on unless `serve --plain-updates`).
+    pub packed_updates: bool,
     models: BTreeMap<String, Arc<ModelEntry>>,
     admission: Arc<Semaphore>,
     max_clients: u32,
@@ -119,6 +121,7 @@ impl ServerState {
             limits,
             metrics: Metrics::default(),
             static_dir,
+            packed_updates: true,
             models: by_name,
         })
     }

@@ -6,7 +6,10 @@
 use std::net::SocketAddr;
 use std::sync::Arc;
 
-use cas_protocol::msg::{ClientMsg, ErrorCode, PROTOCOL_VERSION, ServerMsg, Update, View};
+use cas_protocol::msg::{
+    ClientMsg, ErrorCode, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View,
+    encode_update_packed,
+};
 use tokio::sync::watch;
 use tokio::time::{Instant, sleep_until, timeout_at};
 
@@ -32,6 +35,8 @@ struct Session<T> {
     state: Arc<ServerState>,
     peer: SocketAddr,
     greeted: bool,
+    /// The client reads packed Updates (it said so in Hello).
+    packed_updates: bool,
     open: Option<OpenModel>,
     view_bucket: TokenBucket,
     message_bucket: TokenBucket,
@@ -67,6 +72,7 @@ pub(crate) async fn serve_connection<T: Transport>(
         state: Arc::clone(&state),
         peer,
         greeted: false,
+        packed_updates: false,
         open: None,
         pending_view: None,
     };
@@ -145,6 +151,20 @@ impl<T: Transport> Session<T> {
         }
     }
 
+    /// Sends one encoded message.
+    async fn send_payload(&mut self, payload: Vec<u8>) -> Result<(), SendError> {
+        match self.transport.send_payload(payload).await {
+            Ok(bytes) => {
+                self.state.metrics.add_sent(bytes);
+                Ok(())
+            }
+            Err(e) => {
+                tracing::debug!(peer = %self.peer, "send failed: {e}");
+                Err(e)
+            }
+        }
+    }
+
     /// Sends an Error; `Flow::Close` if the peer is gone or `close` asks for it.
     async fn fail(&mut self, code: ErrorCode, message: impl Into<String>, close: bool) -> Flow {
         let message = message.into();
@@ -211,6 +231,7 @@ impl<T: Transport> Session<T> {
             ClientMsg::Hello {
                 version,
                 client_name,
+                packed_updates,
             } => {
                 if version != PROTOCOL_VERSION {
                     let text =
@@ -219,10 +240,12 @@ impl<T: Transport> Session<T> {
                 }
                 tracing::debug!(peer = %self.peer, client_name, "hello");
                 self.greeted = true;
+                self.packed_updates = packed_updates && self.state.packed_updates;
                 let welcome = ServerMsg::Welcome {
                     version: PROTOCOL_VERSION,
                     server_name: self.state.server_name.clone(),
                     models: self.state.models().map(|m| m.summary.clone()).collect(),
+                    packed_updates: self.packed_updates,
                 };
                 self.reply(&welcome).await
             }
@@ -354,7 +377,17 @@ impl<T: Transport> Session<T> {
                 "update"
             );
         }
-        match self.send(&ServerMsg::Update(update)).await {
+        let sent = match (&self.open, self.packed_updates) {
+            (Some(open), true) => {
+                let layout = RecordLayout::of(open.entry.served.codec());
+                match encode_update_packed(update, layout) {
+                    Ok(payload) => self.send_payload(payload).await,
+                    Err(e) => return self.fail(ErrorCode::Internal, e.to_string(), true).await,
+                }
+            }
+            _ => self.send(&ServerMsg::Update(update)).await,
+        };
+        match sent {
             Ok(()) => {
                 self.state.metrics.update_sent(started.elapsed());
                 Flow::Continue

@@ -90,9 +90,13 @@ impl Connection {
 
     /// Encodes, frames and writes one message.
     pub async fn write_frame(&mut self, msg: &ServerMsg) -> Result<usize, SendError> {
-        let payload = encode_server(msg)?;
+        self.write_payload(&encode_server(msg)?).await
+    }
+
+    /// Frames and writes one encoded message.
+    pub async fn write_payload(&mut self, payload: &[u8]) -> Result<usize, SendError> {
         let mut bytes = Vec::new();
-        frame::write_frame(&payload, &mut bytes)
+        frame::write_frame(payload, &mut bytes)
             .map_err(|e| SendError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
         timeout(self.write_timeout, self.stream.write_all(&bytes))
             .await
@@ -106,8 +110,8 @@ impl Transport for Connection {
         self.read_frame().await
     }
 
-    async fn send(&mut self, msg: &ServerMsg) -> Result<usize, SendError> {
-        self.write_frame(msg).await
+    async fn send_payload(&mut self, payload: Vec<u8>) -> Result<usize, SendError> {
+        self.write_payload(&payload).await
     }
 
     async fn close(&mut self) {

@@ -2,7 +2,7 @@
 //! messages and sends server messages, whether it is a framed TCP stream or a WebSocket.
 //! Errors are classified here so the session can answer each with the right code.
 
-use cas_protocol::msg::{ClientMsg, DecodeError, EncodeError, ServerMsg};
+use cas_protocol::msg::{ClientMsg, DecodeError, EncodeError, ServerMsg, encode_server};
 use thiserror::Error;
 
 /// Why no message could be read. Each ends the session.
@@ -47,8 +47,17 @@ pub(crate) trait Transport: Send {
         &mut self,
     ) -> impl Future<Output = Result<Option<(ClientMsg, usize)>, RecvError>> + Send;
 
-    /// Writes one message; returns the bytes put on the wire (framing included).
-    fn send(&mut self, msg: &ServerMsg) -> impl Future<Output = Result<usize, SendError>> + Send;
+    /// Writes one encoded message; returns the bytes put on the wire (framing included).
+    fn send_payload(
+        &mut self,
+        payload: Vec<u8>,
+    ) -> impl Future<Output = Result<usize, SendError>> + Send;
+
+    /// Encodes and writes one message.
+    fn send(&mut self, msg: &ServerMsg) -> impl Future<Output = Result<usize, SendError>> + Send {
+        let encoded = encode_server(msg);
+        async move { self.send_payload(encoded?).await }
+    }
 
     /// Best-effort orderly close.
     fn close(&mut self) -> impl Future<Output = ()> + Send;

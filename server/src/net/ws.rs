@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use axum::extract::ws::{Message, WebSocket};
-use cas_protocol::msg::{ClientMsg, ServerMsg, decode_client, encode_server};
+use cas_protocol::msg::{ClientMsg, decode_client};
 use tokio::time::timeout;
 
 use super::transport::{RecvError, SendError, Transport};
@@ -63,8 +63,7 @@ impl Transport for WsTransport {
         }
     }
 
-    async fn send(&mut self, msg: &ServerMsg) -> Result<usize, SendError> {
-        let payload = encode_server(msg)?;
+    async fn send_payload(&mut self, payload: Vec<u8>) -> Result<usize, SendError> {
         let wire = payload.len() + server_frame_header_bytes(payload.len());
         timeout(
             self.write_timeout,

@@ -128,11 +128,7 @@ impl Client {
     }
 
     pub async fn hello(&mut self) -> Vec<ModelSummary> {
-        self.send(&ClientMsg::Hello {
-            version: PROTOCOL_VERSION,
-            client_name: "test".into(),
-        })
-        .await;
+        self.send(&ClientMsg::hello("test")).await;
         match self.recv().await {
             Some(ServerMsg::Welcome {
                 version, models, ..

@@ -111,9 +111,10 @@ impl Peer {
             input_points: 10,
         }];
         self.send(&ServerMsg::Welcome {
-            version: 2,
+            version: cas_protocol::msg::PROTOCOL_VERSION,
             server_name: "fake".into(),
             models,
+            packed_updates: true,
         });
     }
 

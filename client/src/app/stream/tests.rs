@@ -94,6 +94,7 @@ fn fake_server(kind: ModelKind, bad_ops: Vec<DeltaOp>) -> String {
                 version: 1,
                 server_name: "fake".into(),
                 models: Vec::new(),
+                packed_updates: true,
             },
         );
         assert!(matches!(
