@@ -8,8 +8,21 @@
 //! O(n log n)), followed by a few Lloyd passes whose assignment uses a k-d tree over the centres. Above
 //! `64·k` nodes, a regular stride subsample trains the centres (plenty per class, and it keeps
 //! ~1.5 M nodes to about a second).
+//!
+//! k-means minimises the *total* error, so the few nodes at the top of the tree (the root's
+//! σ_p is the model's size, far from every other node's) share a class with many smaller ones
+//! and decode much too small: their spheres stop bounding their subtrees and their culling and
+//! screen-size tests go wrong. So a quarter of the classes is held back for coverage: after
+//! Lloyd, the node whose class misses its σ¹ (the component spheres and screen sizes are made
+//! of) by the most in absolute terms becomes a class of its own, until every node's σ¹ is
+//! within [`COVER_LOG_ERROR`] of its class or the classes run out (farthest-point greedy,
+//! which bounds the worst error, where k-means bounds the mean).
+//!
+//! Class centres are then snapped to the log grid of `cas_protocol::codebook::grid`, so the
+//! books travel as small integers, and sorted largest first.
 
 use cas_protocol::SpNode;
+use cas_protocol::codebook::grid::snap;
 use cas_protocol::codebook::{
     Codebooks, MAX_SIGMA_C_CLASSES, MAX_SIGMA_N_CLASSES, MAX_SIGMA_P_CLASSES,
 };
@@ -22,6 +35,11 @@ const LLOYD_ITERATIONS: usize = 8;
 /// Lloyd stops early once no centre moves more than this (in ln σ, i.e. relative).
 const CONVERGED_SHIFT: f32 = 1e-5;
 const ASSIGN_CHUNK: usize = 4096;
+/// One class in this many is held back for the farthest-point coverage pass.
+const COVER_SHARE: usize = 4;
+/// Coverage stops once every node's log-space distance to its class is below this (ln 1.1:
+/// a 10 % error on one σ component).
+pub const COVER_LOG_ERROR: f32 = 0.0953;
 
 /// Codebooks of at most `sizes` (clamped to 1..=4096, 4096, 64) entries, each entry sorted
 /// descending. Fewer distinct σ values than classes give a smaller, exact codebook; without
@@ -63,20 +81,66 @@ fn classes<const D: usize>(sigmas: Vec<[f32; D]>, k: usize) -> Vec<[f32; D]> {
     let centres = if distinct.len() <= k {
         distinct
     } else {
-        drop(distinct);
-        let stride = logs.len().div_ceil(SAMPLES_PER_CLASS * k).max(1);
+        let k_means = k - k / COVER_SHARE;
+        let stride = logs.len().div_ceil(SAMPLES_PER_CLASS * k_means).max(1);
         let sample: Vec<[f32; D]> = logs.iter().step_by(stride).copied().collect();
         drop(logs);
-        lloyd(&sample, seed_morton(&sample, k))
+        let mut centres = lloyd(&sample, seed_morton(&sample, k_means));
+        let spare = k.saturating_sub(centres.len());
+        cover(&distinct, &mut centres, spare);
+        centres
     };
-    centres
+    let mut books: Vec<[f32; D]> = centres
         .into_iter()
         .map(|c| {
-            let mut s = c.map(f32::exp);
+            let mut s = c.map(|l| snap(l.exp()));
             s.sort_unstable_by(|a, b| b.total_cmp(a));
             s
         })
-        .collect()
+        .collect();
+    books.sort_unstable_by(|a, b| lexicographic(b, a));
+    books.dedup();
+    books
+}
+
+/// Coverage of the largest σ¹ first: adds up to `spare` centres, each the value whose class
+/// (nearest by the classifier's log distance) misses its σ¹ by the most in absolute terms —
+/// what a sphere or a screen size gets wrong, so the top of the tree comes first — until every
+/// value's σ¹ is within [`COVER_LOG_ERROR`] of its class's or the classes run out.
+fn cover<const D: usize>(values: &[[f32; D]], centres: &mut Vec<[f32; D]>, spare: usize) {
+    if spare == 0 || centres.is_empty() {
+        return;
+    }
+    let tree = KdTree::new(centres);
+    // Absolute σ¹ error of a value against a class's log σ¹.
+    let miss = |v: &[f32; D], class_log1: f32| (v[0].exp() - class_log1.exp()).abs();
+    // (value, squared log distance to its class, that class's log σ¹); only values outside the
+    // tolerance can ever be chosen.
+    let mut far: Vec<([f32; D], f32, f32)> = values
+        .par_iter()
+        .filter_map(|v| {
+            let (id, d2) = tree.nearest(v)?;
+            let c1 = centres[id as usize][0];
+            ((v[0] - c1).abs() > COVER_LOG_ERROR).then_some((*v, d2, c1))
+        })
+        .collect();
+    for _ in 0..spare {
+        let Some(&(pick, _, _)) = far
+            .iter()
+            .max_by(|a, b| miss(&a.0, a.2).total_cmp(&miss(&b.0, b.2)))
+        else {
+            return;
+        };
+        centres.push(pick);
+        far.retain_mut(|(v, d2, c1)| {
+            let to_pick = distance2(v, &pick);
+            if to_pick < *d2 {
+                *d2 = to_pick;
+                *c1 = pick[0];
+            }
+            (v[0] - *c1).abs() > COVER_LOG_ERROR
+        });
+    }
 }
 
 fn lexicographic<const D: usize>(a: &[f32; D], b: &[f32; D]) -> std::cmp::Ordering {
