@@ -1,0 +1,278 @@
+//! `cas-bench sweep`: the distance sweep of the bandwidth comparison (thesis Fig 6.5b/c, 6.6).
+//! For each eye distance (in bounding radii, straight on along the model's front axis, the
+//! probe's camera), the bytes each system sends to converge for that view from scratch and
+//! from the previous step, and the nodes in its cut:
+//!
+//! * **ours**: Welcome + ModelInfo + the initial Update + the view's Update, framed, plain and
+//!   packed (`crate::ours`);
+//! * **QSplat**: the real `.qs` file fetched group by group, refined while a node's sphere
+//!   projects above `--qsplat-px` in diameter (`crate::qsplat::stream`);
+//! * **COPC**: a Potree-style viewer over a real `.copc.laz` (`crate::copc::stream`).
+//!
+//! The three share one world-space camera: ours is model-local (world − the archive's
+//! offset); the peers' frames are converted through world coordinates in f64.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use cas_client::camera_path::{CameraPath, ModelFrame, PathKind, UpAxis};
+use cas_protocol::msg::{Camera, UpAxisHint};
+use cas_protocol::view::ViewGeometry;
+use clap::Args;
+use glam::{DVec3, Vec3};
+use serde::Serialize;
+
+use crate::copc::{CopcFile, CopcStream, POTREE_POINT_BUDGET};
+use crate::ours::OursModel;
+use crate::qsplat::{QsModel, QsStream};
+
+/// The thesis sweep's default distances, in bounding radii.
+pub const DEFAULT_DISTANCES: &str = "1.5,2,3,4,6,8,12,16,24,32,48";
+
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    /// Our archive (.cas).
+    #[arg(long, value_name = "FILE")]
+    pub ours: PathBuf,
+    /// A real QSplat file of the same model.
+    #[arg(long, value_name = "FILE")]
+    pub qsplat: Option<PathBuf>,
+    /// A real COPC file of the same model.
+    #[arg(long, value_name = "FILE")]
+    pub copc: Option<PathBuf>,
+    /// Eye distances from the model centre, in bounding radii, comma-separated.
+    #[arg(long, default_value = DEFAULT_DISTANCES)]
+    pub distances: String,
+    /// Viewport, WxH pixels.
+    #[arg(long, default_value = "1024x1024")]
+    pub size: String,
+    /// QSplat refines a node whose sphere projects above this diameter (our split rule is
+    /// α¹ > 2 px, a radius).
+    #[arg(long, default_value_t = 4.0)]
+    pub qsplat_px: f32,
+    /// COPC fetches a node's children while its spacing projects above this many pixels.
+    #[arg(long, default_value_t = 2.0)]
+    pub copc_px: f32,
+    /// Write the rows here as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+}
+
+/// One distance of the sweep.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SweepRow {
+    pub distance_radii: f32,
+    pub ours_scratch_plain: u64,
+    pub ours_scratch_packed: u64,
+    pub ours_step_plain: u64,
+    pub ours_step_packed: u64,
+    pub ours_startup: u64,
+    pub ours_initial_packed: u64,
+    pub ours_cut: usize,
+    pub ours_splits: u32,
+    pub qsplat_scratch: Option<u64>,
+    pub qsplat_step: Option<u64>,
+    pub qsplat_cut: Option<usize>,
+    pub copc_scratch: Option<u64>,
+    pub copc_step: Option<u64>,
+    pub copc_points: Option<u64>,
+}
+
+pub fn parse_distances(text: &str) -> anyhow::Result<Vec<f32>> {
+    text.split(',')
+        .map(|s| {
+            s.trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|d| d.is_finite() && *d > 0.0)
+                .with_context(|| format!("distance {s:?} is not a positive number"))
+        })
+        .collect()
+}
+
+pub fn parse_size(text: &str) -> anyhow::Result<[u32; 2]> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .with_context(|| format!("size {text:?}: expected WxH"))?;
+    let w: u32 = w.trim().parse().context("size width")?;
+    let h: u32 = h.trim().parse().context("size height")?;
+    anyhow::ensure!(w > 0 && h > 0, "size {text:?} has a zero side");
+    Ok([w, h])
+}
+
+/// The probe's camera at `distance_radii` (frame 0 of an orbit: straight on along the
+/// model's front axis).
+pub fn camera_at(info: &cas_protocol::msg::ModelInfo, distance_radii: f32) -> Camera {
+    let up = match info.up {
+        Some(UpAxisHint::Z) => UpAxis::Z,
+        _ => UpAxis::Y,
+    };
+    let path = CameraPath {
+        kind: PathKind::Orbit { distance_radii },
+        frames: 1,
+        up,
+    };
+    path.camera(0, &ModelFrame::of(info))
+}
+
+/// `camera` moved from our local frame into a peer's (`peer_local = world − peer_offset`).
+fn shifted(camera: &Camera, ours_offset: DVec3, peer_offset: DVec3) -> Camera {
+    let shift = |p: [f32; 3]| -> [f32; 3] {
+        (Vec3::from(p).as_dvec3() + ours_offset - peer_offset)
+            .as_vec3()
+            .to_array()
+    };
+    Camera {
+        eye: shift(camera.eye),
+        target: shift(camera.target),
+        ..*camera
+    }
+}
+
+pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
+    let distances = parse_distances(&args.distances)?;
+    let size = parse_size(&args.size)?;
+    let ours = OursModel::open(&args.ours)?;
+    let offset = DVec3::from(ours.info().codec.quant.offset);
+    let startup = ours.startup_bytes()?;
+    let qsplat = match &args.qsplat {
+        Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
+        None => None,
+    };
+    let copc = match &args.copc {
+        Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
+        None => None,
+    };
+    let (mut stepping, first) = ours.open_stream()?;
+    let mut step_plain = startup + first.plain;
+    let mut step_packed = startup + first.packed;
+    let mut qs_stepping = qsplat.as_ref().map(QsStream::new);
+    let mut copc_stepping = copc.as_ref().map(CopcStream::new);
+    let mut rows = Vec::new();
+    for &d in &distances {
+        let camera = camera_at(ours.info(), d);
+        let (mut fresh, fresh_first) = ours.open_stream()?;
+        let scratch = fresh.view(camera, size)?;
+        let step = stepping.view(camera, size)?;
+        let mut row = SweepRow {
+            distance_radii: d,
+            ours_scratch_plain: startup + fresh_first.plain + scratch.plain,
+            ours_scratch_packed: startup + fresh_first.packed + scratch.packed,
+            ours_step_plain: step_plain + step.plain,
+            ours_step_packed: step_packed + step.packed,
+            ours_startup: startup,
+            ours_initial_packed: fresh_first.packed,
+            ours_cut: fresh.cut_len(),
+            ours_splits: fresh_first.splits + scratch.splits,
+            ..SweepRow::default()
+        };
+        (step_plain, step_packed) = (0, 0);
+        if let (Some(model), Some(stream)) = (&qsplat, qs_stepping.as_mut()) {
+            // QSplat files keep the mesh's own coordinates.
+            let view = ViewGeometry::new(&shifted(&camera, offset, DVec3::ZERO), size);
+            let scratch = QsStream::new(model).update(&view, args.qsplat_px);
+            row.qsplat_scratch = Some(scratch.new_bytes);
+            row.qsplat_cut = Some(scratch.cut_nodes);
+            row.qsplat_step = Some(stream.update(&view, args.qsplat_px).new_bytes);
+        }
+        if let (Some(file), Some(stream)) = (&copc, copc_stepping.as_mut()) {
+            let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
+            let scratch = CopcStream::new(file).update(&view, args.copc_px, POTREE_POINT_BUDGET);
+            row.copc_scratch = Some(scratch.new_bytes);
+            row.copc_points = Some(scratch.points_visible);
+            row.copc_step = Some(
+                stream
+                    .update(&view, args.copc_px, POTREE_POINT_BUDGET)
+                    .new_bytes,
+            );
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+fn opt<T: ToString>(v: Option<T>) -> String {
+    v.map(|v| v.to_string()).unwrap_or_default()
+}
+
+pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "distance_radii,ours_scratch_plain,ours_scratch_packed,ours_step_plain,ours_step_packed,\
+         ours_startup,ours_initial_packed,ours_cut,ours_splits,qsplat_scratch,qsplat_step,qsplat_cut,copc_scratch,copc_step,copc_points"
+    )?;
+    for r in rows {
+        writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.distance_radii,
+            r.ours_scratch_plain,
+            r.ours_scratch_packed,
+            r.ours_step_plain,
+            r.ours_step_packed,
+            r.ours_startup,
+            r.ours_initial_packed,
+            r.ours_cut,
+            r.ours_splits,
+            opt(r.qsplat_scratch),
+            opt(r.qsplat_step),
+            opt(r.qsplat_cut),
+            opt(r.copc_scratch),
+            opt(r.copc_step),
+            opt(r.copc_points),
+        )?;
+    }
+    Ok(())
+}
+
+/// A human-readable table: KB from scratch per system and our packed bytes over the peer's.
+pub fn print_table(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "{:>6} {:>10} {:>10} {:>8} {:>10} {:>7} {:>10} {:>7}",
+        "d", "plain KB", "packed KB", "cut", "QSplat KB", "ratio", "COPC KB", "ratio"
+    )?;
+    let kb = |b: u64| b as f64 / 1000.0;
+    let ratio = |ours: u64, peer: Option<u64>| match peer {
+        Some(p) if p > 0 => format!("{:.2}", ours as f64 / p as f64),
+        _ => String::new(),
+    };
+    for r in rows {
+        writeln!(
+            out,
+            "{:>6} {:>10.1} {:>10.1} {:>8} {:>10} {:>7} {:>10} {:>7}",
+            r.distance_radii,
+            kb(r.ours_scratch_plain),
+            kb(r.ours_scratch_packed),
+            r.ours_cut,
+            r.qsplat_scratch
+                .map(|b| format!("{:.1}", kb(b)))
+                .unwrap_or_default(),
+            ratio(r.ours_scratch_packed, r.qsplat_scratch),
+            r.copc_scratch
+                .map(|b| format!("{:.1}", kb(b)))
+                .unwrap_or_default(),
+            ratio(r.ours_scratch_packed, r.copc_scratch),
+        )?;
+    }
+    let sum = |f: &dyn Fn(&SweepRow) -> Option<u64>| -> Option<u64> {
+        rows.iter().map(f).sum::<Option<u64>>()
+    };
+    let ours_plain = sum(&|r| Some(r.ours_scratch_plain)).unwrap_or(0);
+    let ours_packed = sum(&|r| Some(r.ours_scratch_packed)).unwrap_or(0);
+    let qs = sum(&|r| r.qsplat_scratch);
+    let copc = sum(&|r| r.copc_scratch);
+    writeln!(
+        out,
+        "{:>6} {:>10.1} {:>10.1} {:>8} {:>10} {:>7} {:>10} {:>7}",
+        "sum",
+        kb(ours_plain),
+        kb(ours_packed),
+        "",
+        qs.map(|b| format!("{:.1}", kb(b))).unwrap_or_default(),
+        ratio(ours_packed, qs),
+        copc.map(|b| format!("{:.1}", kb(b))).unwrap_or_default(),
+        ratio(ours_packed, copc),
+    )
+}
