@@ -129,7 +129,7 @@ fn camera() -> Camera {
 
 fn welcome() -> ServerMsg {
     ServerMsg::Welcome {
-        version: PROTOCOL_VERSION,
+        version: cas_protocol::msg::PROTOCOL_VERSION,
         server_name: "test".into(),
         packed_updates: true,
         models: vec![ModelSummary {

@@ -66,11 +66,10 @@ impl<'a> Reader<'a> {
     pub fn count(&mut self, min_bytes: usize, limit: usize) -> Result<usize, PackError> {
         let n = self.varint()?;
         let n = usize::try_from(n).map_err(|_| PackError::CountTooLarge)?;
-        let cap = if min_bytes == 0 {
-            limit
-        } else {
-            limit.min(self.remaining() / min_bytes)
-        };
+        let cap = self
+            .remaining()
+            .checked_div(min_bytes)
+            .map_or(limit, |most| limit.min(most));
         if n > cap {
             return Err(PackError::CountTooLarge);
         }
