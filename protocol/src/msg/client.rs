@@ -28,6 +28,8 @@ pub enum ClientMsg {
     /// server rebuilds its mirror without re-sending any of those nodes.
     Resume {
         model: String,
+        /// Travels sorted, as id gaps (`super::id_list`).
+        #[serde(with = "super::id_list")]
         cut: Vec<NodeId>,
     },
     Ping {

@@ -7,6 +7,7 @@
 mod client;
 mod codec;
 mod digest;
+mod id_list;
 pub mod packed;
 mod server;
 
@@ -16,7 +17,7 @@ pub use codec::{
     encode_update_packed,
 };
 pub use digest::{cut_digest, cut_digest_term, splitmix64};
-pub use packed::{PackError, RecordLayout};
+pub use packed::{PackError, RecordLayout, canonical_order};
 pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
 
 /// Version both ends put in Hello/Welcome; a mismatch is answered with [`ErrorCode::BadVersion`].

@@ -38,7 +38,7 @@ impl Default for Limits {
     fn default() -> Self {
         Self {
             max_clients: 256,
-            // A Resume names the whole cut: ~4 bytes an id, so this allows ~2 M-node cuts.
+            // A Resume names the whole cut in 1–2 bytes an id (sorted gaps): 4 M nodes and more.
             max_frame_bytes: 8 << 20,
             frame_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(300),
