@@ -44,7 +44,9 @@ fn check_clean_run(summary: &DriverSummary, backend: &str, generation: &str) -> 
         .map_or(r.points_drawn, |s| s.points_drawn);
     assert!(points > 0, "no points drawn: {r:#?}");
     assert!(r.payload_bytes as usize >= r.nodes_in_cut * 13, "{r:#?}");
-    assert!(r.bytes_received > r.payload_bytes, "{r:#?}");
+    // The page asks for packed Updates and decodes them: fewer bytes crossed the socket than
+    // the node records it applied.
+    assert!(r.bytes_received < r.payload_bytes, "{r:#?}");
     assert!(r.first_image_ms.is_some() && r.converged_ms.is_some());
     r
 }

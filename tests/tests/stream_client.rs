@@ -44,8 +44,12 @@ fn stream_client_converges_to_the_same_cut_over_tcp_and_websocket() {
             client.stats.payload_bytes
         );
         assert!(session.cut_len() > 1, "{url}: never refined");
-        // The socket carried the node payloads plus message encoding and framing.
-        assert!(bytes_in > client.stats.payload_bytes, "{url}");
+        // Updates travel packed (the client asks for it): the socket carried fewer bytes than
+        // the node payloads it delivered, startup and framing included.
+        assert!(
+            bytes_in > 0 && bytes_in < client.stats.payload_bytes,
+            "{url}"
+        );
         assert!(bytes_out > 0, "{url}");
         cuts.push((session.cut_len(), session.digest()));
     }

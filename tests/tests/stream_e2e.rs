@@ -16,7 +16,9 @@ use std::time::Duration;
 
 use cas_client::connection::Connection;
 use cas_client::session::ClientSession;
-use cas_protocol::msg::{ClientMsg, DeltaOp, ServerMsg, Update, ViewMode, encode_server};
+use cas_protocol::msg::{
+    ClientMsg, DeltaOp, ServerMsg, Update, ViewMode, canonical_order, encode_server,
+};
 use cas_server::cut::{CutMirror, ServedModel};
 use cas_server::net::{self, Limits, Listeners, ModelEntry, ServerState};
 use common::{BUNNY, BUNNY_DP, LION, Model, TEAPOT_DP, check_update, sequence, served, view};
@@ -136,8 +138,10 @@ async fn fly(
         conn.send(&ClientMsg::View(v)).await.unwrap();
         let update = recv_update(&mut conn).await;
         let expected = shadow.apply_view(&v).unwrap();
+        // A packed Update arrives in canonical order; compare in that order.
         assert_eq!(
-            update.ops, expected.ops,
+            canonical_order(&update).ops,
+            canonical_order(&expected).ops,
             "frame {i}: the server refined differently"
         );
         assert_eq!(update.view_seq, v.seq);
@@ -294,7 +298,8 @@ async fn resume_after_a_dropped_connection_resends_nothing() {
             let v = view(50 + i as u32, *camera, ViewMode::ViewDependent, None);
             conn.send(&ClientMsg::View(v)).await.unwrap();
             let update = recv_update(&mut conn).await;
-            assert_eq!(update.ops, shadow.apply_view(&v).unwrap().ops);
+            let expected = shadow.apply_view(&v).unwrap();
+            assert_eq!(canonical_order(&update).ops, canonical_order(&expected).ops);
             for op in &update.ops {
                 if let DeltaOp::Split { node, .. } = op {
                     for c in node.children().unwrap() {

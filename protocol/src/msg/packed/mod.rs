@@ -101,6 +101,20 @@ pub fn pack_update(update: &Update, layout: RecordLayout) -> Option<Vec<u8>> {
     Some(out)
 }
 
+/// `update` with its ops in the order a packed Update delivers them: Root, merges by
+/// descending id, splits by ascending id (what to compare a received Update with, since a
+/// session sends each Update packed or plain, whichever is smaller).
+pub fn canonical_order(update: &Update) -> Update {
+    use super::server::DeltaOp;
+    let mut u = update.clone();
+    u.ops.sort_by_key(|op| match op {
+        DeltaOp::Root { .. } => (0, 0i128),
+        DeltaOp::Merge { node } => (1, -i128::from(node.0)),
+        DeltaOp::Split { node, .. } => (2, i128::from(node.0)),
+    });
+    u
+}
+
 /// The Update of a packed body; its ops come in the canonical order (Root, merges by
 /// descending id, splits by ascending id).
 pub fn unpack_update(packed: &[u8]) -> Result<Update, PackError> {

@@ -39,16 +39,8 @@ fn first_update(record_len: usize, levels: u32) -> Update {
     }
 }
 
-/// Canonical order of the same ops: Root, merges descending, splits ascending.
 fn canonical(update: &Update) -> Update {
-    let mut u = update.clone();
-    let key = |op: &DeltaOp| match op {
-        DeltaOp::Root { .. } => (0, 0i128),
-        DeltaOp::Merge { node } => (1, -(node.0 as i128)),
-        DeltaOp::Split { node, .. } => (2, node.0 as i128),
-    };
-    u.ops.sort_by_key(key);
-    u
+    canonical_order(update)
 }
 
 #[test]
