@@ -252,16 +252,46 @@ fn lloyd<const D: usize>(sample: &[[f32; D]], mut centres: Vec<[f32; D]>) -> Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+    use cas_protocol::codebook::grid::grid_code;
 
     #[test]
-    fn few_distinct_values_give_an_exact_codebook() {
+    fn few_distinct_values_give_a_class_each_up_to_the_grid() {
         let values = vec![[3.0, 2.0, 1.0], [3.0, 2.0, 1.0], [0.5, 0.25, 0.125]];
         let c = classes(values, 16);
         assert_eq!(c.len(), 2);
-        assert!(
-            c.iter()
-                .any(|v| (v[0] - 3.0).abs() < 1e-5 && (v[2] - 1.0).abs() < 1e-5)
-        );
+        // Largest first, each within the grid's rounding and on the grid.
+        assert!((c[0][0] / 3.0 - 1.0).abs() < 0.003 && (c[0][2] - 1.0).abs() < 1e-6);
+        assert!((c[1][1] - 0.25).abs() < 1e-6);
+        assert!(c.iter().flatten().all(|&v| grid_code(v).is_some()));
+    }
+
+    #[test]
+    fn rare_large_values_get_classes_of_their_own() {
+        // A tree's shape: many small σ, a few large ones at the top (one per level).
+        let mut values: Vec<[f32; 3]> = (0..20_000)
+            .map(|i| {
+                let s = 1e-3 * (1.0 + (i % 97) as f32 / 97.0);
+                [s, 0.7 * s, 0.1 * s]
+            })
+            .collect();
+        let tops: Vec<f32> = (0..8).map(|level| 0.5 / 1.6f32.powi(level)).collect();
+        values.extend(tops.iter().map(|&s| [s, 0.8 * s, 0.5 * s]));
+        let c = classes(values, 64);
+        for top in tops {
+            let query = [top, 0.8 * top, 0.5 * top].map(f32::ln);
+            let nearest = c
+                .iter()
+                .min_by(|a, b| {
+                    let d = |e: &[f32; 3]| distance2(&e.map(f32::ln), &query);
+                    d(a).total_cmp(&d(b))
+                })
+                .expect("classes");
+            assert!(
+                (nearest[0] / top).ln().abs() <= COVER_LOG_ERROR,
+                "σ¹ {top} decodes to {}",
+                nearest[0]
+            );
+        }
     }
 
     #[test]
