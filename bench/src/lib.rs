@@ -5,4 +5,5 @@
 pub mod copc;
 pub mod ours;
 pub mod qsplat;
+pub mod report;
 pub mod sweep;

@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+use cas_bench::report::{ReportArgs, run_report};
 use cas_bench::sweep::{SweepArgs, print_table, run_sweep, write_csv};
 
 #[derive(Parser, Debug)]
@@ -18,6 +19,9 @@ struct Cli {
 enum Command {
     /// Bytes to converge per eye distance: ours (plain and packed) against QSplat and COPC.
     Sweep(SweepArgs),
+    /// The bandwidth report: sweeps of every model against its real peer, as CSV, PNG plots
+    /// and report.md.
+    Report(ReportArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -29,6 +33,11 @@ fn main() -> anyhow::Result<()> {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 write_csv(&rows, &mut file)?;
             }
+            Ok(())
+        }
+        Command::Report(args) => {
+            let report = run_report(&args)?;
+            println!("wrote {}", report.display());
             Ok(())
         }
     }

@@ -1,0 +1,93 @@
+//! report.md: how the figures were made, then per model and window a table and its plot.
+
+use std::fmt::Write;
+
+use super::{ModelRun, RunInfo};
+
+fn kb(bytes: u64) -> String {
+    format!("{:.1}", bytes as f64 / 1000.0)
+}
+
+fn ratio(ours: u64, peer: u64) -> String {
+    if peer == 0 {
+        String::new()
+    } else {
+        format!("{:.2}", ours as f64 / peer as f64)
+    }
+}
+
+pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# Bandwidth report: bytes to converge, ours against real peers\n");
+    let _ = writeln!(
+        md,
+        "Command: `{}`. Machine: {}. Distances (bounding radii, eye straight on along the \
+         model's front axis, 45° field of view): {}.\n",
+        info.command, info.machine, info.distances
+    );
+    let _ = writeln!(
+        md,
+        "Systems: **ours** — statistical points, split while α¹ = γσ_p¹·F/z > 2 px, the wire \
+         bytes (4-byte TCP frames included) of Welcome, ModelInfo, the initial Update and the \
+         view's Update, packed (protocol 3) and plain; **QSplat** — the real `.qs` file fetched \
+         group by group while a node's sphere projects above 4 px in diameter, with its \
+         frustum and normal-cone culling, record and offset-word bytes only; **COPC** — a \
+         Potree-style viewer fetching the header, hierarchy pages and the LAZ chunk of every \
+         visible node whose parent's spacing projects above 2 px, 1 M point budget, exact \
+         byte ranges only. Each column converges from scratch; *step* sums the bytes of \
+         moving from each distance to the next.\n"
+    );
+    let _ = writeln!(
+        md,
+        "Not in this report yet: image fidelity (PSNR, SSIM, silhouette IoU, holes against a \
+         full-resolution reference), frame times, the orbit/approach/fly-through paths, \
+         bytes-against-PSNR curves, Draco rate–distortion, the octree comparison of Table 6.3 \
+         and shaped links.\n"
+    );
+    for run in runs {
+        let peer = run.peer;
+        let _ = writeln!(md, "## {} at {} against {peer}\n", run.model, run.size);
+        let _ = writeln!(
+            md,
+            "| d | ours packed KB | ours plain KB | ours cut | {peer} KB | ours / {peer} |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|");
+        let (mut ours, mut plain, mut theirs, mut ours_step, mut their_step) = (0, 0, 0, 0, 0);
+        for r in &run.rows {
+            let peer_bytes = r.qsplat_scratch.or(r.copc_scratch).unwrap_or(0);
+            ours += r.ours_scratch_packed;
+            plain += r.ours_scratch_plain;
+            theirs += peer_bytes;
+            ours_step += r.ours_step_packed;
+            their_step += r.qsplat_step.or(r.copc_step).unwrap_or(0);
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} |",
+                r.distance_radii,
+                kb(r.ours_scratch_packed),
+                kb(r.ours_scratch_plain),
+                r.ours_cut,
+                kb(peer_bytes),
+                ratio(r.ours_scratch_packed, peer_bytes)
+            );
+        }
+        let _ = writeln!(
+            md,
+            "| **sum** | **{}** | {} | | **{}** | **{}** |",
+            kb(ours),
+            kb(plain),
+            kb(theirs),
+            ratio(ours, theirs)
+        );
+        let _ = writeln!(
+            md,
+            "| step | {} | | | {} | {} |\n",
+            kb(ours_step),
+            kb(their_step),
+            ratio(ours_step, their_step)
+        );
+        let _ = writeln!(md, "![{} {}]({})\n", run.model, run.size, run.png);
+        let _ = writeln!(md, "Rows: [{}]({})\n", run.csv, run.csv);
+    }
+    md
+}

@@ -1,0 +1,186 @@
+//! `cas-bench report`: the bandwidth report (issue "fidelity per byte"), so far its distance
+//! sweep. For each model it builds our archive from the real input (if not built yet), runs
+//! the sweep of `crate::sweep` against the model's real peer file (QSplat for the meshes,
+//! COPC for the COPC scans) at each window size, and writes `DIR/MODEL-WxH.csv`,
+//! `DIR/MODEL-WxH.png` and `DIR/report.md` with the tables, the plots and how each figure
+//! was made. `--quick` runs one small model at three distances in one small window (CI).
+
+mod markdown;
+mod plot;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::sweep::{DEFAULT_DISTANCES, SweepArgs, SweepRow, run_sweep, write_csv};
+
+/// Models the report knows: name, input under the data folder, the real peer file.
+const MODELS: &[(&str, &str, Peer)] = &[
+    ("bunny", "meshes/bunny.obj", Peer::Qsplat("peers/qsplat/bunny.qs")),
+    ("armadillo", "meshes/armadillo.obj", Peer::Qsplat("peers/qsplat/armadillo.qs")),
+    ("venus", "meshes/venus.off", Peer::Qsplat("peers/qsplat/venus.qs")),
+    ("horse", "meshes/horse.ply", Peer::Qsplat("peers/qsplat/horse.qs")),
+    ("laurana", "meshes/laurana.ply", Peer::Qsplat("peers/qsplat/laurana.qs")),
+    ("lion-takanawa", "lidar/lion-takanawa.copc.laz", Peer::Copc("lidar/lion-takanawa.copc.laz")),
+    ("lone-star", "lidar/lone-star.copc.laz", Peer::Copc("lidar/lone-star.copc.laz")),
+];
+
+#[derive(Clone, Copy, Debug)]
+enum Peer {
+    Qsplat(&'static str),
+    Copc(&'static str),
+}
+
+impl Peer {
+    fn name(self) -> &'static str {
+        match self {
+            Peer::Qsplat(_) => "QSplat",
+            Peer::Copc(_) => "COPC",
+        }
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ReportArgs {
+    /// Models to measure (default: bunny, armadillo, venus, lion-takanawa, lone-star).
+    #[arg(long, value_delimiter = ',')]
+    pub models: Vec<String>,
+    /// One small model, three distances, one 512×512 window: a smoke run for CI.
+    #[arg(long)]
+    pub quick: bool,
+    /// The real data folder (inputs and peer files).
+    #[arg(long, default_value = "../shared/data")]
+    pub data: PathBuf,
+    /// Output folder: CSV, PNG plots, report.md (and the archives it builds, in archives/).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// One model at one window.
+pub struct ModelRun {
+    pub model: String,
+    pub peer: &'static str,
+    pub size: String,
+    pub rows: Vec<SweepRow>,
+    pub csv: String,
+    pub png: String,
+}
+
+/// Everything the report says about how it was made.
+pub struct RunInfo {
+    pub command: String,
+    pub distances: String,
+    pub machine: String,
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!("{cores} cores, {cpu}")
+}
+
+/// Our archive of `input`, built into `dir` unless it is there already.
+fn archive(dir: &Path, name: &str, input: &Path) -> anyhow::Result<PathBuf> {
+    let path = dir.join(format!("{name}.cas"));
+    if path.exists() {
+        return Ok(path);
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let options = cas_server::cli::build::BuildOptions {
+        params: cas_server::sp::BuildParams::default(),
+        import: cas_server::import::ImportOptions::default(),
+        point_map: false,
+    };
+    cas_server::cli::build::build_archive(
+        &[input.to_path_buf()],
+        &options,
+        &path,
+        &cas_server::cli::progress::NoProgress,
+    )
+    .with_context(|| format!("building {}", path.display()))?;
+    Ok(path)
+}
+
+pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
+    let (names, distances, sizes): (Vec<String>, &str, Vec<&str>) = if args.quick {
+        (vec!["bunny".into()], "2,12,48", vec!["512x512"])
+    } else if args.models.is_empty() {
+        (
+            ["bunny", "armadillo", "venus", "lion-takanawa", "lone-star"]
+                .map(String::from)
+                .to_vec(),
+            DEFAULT_DISTANCES,
+            vec!["1024x1024", "1920x1080"],
+        )
+    } else {
+        (args.models.clone(), DEFAULT_DISTANCES, vec!["1024x1024", "1920x1080"])
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut runs = Vec::new();
+    for name in &names {
+        let Some(&(_, input, peer)) = MODELS.iter().find(|m| m.0 == name) else {
+            let known: Vec<&str> = MODELS.iter().map(|m| m.0).collect();
+            anyhow::bail!("unknown model {name:?}; known: {}", known.join(", "));
+        };
+        let input = args.data.join(input);
+        anyhow::ensure!(input.exists(), "{} not found (see --data)", input.display());
+        let ours = archive(&args.out.join("archives"), name, &input)?;
+        let (qsplat, copc) = match peer {
+            Peer::Qsplat(p) => (Some(args.data.join(p)), None),
+            Peer::Copc(p) => (None, Some(args.data.join(p))),
+        };
+        for size in &sizes {
+            let sweep = SweepArgs {
+                ours: ours.clone(),
+                qsplat: qsplat.clone(),
+                copc: copc.clone(),
+                distances: distances.into(),
+                size: (*size).into(),
+                qsplat_px: 4.0,
+                copc_px: 2.0,
+                csv: None,
+            };
+            let rows = run_sweep(&sweep).with_context(|| format!("sweep of {name} at {size}"))?;
+            let stem = format!("{name}-{size}");
+            let csv = format!("{stem}.csv");
+            let mut file = std::io::BufWriter::new(
+                std::fs::File::create(args.out.join(&csv)).context("creating the CSV")?,
+            );
+            write_csv(&rows, &mut file)?;
+            let png = format!("{stem}.png");
+            let title = format!("{name}, {size}: bytes to converge");
+            plot::bytes_plot(&args.out.join(&png), &title, &rows, peer.name())?;
+            runs.push(ModelRun {
+                model: name.clone(),
+                peer: peer.name(),
+                size: (*size).into(),
+                rows,
+                csv,
+                png,
+            });
+        }
+    }
+    let info = RunInfo {
+        command: if args.quick {
+            "cas-bench report --quick".into()
+        } else {
+            format!("cas-bench report --models {}", names.join(","))
+        },
+        distances: distances.into(),
+        machine: machine(),
+    };
+    let report = args.out.join("report.md");
+    std::fs::write(&report, markdown::report(&runs, &info))
+        .with_context(|| format!("writing {}", report.display()))?;
+    Ok(report)
+}

@@ -1,0 +1,144 @@
+//! The report's plots: bytes to converge against eye distance, log–log, one line per system.
+
+use std::path::Path;
+
+use anyhow::Context;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use crate::sweep::SweepRow;
+
+const WIDTH_PX: u32 = 900;
+const HEIGHT_PX: u32 = 560;
+
+/// Makes the bundled sans-serif face (egui's Ubuntu Light) the plots' font, once.
+fn fonts() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The only failure is a font that does not parse, which the bundled one does.
+        let _ = register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            epaint_default_fonts::UBUNTU_LIGHT,
+        );
+    });
+}
+
+/// A tick label without trailing zeros.
+fn tick(v: f64) -> String {
+    if v >= 10.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.1}")
+    }
+}
+
+/// One line of a plot: its label, colour and (distance, bytes) points.
+struct Series {
+    label: String,
+    color: RGBColor,
+    points: Vec<(f64, f64)>,
+}
+
+fn series(rows: &[SweepRow], peer: &str) -> Vec<Series> {
+    let kb = |b: u64| b as f64 / 1000.0;
+    let mut out = vec![
+        Series {
+            label: "ours (statistical points, packed)".into(),
+            color: RGBColor(200, 40, 40),
+            points: rows
+                .iter()
+                .map(|r| (f64::from(r.distance_radii), kb(r.ours_scratch_packed)))
+                .collect(),
+        },
+        Series {
+            label: "ours, plain Updates".into(),
+            color: RGBColor(240, 150, 120),
+            points: rows
+                .iter()
+                .map(|r| (f64::from(r.distance_radii), kb(r.ours_scratch_plain)))
+                .collect(),
+        },
+    ];
+    let peer_points: Vec<(f64, f64)> = rows
+        .iter()
+        .filter_map(|r| {
+            r.qsplat_scratch
+                .or(r.copc_scratch)
+                .map(|b| (f64::from(r.distance_radii), kb(b)))
+        })
+        .collect();
+    if !peer_points.is_empty() {
+        out.push(Series {
+            label: peer.into(),
+            color: RGBColor(40, 80, 200),
+            points: peer_points,
+        });
+    }
+    out
+}
+
+/// Writes `path` (PNG): KB to converge from scratch against distance.
+pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> anyhow::Result<()> {
+    fonts();
+    let lines = series(rows, peer);
+    let all = lines.iter().flat_map(|s| s.points.iter());
+    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in all {
+        x_lo = x_lo.min(x);
+        x_hi = x_hi.max(x);
+        y_lo = y_lo.min(y);
+        y_hi = y_hi.max(y);
+    }
+    anyhow::ensure!(x_lo < x_hi && y_lo > 0.0, "nothing to plot for {title}");
+    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
+    root.fill(&WHITE).context("plot background")?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d(
+            (x_lo * 0.9..x_hi * 1.1).log_scale(),
+            (y_lo * 0.7..y_hi * 1.4).log_scale(),
+        )
+        .context("plot axes")?;
+    chart
+        .configure_mesh()
+        .x_desc("eye distance (bounding radii)")
+        .y_desc("KB to converge, from scratch")
+        .label_style(("sans-serif", 15))
+        .light_line_style(WHITE)
+        .bold_line_style(BLACK.mix(0.12))
+        .x_labels(8)
+        .y_labels(8)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .draw()
+        .context("plot grid")?;
+    for s in &lines {
+        let color = s.color;
+        chart
+            .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+            .context("plot line")?
+            .label(s.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        chart
+            .draw_series(
+                s.points
+                    .iter()
+                    .map(|&p| Circle::new(p, 3, color.filled())),
+            )
+            .context("plot points")?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .context("plot legend")?;
+    root.present().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

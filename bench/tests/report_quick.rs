@@ -1,0 +1,50 @@
+//! `cas-bench report --quick` end to end on the real bunny and its real QSplat file: CSV rows
+//! for every distance, PNG plots that decode and are not blank, a report.md naming every
+//! system and embedding its plot. Skipped with a note when `../shared/data` is absent.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+
+use cas_bench::report::{ReportArgs, run_report};
+
+#[test]
+fn quick_report_writes_rows_plots_and_markdown() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
+    if !data.join("peers/qsplat/bunny.qs").exists() {
+        println!("{} has no QSplat files; skipping", data.display());
+        return;
+    }
+    let out = tempfile::tempdir().unwrap();
+    let args = ReportArgs {
+        models: Vec::new(),
+        quick: true,
+        data,
+        out: out.path().to_path_buf(),
+    };
+    let report = run_report(&args).unwrap();
+    let md = std::fs::read_to_string(&report).unwrap();
+    for needle in ["ours packed KB", "QSplat KB", "COPC", "bunny-512x512.png", "**sum**"] {
+        assert!(md.contains(needle), "report.md lacks {needle:?}:\n{md}");
+    }
+    let csv = std::fs::read_to_string(out.path().join("bunny-512x512.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    for row in rows {
+        let fields: Vec<&str> = row.split(',').collect();
+        assert!(fields[1].parse::<u64>().unwrap() > 0, "{row}");
+        assert!(!fields[9].is_empty(), "no QSplat bytes in {row}");
+    }
+    let png = image::open(out.path().join("bunny-512x512.png"))
+        .unwrap()
+        .to_rgb8();
+    let mut colours = std::collections::HashSet::new();
+    for p in png.pixels() {
+        colours.insert(p.0);
+    }
+    assert!(png.width() > 400 && png.height() > 300);
+    assert!(colours.len() > 8, "plot is blank: {} colours", colours.len());
+    // Our line is red, QSplat's blue: both must be drawn.
+    assert!(png.pixels().any(|p| p.0[0] > 150 && p.0[1] < 80 && p.0[2] < 80));
+    assert!(png.pixels().any(|p| p.0[2] > 150 && p.0[0] < 80));
+}
