@@ -24,7 +24,13 @@ fn quick_report_writes_rows_plots_and_markdown() {
     };
     let report = run_report(&args).unwrap();
     let md = std::fs::read_to_string(&report).unwrap();
-    for needle in ["ours packed KB", "QSplat KB", "COPC", "bunny-512x512.png", "**sum**"] {
+    for needle in [
+        "ours packed KB",
+        "QSplat KB",
+        "COPC",
+        "bunny-512x512.png",
+        "**sum**",
+    ] {
         assert!(md.contains(needle), "report.md lacks {needle:?}:\n{md}");
     }
     let csv = std::fs::read_to_string(out.path().join("bunny-512x512.csv")).unwrap();
@@ -43,8 +49,15 @@ fn quick_report_writes_rows_plots_and_markdown() {
         colours.insert(p.0);
     }
     assert!(png.width() > 400 && png.height() > 300);
-    assert!(colours.len() > 8, "plot is blank: {} colours", colours.len());
+    assert!(
+        colours.len() > 8,
+        "plot is blank: {} colours",
+        colours.len()
+    );
     // Our line is red, QSplat's blue: both must be drawn.
-    assert!(png.pixels().any(|p| p.0[0] > 150 && p.0[1] < 80 && p.0[2] < 80));
+    assert!(
+        png.pixels()
+            .any(|p| p.0[0] > 150 && p.0[1] < 80 && p.0[2] < 80)
+    );
     assert!(png.pixels().any(|p| p.0[2] > 150 && p.0[0] < 80));
 }

@@ -18,7 +18,10 @@ fn ratio(ours: u64, peer: u64) -> String {
 
 pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
     let mut md = String::new();
-    let _ = writeln!(md, "# Bandwidth report: bytes to converge, ours against real peers\n");
+    let _ = writeln!(
+        md,
+        "# Bandwidth report: bytes to converge, ours against real peers\n"
+    );
     let _ = writeln!(
         md,
         "Command: `{}`. Machine: {}. Distances (bounding radii, eye straight on along the \

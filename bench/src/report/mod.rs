@@ -17,13 +17,41 @@ use crate::sweep::{DEFAULT_DISTANCES, SweepArgs, SweepRow, run_sweep, write_csv}
 
 /// Models the report knows: name, input under the data folder, the real peer file.
 const MODELS: &[(&str, &str, Peer)] = &[
-    ("bunny", "meshes/bunny.obj", Peer::Qsplat("peers/qsplat/bunny.qs")),
-    ("armadillo", "meshes/armadillo.obj", Peer::Qsplat("peers/qsplat/armadillo.qs")),
-    ("venus", "meshes/venus.off", Peer::Qsplat("peers/qsplat/venus.qs")),
-    ("horse", "meshes/horse.ply", Peer::Qsplat("peers/qsplat/horse.qs")),
-    ("laurana", "meshes/laurana.ply", Peer::Qsplat("peers/qsplat/laurana.qs")),
-    ("lion-takanawa", "lidar/lion-takanawa.copc.laz", Peer::Copc("lidar/lion-takanawa.copc.laz")),
-    ("lone-star", "lidar/lone-star.copc.laz", Peer::Copc("lidar/lone-star.copc.laz")),
+    (
+        "bunny",
+        "meshes/bunny.obj",
+        Peer::Qsplat("peers/qsplat/bunny.qs"),
+    ),
+    (
+        "armadillo",
+        "meshes/armadillo.obj",
+        Peer::Qsplat("peers/qsplat/armadillo.qs"),
+    ),
+    (
+        "venus",
+        "meshes/venus.off",
+        Peer::Qsplat("peers/qsplat/venus.qs"),
+    ),
+    (
+        "horse",
+        "meshes/horse.ply",
+        Peer::Qsplat("peers/qsplat/horse.qs"),
+    ),
+    (
+        "laurana",
+        "meshes/laurana.ply",
+        Peer::Qsplat("peers/qsplat/laurana.qs"),
+    ),
+    (
+        "lion-takanawa",
+        "lidar/lion-takanawa.copc.laz",
+        Peer::Copc("lidar/lion-takanawa.copc.laz"),
+    ),
+    (
+        "lone-star",
+        "lidar/lone-star.copc.laz",
+        Peer::Copc("lidar/lone-star.copc.laz"),
+    ),
 ];
 
 #[derive(Clone, Copy, Debug)]
@@ -122,7 +150,11 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
             vec!["1024x1024", "1920x1080"],
         )
     } else {
-        (args.models.clone(), DEFAULT_DISTANCES, vec!["1024x1024", "1920x1080"])
+        (
+            args.models.clone(),
+            DEFAULT_DISTANCES,
+            vec!["1024x1024", "1920x1080"],
+        )
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;

@@ -119,16 +119,17 @@ pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> an
     for s in &lines {
         let color = s.color;
         chart
-            .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                s.points.iter().copied(),
+                color.stroke_width(2),
+            ))
             .context("plot line")?
             .label(s.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
         chart
-            .draw_series(
-                s.points
-                    .iter()
-                    .map(|&p| Circle::new(p, 3, color.filled())),
-            )
+            .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, color.filled())))
             .context("plot points")?;
     }
     chart
@@ -139,6 +140,7 @@ pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> an
         .label_font(("sans-serif", 15))
         .draw()
         .context("plot legend")?;
-    root.present().with_context(|| format!("writing {}", path.display()))?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
