@@ -7,7 +7,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context;
+use cas_client::session::ClientSession;
 use cas_protocol::frame::PREFIX_BYTES;
+use cas_protocol::msg::decode_server;
 use cas_protocol::msg::{
     Camera, ModelInfo, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View, ViewMode,
     encode_server, encode_update_packed,
@@ -42,9 +44,11 @@ impl UpdateBytes {
     }
 }
 
-/// A session's mirror, counting what it sends.
+/// A session's mirror, counting what it sends, and the client session that applies what
+/// arrives (decoded from the packed bytes, so every figure is of Updates that decode).
 pub struct OursStream {
     mirror: CutMirror,
+    client: ClientSession,
     layout: RecordLayout,
     seq: u32,
 }
@@ -87,10 +91,12 @@ impl OursModel {
     /// A new session: its mirror and the bytes of its initial Update.
     pub fn open_stream(&self) -> anyhow::Result<(OursStream, UpdateBytes)> {
         let (mirror, first) = CutMirror::new(Arc::clone(&self.served));
-        let bytes = update_bytes(first, self.layout)?;
+        let mut client = ClientSession::new(self.info.clone());
+        let bytes = update_bytes(first, self.layout, &mut client)?;
         Ok((
             OursStream {
                 mirror,
+                client,
                 layout: self.layout,
                 seq: 0,
             },
@@ -115,11 +121,16 @@ impl OursStream {
         loop {
             let update = self.mirror.apply_view(&view)?;
             let converged = update.converged;
-            total.add(update_bytes(update, self.layout)?);
+            total.add(update_bytes(update, self.layout, &mut self.client)?);
             if converged {
                 return Ok(total);
             }
         }
+    }
+
+    /// The client's side: what it holds after the Updates so far.
+    pub fn session(&self) -> &ClientSession {
+        &self.client
     }
 
     pub fn cut_len(&self) -> usize {
@@ -131,7 +142,11 @@ fn framed(payload: &[u8]) -> u64 {
     (PREFIX_BYTES + payload.len()) as u64
 }
 
-fn update_bytes(update: Update, layout: RecordLayout) -> anyhow::Result<UpdateBytes> {
+fn update_bytes(
+    update: Update,
+    layout: RecordLayout,
+    client: &mut ClientSession,
+) -> anyhow::Result<UpdateBytes> {
     let mut b = UpdateBytes {
         record_bytes: update.payload_bytes() as u64,
         ..UpdateBytes::default()
@@ -148,6 +163,13 @@ fn update_bytes(update: Update, layout: RecordLayout) -> anyhow::Result<UpdateBy
     let ServerMsg::Update(update) = msg else {
         return Ok(b);
     };
-    b.packed = framed(&encode_update_packed(update, layout)?);
+    let packed = encode_update_packed(update, layout)?;
+    b.packed = framed(&packed);
+    match decode_server(&packed)? {
+        ServerMsg::Update(u) => {
+            client.apply(&u)?;
+        }
+        other => anyhow::bail!("a packed Update decoded to {other:?}"),
+    }
     Ok(b)
 }

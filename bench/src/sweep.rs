@@ -24,6 +24,7 @@ use glam::{DVec3, Vec3};
 use serde::Serialize;
 
 use crate::copc::{CopcFile, CopcStream, POTREE_POINT_BUDGET};
+use crate::fidelity::{Fidelity, Reference, compare, render_ours, render_qsplat};
 use crate::ours::OursModel;
 use crate::qsplat::{QsModel, QsStream};
 
@@ -54,6 +55,13 @@ pub struct SweepArgs {
     /// COPC fetches a node's children while its spacing projects above this many pixels.
     #[arg(long, default_value_t = 2.0)]
     pub copc_px: f32,
+    /// The input mesh: also render every view from it as the reference and measure each
+    /// system's image against it (PSNR, SSIM, silhouette IoU, holes).
+    #[arg(long, value_name = "MESH")]
+    pub reference: Option<PathBuf>,
+    /// With --reference: also write each distance's images (reference, ours, QSplat) here.
+    #[arg(long, value_name = "DIR")]
+    pub images: Option<PathBuf>,
     /// Write the rows here as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -77,6 +85,8 @@ pub struct SweepRow {
     pub copc_scratch: Option<u64>,
     pub copc_step: Option<u64>,
     pub copc_points: Option<u64>,
+    pub ours_fidelity: Option<Fidelity>,
+    pub qsplat_fidelity: Option<Fidelity>,
 }
 
 pub fn parse_distances(text: &str) -> anyhow::Result<Vec<f32>> {
@@ -144,6 +154,10 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
         Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
         None => None,
     };
+    let reference = match &args.reference {
+        Some(p) => Some(Reference::open(p)?),
+        None => None,
+    };
     let (mut stepping, first) = ours.open_stream()?;
     let mut step_plain = startup + first.plain;
     let mut step_packed = startup + first.packed;
@@ -168,13 +182,36 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             ..SweepRow::default()
         };
         (step_plain, step_packed) = (0, 0);
+        let reference_image = reference.as_ref().map(|r| r.render(&camera, size));
+        let save = |image: &cas_client::render::RenderedImage, system: &str| {
+            args.images.as_ref().map_or(Ok(()), |dir| {
+                std::fs::create_dir_all(dir)?;
+                image
+                    .save_png(&dir.join(format!("d{d}-{system}.png")))
+                    .map_err(anyhow::Error::from)
+            })
+        };
+        if let Some(reference_image) = &reference_image {
+            let image = render_ours(fresh.session(), &camera, size);
+            row.ours_fidelity = compare(&image, reference_image);
+            save(reference_image, "reference")?;
+            save(&image, "ours")?;
+        }
         if let (Some(model), Some(stream)) = (&qsplat, qs_stepping.as_mut()) {
             // QSplat files keep the mesh's own coordinates.
             let view = ViewGeometry::new(&shifted(&camera, offset, DVec3::ZERO), size);
-            let scratch = QsStream::new(model).update(&view, args.qsplat_px);
+            let mut drawn = Vec::new();
+            let scratch = QsStream::new(model).update_with(&view, args.qsplat_px, |s| {
+                drawn.push((s.node, s.diameter_px));
+            });
             row.qsplat_scratch = Some(scratch.new_bytes);
             row.qsplat_cut = Some(scratch.cut_nodes);
             row.qsplat_step = Some(stream.update(&view, args.qsplat_px).new_bytes);
+            if let Some(reference_image) = &reference_image {
+                let image = render_qsplat(model, &drawn, offset, &camera, size);
+                row.qsplat_fidelity = compare(&image, reference_image);
+                save(&image, "qsplat")?;
+            }
         }
         if let (Some(file), Some(stream)) = (&copc, copc_stepping.as_mut()) {
             let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
@@ -192,6 +229,18 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
     Ok(rows)
 }
 
+fn fidelity_csv(f: Option<Fidelity>) -> String {
+    f.map_or_else(
+        || ",,,".into(),
+        |f| {
+            format!(
+                "{:.3},{:.4},{:.4},{:.5}",
+                f.psnr_db, f.ssim, f.silhouette_iou, f.hole_fraction
+            )
+        },
+    )
+}
+
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map(|v| v.to_string()).unwrap_or_default()
 }
@@ -200,12 +249,13 @@ pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()>
     writeln!(
         out,
         "distance_radii,ours_scratch_plain,ours_scratch_packed,ours_step_plain,ours_step_packed,\
-         ours_startup,ours_initial_packed,ours_cut,ours_splits,qsplat_scratch,qsplat_step,qsplat_cut,copc_scratch,copc_step,copc_points"
+         ours_startup,ours_initial_packed,ours_cut,ours_splits,qsplat_scratch,qsplat_step,qsplat_cut,copc_scratch,copc_step,copc_points,\
+         ours_psnr_db,ours_ssim,ours_iou,ours_holes,qsplat_psnr_db,qsplat_ssim,qsplat_iou,qsplat_holes"
     )?;
     for r in rows {
         writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.distance_radii,
             r.ours_scratch_plain,
             r.ours_scratch_packed,
@@ -221,6 +271,8 @@ pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()>
             opt(r.copc_scratch),
             opt(r.copc_step),
             opt(r.copc_points),
+            fidelity_csv(r.ours_fidelity),
+            fidelity_csv(r.qsplat_fidelity),
         )?;
     }
     Ok(())

@@ -49,6 +49,8 @@ fn sweep_runs_against_the_real_qsplat_file() {
         size: "512x512".into(),
         qsplat_px: 4.0,
         copc_px: 2.0,
+        reference: None,
+        images: None,
         csv: None,
     };
     let rows = run_sweep(&args).unwrap();

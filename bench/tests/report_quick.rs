@@ -40,6 +40,11 @@ fn quick_report_writes_rows_plots_and_markdown() {
         let fields: Vec<&str> = row.split(',').collect();
         assert!(fields[1].parse::<u64>().unwrap() > 0, "{row}");
         assert!(!fields[9].is_empty(), "no QSplat bytes in {row}");
+        // PSNR of ours and of QSplat against the mesh: finite, plausible dB.
+        for at in [15, 19] {
+            let psnr: f64 = fields[at].parse().unwrap();
+            assert!(psnr > 10.0 && psnr < 80.0, "{row}");
+        }
     }
     let png = image::open(out.path().join("bunny-512x512.png"))
         .unwrap()

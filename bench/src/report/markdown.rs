@@ -16,6 +16,17 @@ fn ratio(ours: u64, peer: u64) -> String {
     }
 }
 
+fn fidelity(f: Option<crate::fidelity::Fidelity>) -> String {
+    f.map_or_else(String::new, |f| {
+        format!(
+            "{:.1} / {:.3} / {:.2} %",
+            f.psnr_db,
+            f.ssim,
+            100.0 * f.hole_fraction
+        )
+    })
+}
+
 pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
     let mut md = String::new();
     let _ = writeln!(
@@ -42,19 +53,29 @@ pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
     );
     let _ = writeln!(
         md,
-        "Not in this report yet: image fidelity (PSNR, SSIM, silhouette IoU, holes against a \
-         full-resolution reference), frame times, the orbit/approach/fly-through paths, \
-         bytes-against-PSNR curves, Draco rate–distortion, the octree comparison of Table 6.3 \
-         and shaped links.\n"
+        "Image fidelity (meshes): every view is also drawn from the input mesh — its triangles, \
+         z-buffered, vertex normals interpolated, 3×3 supersampled — with the same camera and \
+         the viewer's Blinn–Phong shading; ours is the converged cut drawn by the viewer's \
+         software renderer (default settings: Sobol points of 1.8 px, grown past 4 px, 4× \
+         MSAA), QSplat's its cut as square splats of each sphere's projected diameter lit \
+         from its normal. PSNR over the RGB of the whole window (black background), SSIM of \
+         the luma in 8×8 windows, holes = reference pixels left at background.\n"
+    );
+    let _ = writeln!(
+        md,
+        "Not in this report yet: COPC image fidelity (a point-cloud reference), frame times, \
+         the orbit/approach/fly-through paths, bytes-against-PSNR curves over a threshold, \
+         Draco rate–distortion, the octree comparison of Table 6.3 and shaped links.\n"
     );
     for run in runs {
         let peer = run.peer;
         let _ = writeln!(md, "## {} at {} against {peer}\n", run.model, run.size);
         let _ = writeln!(
             md,
-            "| d | ours packed KB | ours plain KB | ours cut | {peer} KB | ours / {peer} |"
+            "| d | ours packed KB | ours plain KB | ours cut | {peer} KB | ours / {peer} | \
+             ours PSNR dB / SSIM / holes | {peer} PSNR dB / SSIM / holes |"
         );
-        let _ = writeln!(md, "|---|---|---|---|---|---|");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
         let (mut ours, mut plain, mut theirs, mut ours_step, mut their_step) = (0, 0, 0, 0, 0);
         for r in &run.rows {
             let peer_bytes = r.qsplat_scratch.or(r.copc_scratch).unwrap_or(0);
@@ -65,18 +86,20 @@ pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
             their_step += r.qsplat_step.or(r.copc_step).unwrap_or(0);
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.distance_radii,
                 kb(r.ours_scratch_packed),
                 kb(r.ours_scratch_plain),
                 r.ours_cut,
                 kb(peer_bytes),
-                ratio(r.ours_scratch_packed, peer_bytes)
+                ratio(r.ours_scratch_packed, peer_bytes),
+                fidelity(r.ours_fidelity),
+                fidelity(r.qsplat_fidelity),
             );
         }
         let _ = writeln!(
             md,
-            "| **sum** | **{}** | {} | | **{}** | **{}** |",
+            "| **sum** | **{}** | {} | | **{}** | **{}** | | |",
             kb(ours),
             kb(plain),
             kb(theirs),
@@ -84,7 +107,7 @@ pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
         );
         let _ = writeln!(
             md,
-            "| step | {} | | | {} | {} |\n",
+            "| step | {} | | | {} | {} | | |\n",
             kb(ours_step),
             kb(their_step),
             ratio(ours_step, their_step)

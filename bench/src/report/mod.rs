@@ -180,6 +180,9 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
                 size: (*size).into(),
                 qsplat_px: 4.0,
                 copc_px: 2.0,
+                // Meshes are drawn as the reference; scans have no triangles to draw.
+                reference: matches!(peer, Peer::Qsplat(_)).then(|| input.clone()),
+                images: None,
                 csv: None,
             };
             let rows = run_sweep(&sweep).with_context(|| format!("sweep of {name} at {size}"))?;
