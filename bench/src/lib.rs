@@ -3,6 +3,7 @@
 //! that compare them with our statistical points byte for byte.
 
 pub mod copc;
+pub mod curve;
 pub mod fidelity;
 pub mod ours;
 pub mod qsplat;

@@ -1,7 +1,10 @@
 //! `cas-bench`: measurement commands (the bandwidth comparison against real peers).
 
+use std::io::Write;
+
 use clap::{Parser, Subcommand};
 
+use cas_bench::curve::{CurveArgs, psnr_gain_at_equal_bytes, run_curve};
 use cas_bench::report::{ReportArgs, run_report};
 use cas_bench::sweep::{SweepArgs, print_table, run_sweep, write_csv};
 
@@ -22,6 +25,8 @@ enum Command {
     /// The bandwidth report: sweeps of every model against its real peer, as CSV, PNG plots
     /// and report.md.
     Report(ReportArgs),
+    /// Bytes against image PSNR at one distance, ours and QSplat each over its threshold.
+    Curve(CurveArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -32,6 +37,22 @@ fn main() -> anyhow::Result<()> {
             if let Some(path) = &args.csv {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 write_csv(&rows, &mut file)?;
+            }
+            Ok(())
+        }
+        Command::Curve(args) => {
+            let points = run_curve(&args)?;
+            let mut out = std::io::stdout().lock();
+            cas_bench::curve::write_csv(&points, &mut out)?;
+            for (bytes, gain) in psnr_gain_at_equal_bytes(&points) {
+                match gain {
+                    Some(g) => writeln!(out, "at QSplat's {bytes} B: ours {g:+.2} dB")?,
+                    None => writeln!(out, "at QSplat's {bytes} B: outside our traced range")?,
+                }
+            }
+            if let Some(path) = &args.csv {
+                let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+                cas_bench::curve::write_csv(&points, &mut file)?;
             }
             Ok(())
         }

@@ -127,7 +127,7 @@ pub fn camera_at(info: &cas_protocol::msg::ModelInfo, distance_radii: f32) -> Ca
 }
 
 /// `camera` moved from our local frame into a peer's (`peer_local = world − peer_offset`).
-fn shifted(camera: &Camera, ours_offset: DVec3, peer_offset: DVec3) -> Camera {
+pub(crate) fn shifted(camera: &Camera, ours_offset: DVec3, peer_offset: DVec3) -> Camera {
     let shift = |p: [f32; 3]| -> [f32; 3] {
         (Vec3::from(p).as_dvec3() + ours_offset - peer_offset)
             .as_vec3()

@@ -1,6 +1,7 @@
 //! `cas-bench report --quick` end to end on the real bunny and its real QSplat file: CSV rows
-//! for every distance, PNG plots that decode and are not blank, a report.md naming every
-//! system and embedding its plot. Skipped with a note when `../shared/data` is absent.
+//! for every distance with both systems' bytes and image PSNR, the bytes-against-PSNR curve of
+//! each system, PNG plots that decode and are not blank, a report.md naming every system and
+//! embedding its plots. Skipped with a note when `../shared/data` is absent.
 
 #![allow(clippy::unwrap_used)]
 
@@ -46,6 +47,18 @@ fn quick_report_writes_rows_plots_and_markdown() {
             assert!(psnr > 10.0 && psnr < 80.0, "{row}");
         }
     }
+    let curve = std::fs::read_to_string(out.path().join("bunny-curve-d24-512x512.csv")).unwrap();
+    let systems: Vec<&str> = curve
+        .lines()
+        .skip(1)
+        .map(|l| &l[..l.find(',').unwrap()])
+        .collect();
+    assert_eq!(
+        systems,
+        ["ours", "ours", "ours", "QSplat", "QSplat", "QSplat"],
+        "{curve}"
+    );
+    assert!(image::open(out.path().join("bunny-curve-d24-512x512.png")).is_ok());
     let png = image::open(out.path().join("bunny-512x512.png"))
         .unwrap()
         .to_rgb8();

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use super::{ModelRun, RunInfo};
+use super::{CurveRun, ModelRun, RunInfo};
 
 fn kb(bytes: u64) -> String {
     format!("{:.1}", bytes as f64 / 1000.0)
@@ -27,7 +27,48 @@ fn fidelity(f: Option<crate::fidelity::Fidelity>) -> String {
     })
 }
 
-pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
+fn curves_section(md: &mut String, curves: &[CurveRun]) {
+    if curves.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "## Image PSNR at equal bytes (ours against QSplat)\n");
+    let _ = writeln!(
+        md,
+        "Each system traced over its own threshold at one distance, converging from scratch: \
+         ours by refining for a viewport s times the window (exactly a split threshold of 2/s \
+         px, since α¹ scales with the focal length in pixels) and drawing in the window; \
+         QSplat over its projected-diameter threshold. The gain is ours' PSNR (interpolated \
+         in log bytes) minus QSplat's at each QSplat operating point inside our traced \
+         range.\n"
+    );
+    for c in curves {
+        let _ = writeln!(md, "### {} at {} radii, {}\n", c.model, c.distance, c.size);
+        let _ = writeln!(
+            md,
+            "| QSplat threshold px | QSplat KB | QSplat PSNR dB | ours at the same bytes |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|");
+        let gains = crate::curve::psnr_gain_at_equal_bytes(&c.points);
+        let qsplat = c.points.iter().filter(|p| p.system == "QSplat");
+        for (p, (_, gain)) in qsplat.zip(gains) {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.1} | {} |",
+                p.threshold_px,
+                kb(p.bytes),
+                p.fidelity.psnr_db,
+                gain.map_or("outside our range".into(), |g| format!("{g:+.2} dB"))
+            );
+        }
+        let _ = writeln!(
+            md,
+            "\n![{} curve]({})\n\nRows: [{}]({})\n",
+            c.model, c.png, c.csv, c.csv
+        );
+    }
+}
+
+pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -67,6 +108,7 @@ pub fn report(runs: &[ModelRun], info: &RunInfo) -> String {
          the orbit/approach/fly-through paths, bytes-against-PSNR curves over a threshold, \
          Draco rate–distortion, the octree comparison of Table 6.3 and shaped links.\n"
     );
+    curves_section(&mut md, curves);
     for run in runs {
         let peer = run.peer;
         let _ = writeln!(md, "## {} at {} against {peer}\n", run.model, run.size);

@@ -85,6 +85,16 @@ pub struct ReportArgs {
     pub out: PathBuf,
 }
 
+/// Bytes against PSNR for one model at one distance.
+pub struct CurveRun {
+    pub model: String,
+    pub distance: f32,
+    pub size: String,
+    pub points: Vec<crate::curve::CurvePoint>,
+    pub csv: String,
+    pub png: String,
+}
+
 /// One model at one window.
 pub struct ModelRun {
     pub model: String,
@@ -139,6 +149,15 @@ fn archive(dir: &Path, name: &str, input: &Path) -> anyhow::Result<PathBuf> {
 }
 
 pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
+    let (curve_distances, curve_scales, curve_qsplat_px): (Vec<f32>, &str, &str) = if args.quick {
+        (vec![24.0], "0.25,0.5,1", "16,8,4")
+    } else {
+        (
+            vec![4.0, 12.0, 24.0],
+            crate::curve::DEFAULT_SCALES,
+            crate::curve::DEFAULT_QSPLAT_PX,
+        )
+    };
     let (names, distances, sizes): (Vec<String>, &str, Vec<&str>) = if args.quick {
         (vec!["bunny".into()], "2,12,48", vec!["512x512"])
     } else if args.models.is_empty() {
@@ -159,6 +178,7 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let mut runs = Vec::new();
+    let mut curves = Vec::new();
     for name in &names {
         let Some(&(_, input, peer)) = MODELS.iter().find(|m| m.0 == name) else {
             let known: Vec<&str> = MODELS.iter().map(|m| m.0).collect();
@@ -204,6 +224,52 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
                 png,
             });
         }
+        if let Some(qs) = &qsplat {
+            let size = sizes[0];
+            for &distance in &curve_distances {
+                let curve = crate::curve::CurveArgs {
+                    ours: ours.clone(),
+                    qsplat: qs.clone(),
+                    reference: input.clone(),
+                    distance,
+                    size: size.into(),
+                    scales: curve_scales.into(),
+                    qsplat_px: curve_qsplat_px.into(),
+                    csv: None,
+                };
+                let points = crate::curve::run_curve(&curve)
+                    .with_context(|| format!("curve of {name} at d = {distance}"))?;
+                let stem = format!("{name}-curve-d{distance}-{size}");
+                let (csv, png) = (format!("{stem}.csv"), format!("{stem}.png"));
+                let mut file = std::io::BufWriter::new(
+                    std::fs::File::create(args.out.join(&csv)).context("creating the CSV")?,
+                );
+                crate::curve::write_csv(&points, &mut file)?;
+                let line = |system: &str| -> Vec<(f64, f64)> {
+                    points
+                        .iter()
+                        .filter(|p| p.system == system)
+                        .map(|p| (p.bytes as f64 / 1000.0, p.fidelity.psnr_db))
+                        .collect()
+                };
+                plot::psnr_plot(
+                    &args.out.join(&png),
+                    &format!("{name}, {distance} radii, {size}: PSNR against bytes"),
+                    &[
+                        ("ours (statistical points)", line("ours")),
+                        ("QSplat", line("QSplat")),
+                    ],
+                )?;
+                curves.push(CurveRun {
+                    model: name.clone(),
+                    distance,
+                    size: size.into(),
+                    points,
+                    csv,
+                    png,
+                });
+            }
+        }
     }
     let info = RunInfo {
         command: if args.quick {
@@ -215,7 +281,7 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
         machine: machine(),
     };
     let report = args.out.join("report.md");
-    std::fs::write(&report, markdown::report(&runs, &info))
+    std::fs::write(&report, markdown::report(&runs, &curves, &info))
         .with_context(|| format!("writing {}", report.display()))?;
     Ok(report)
 }

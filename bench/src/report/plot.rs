@@ -144,3 +144,81 @@ pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> an
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// Writes `path` (PNG): image PSNR against KB, one line per system (`(label, points)`).
+pub fn psnr_plot(
+    path: &Path,
+    title: &str,
+    lines: &[(&str, Vec<(f64, f64)>)],
+) -> anyhow::Result<()> {
+    fonts();
+    let colors = [
+        RGBColor(200, 40, 40),
+        RGBColor(40, 80, 200),
+        RGBColor(60, 160, 60),
+    ];
+    let all = lines.iter().flat_map(|(_, p)| p.iter());
+    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in all {
+        x_lo = x_lo.min(x);
+        x_hi = x_hi.max(x);
+        y_lo = y_lo.min(y);
+        y_hi = y_hi.max(y);
+    }
+    anyhow::ensure!(
+        x_lo < x_hi && x_lo > 0.0 && y_lo.is_finite() && y_hi.is_finite(),
+        "nothing to plot for {title}"
+    );
+    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
+    root.fill(&WHITE).context("plot background")?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d(
+            (x_lo * 0.8..x_hi * 1.25).log_scale(),
+            (y_lo - 1.0)..(y_hi + 1.0),
+        )
+        .context("plot axes")?;
+    chart
+        .configure_mesh()
+        .x_desc("KB to converge, from scratch")
+        .y_desc("image PSNR against the mesh (dB)")
+        .label_style(("sans-serif", 15))
+        .light_line_style(WHITE)
+        .bold_line_style(BLACK.mix(0.12))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .draw()
+        .context("plot grid")?;
+    for (i, (label, points)) in lines.iter().enumerate() {
+        let color = colors[i % colors.len()];
+        let mut sorted = points.clone();
+        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        chart
+            .draw_series(LineSeries::new(
+                sorted.iter().copied(),
+                color.stroke_width(2),
+            ))
+            .context("plot line")?
+            .label(label.to_string())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(sorted.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .context("plot points")?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .context("plot legend")?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
