@@ -78,18 +78,20 @@ fn series(rows: &[SweepRow], peer: &str) -> Vec<Series> {
     out
 }
 
+/// (x_lo, x_hi, y_lo, y_hi) over every point of `lines`.
+fn extent<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64, f64, f64) {
+    let mut e = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in points {
+        e = (e.0.min(x), e.1.max(x), e.2.min(y), e.3.max(y));
+    }
+    e
+}
+
 /// Writes `path` (PNG): KB to converge from scratch against distance.
 pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> anyhow::Result<()> {
     fonts();
     let lines = series(rows, peer);
-    let all = lines.iter().flat_map(|s| s.points.iter());
-    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in all {
-        x_lo = x_lo.min(x);
-        x_hi = x_hi.max(x);
-        y_lo = y_lo.min(y);
-        y_hi = y_hi.max(y);
-    }
+    let (x_lo, x_hi, y_lo, y_hi) = extent(lines.iter().flat_map(|s| s.points.iter()));
     anyhow::ensure!(x_lo < x_hi && y_lo > 0.0, "nothing to plot for {title}");
     let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
     root.fill(&WHITE).context("plot background")?;

@@ -7,7 +7,7 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 use cas_protocol::msg::{
-    ClientMsg, ErrorCode, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View,
+    ClientMsg, ErrorCode, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View, encode_server,
     encode_update_packed,
 };
 use tokio::sync::watch;
@@ -139,16 +139,7 @@ impl<T: Transport> Session<T> {
 
     /// Sends one message; a failed send means the peer is gone.
     async fn send(&mut self, msg: &ServerMsg) -> Result<(), SendError> {
-        match self.transport.send(msg).await {
-            Ok(bytes) => {
-                self.state.metrics.add_sent(bytes);
-                Ok(())
-            }
-            Err(e) => {
-                tracing::debug!(peer = %self.peer, "send failed: {e}");
-                Err(e)
-            }
-        }
+        self.send_payload(encode_server(msg)?).await
     }
 
     /// Sends one encoded message.
