@@ -280,12 +280,14 @@ fn killed_server_shows_reconnecting_and_resumes_without_resending_nodes() {
         "no node record was sent again"
     );
     // The new connection carried the startup phase (ModelInfo with codebooks) and empty
-    // Updates, not the cut: less than the first connection minus its node records.
-    let startup = first.bytes_received - first.payload_bytes;
+    // Updates, not the cut. Updates travel packed, so the first connection's bytes cannot be
+    // split into startup and records; the cut it carried is most of them, and a resume that
+    // re-sent it would cost about as much again.
     assert!(
-        resumed.connection_bytes_received < startup + 4096,
-        "resume cost {} B, the first startup {startup} B",
-        resumed.connection_bytes_received
+        resumed.connection_bytes_received * 5 < first.bytes_received,
+        "resume cost {} B, the first connection {} B",
+        resumed.connection_bytes_received,
+        first.bytes_received
     );
     let resent = server.metric("cas_bytes_sent_total");
     println!(
