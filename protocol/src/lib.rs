@@ -17,6 +17,7 @@ pub mod prng;
 pub mod quant;
 pub mod sobol;
 pub mod sp;
+pub mod varint;
 pub mod view;
 
 pub use codebook::Codebooks;

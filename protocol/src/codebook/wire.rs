@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::grid::{grid_code, grid_value};
 use super::{Codebooks, MAX_SIGMA_C_CLASSES, MAX_SIGMA_N_CLASSES, MAX_SIGMA_P_CLASSES};
+use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 
 const RAW: u8 = 0;
 const GRID: u8 = 1;
@@ -19,22 +20,6 @@ const MAX_BLOB_BYTES: usize =
 /// The serialized form of [`Codebooks`].
 #[derive(Clone, Serialize, Deserialize)]
 pub struct CodebooksWire(Vec<u8>);
-
-fn put_varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn zigzag(v: i64) -> u64 {
-    ((v << 1) ^ (v >> 63)) as u64
-}
-
-fn unzigzag(v: u64) -> i64 {
-    ((v >> 1) as i64) ^ -((v & 1) as i64)
-}
 
 fn grid_codes<const D: usize>(book: &[[f32; D]]) -> Option<Vec<[i32; D]>> {
     book.iter()
@@ -114,29 +99,27 @@ pub enum CodebookWireError {
     Trailing(usize),
 }
 
-struct Reader<'a>(&'a [u8]);
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
 
 impl Reader<'_> {
     fn varint(&mut self) -> Result<u64, CodebookWireError> {
-        let mut v = 0u64;
-        for shift in (0..64).step_by(7) {
-            let (&b, rest) = self.0.split_first().ok_or(CodebookWireError::Truncated)?;
-            self.0 = rest;
-            v |= u64::from(b & 0x7f) << shift;
-            if b & 0x80 == 0 {
-                return Ok(v);
-            }
-        }
-        Err(CodebookWireError::OutOfRange)
+        read_varint(self.bytes, &mut self.pos).map_err(|e| match e {
+            crate::varint::VarintError::Truncated => CodebookWireError::Truncated,
+            crate::varint::VarintError::Overflow => CodebookWireError::OutOfRange,
+        })
     }
 
     fn f32(&mut self) -> Result<f32, CodebookWireError> {
-        let (head, rest) = self
-            .0
-            .split_first_chunk::<4>()
+        let end = self.pos + 4;
+        let head = self
+            .bytes
+            .get(self.pos..end)
             .ok_or(CodebookWireError::Truncated)?;
-        self.0 = rest;
-        Ok(f32::from_le_bytes(*head))
+        self.pos = end;
+        Ok(f32::from_le_bytes([head[0], head[1], head[2], head[3]]))
     }
 }
 
@@ -179,7 +162,10 @@ impl TryFrom<CodebooksWire> for Codebooks {
         }
         let body = miniz_oxide::inflate::decompress_to_vec_with_limit(deflated, MAX_BLOB_BYTES)
             .map_err(|_| CodebookWireError::Inflate)?;
-        let mut r = Reader(&body);
+        let mut r = Reader {
+            bytes: &body,
+            pos: 0,
+        };
         let mut lens = [0usize; 3];
         for (slot, max) in lens.iter_mut().zip([
             MAX_SIGMA_P_CLASSES,
@@ -197,7 +183,7 @@ impl TryFrom<CodebooksWire> for Codebooks {
             sigma_n: read_book(&mut r, lens[1], format)?,
             sigma_c: read_book(&mut r, lens[2], format)?,
         };
-        match r.0.len() {
+        match body.len() - r.pos {
             0 => Ok(books),
             extra => Err(CodebookWireError::Trailing(extra)),
         }

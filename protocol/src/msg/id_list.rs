@@ -7,6 +7,7 @@ use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::node_id::NodeId;
+use crate::varint::{VarintError, put_varint, read_varint};
 
 pub fn serialize<S: Serializer>(ids: &[NodeId], serializer: S) -> Result<S::Ok, S::Error> {
     let mut sorted: Vec<u64> = ids.iter().map(|id| id.0).collect();
@@ -14,13 +15,8 @@ pub fn serialize<S: Serializer>(ids: &[NodeId], serializer: S) -> Result<S::Ok, 
     let mut bytes = Vec::with_capacity(sorted.len() * 2);
     let mut prev = 0u64;
     for id in sorted {
-        let mut gap = id - prev;
+        put_varint(&mut bytes, id - prev);
         prev = id;
-        while gap >= 0x80 {
-            bytes.push((gap as u8) | 0x80);
-            gap >>= 7;
-        }
-        bytes.push(gap as u8);
     }
     bytes.serialize(serializer)
 }
@@ -28,23 +24,16 @@ pub fn serialize<S: Serializer>(ids: &[NodeId], serializer: S) -> Result<S::Ok, 
 pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<NodeId>, D::Error> {
     let bytes = Vec::<u8>::deserialize(deserializer)?;
     let mut ids = Vec::new();
-    let (mut prev, mut gap, mut shift) = (0u64, 0u64, 0u32);
-    for b in bytes.iter().copied() {
-        if shift >= 64 || (shift == 63 && b & 0x7f > 1) {
-            return Err(D::Error::custom("a node id gap is longer than 64 bits"));
-        }
-        gap |= u64::from(b & 0x7f) << shift;
-        shift += 7;
-        if b & 0x80 == 0 {
-            prev = prev
-                .checked_add(gap)
-                .ok_or_else(|| D::Error::custom("node ids overflow 64 bits"))?;
-            ids.push(NodeId(prev));
-            (gap, shift) = (0, 0);
-        }
-    }
-    if shift != 0 {
-        return Err(D::Error::custom("the node id list ends inside a gap"));
+    let (mut prev, mut pos) = (0u64, 0usize);
+    while pos < bytes.len() {
+        let gap = read_varint(&bytes, &mut pos).map_err(|e| match e {
+            VarintError::Truncated => D::Error::custom("the node id list ends inside a gap"),
+            VarintError::Overflow => D::Error::custom("a node id gap is longer than 64 bits"),
+        })?;
+        prev = prev
+            .checked_add(gap)
+            .ok_or_else(|| D::Error::custom("node ids overflow 64 bits"))?;
+        ids.push(NodeId(prev));
     }
     Ok(ids)
 }

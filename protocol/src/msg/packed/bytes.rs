@@ -1,14 +1,9 @@
-//! Byte-level helpers of the packed formats: LEB128 varints and a bounds-checked reader whose every failure is a [`PackError`].
+//! A bounds-checked reader over one packed body whose every failure is a [`PackError`].
 
 use super::PackError;
+use crate::varint::{VarintError, read_varint};
 
-pub(super) fn put_varint(out: &mut Vec<u8>, mut value: u64) {
-    while value >= 0x80 {
-        out.push((value as u8) | 0x80);
-        value >>= 7;
-    }
-    out.push(value as u8);
-}
+pub(super) use crate::varint::put_varint;
 
 /// A cursor over one packed body.
 pub(super) struct Reader<'a> {
@@ -46,19 +41,10 @@ impl<'a> Reader<'a> {
     }
 
     pub fn varint(&mut self) -> Result<u64, PackError> {
-        let mut value = 0u64;
-        for shift in (0..64).step_by(7) {
-            let b = self.byte()?;
-            let part = u64::from(b & 0x7f);
-            if shift == 63 && part > 1 {
-                return Err(PackError::VarintOverflow);
-            }
-            value |= part << shift;
-            if b & 0x80 == 0 {
-                return Ok(value);
-            }
-        }
-        Err(PackError::VarintOverflow)
+        read_varint(self.bytes, &mut self.pos).map_err(|e| match e {
+            VarintError::Truncated => PackError::Truncated,
+            VarintError::Overflow => PackError::VarintOverflow,
+        })
     }
 
     /// A varint that counts items each taking at least `min_bytes` of what is left (or, with
@@ -89,20 +75,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn varints_round_trip_and_refuse_overflow() {
-        let values = [0u64, 1, 127, 128, 300, 1 << 35, u64::MAX];
-        let mut out = Vec::new();
-        for v in values {
-            put_varint(&mut out, v);
-        }
-        let mut r = Reader::new(&out);
-        for v in values {
-            assert_eq!(r.varint().expect("varint"), v);
-        }
-        assert!(r.finish().is_ok());
-        let eleven = [0xffu8; 11];
+    fn varint_failures_are_pack_errors() {
         assert_eq!(
-            Reader::new(&eleven).varint(),
+            Reader::new(&[0xff; 11]).varint(),
             Err(PackError::VarintOverflow)
         );
         assert_eq!(Reader::new(&[0x80]).varint(), Err(PackError::Truncated));
