@@ -79,20 +79,21 @@ pub fn encode_server(msg: &ServerMsg) -> Result<Vec<u8>, EncodeError> {
 /// `update` packed for a client that asked for packed Updates; plain when it cannot be packed
 /// or packing would not make it smaller.
 pub fn encode_update_packed(update: Update, layout: RecordLayout) -> Result<Vec<u8>, EncodeError> {
-    let msg = ServerMsg::Update(update);
-    let plain = encode_server(&msg)?;
-    let ServerMsg::Update(update) = &msg else {
-        return Ok(plain);
+    let packed = pack_update(&update, layout);
+    let wire = match &packed {
+        Some(p) => Some(encode(&ServerWireRef::Packed(p))?),
+        None => None,
     };
-    match pack_update(update, layout) {
-        Some(packed) if packed.len() + 8 < plain.len() => {
-            let wire = encode(&ServerWireRef::Packed(&packed))?;
-            Ok(if wire.len() < plain.len() {
-                wire
-            } else {
-                plain
-            })
-        }
+    // The plain form carries every record byte and at least a byte per op: when the packed
+    // wire is clearly below that, the plain encoding need not be made to know it loses.
+    let plain_at_least = update.payload_bytes() + update.ops.len();
+    let wire = match wire {
+        Some(w) if w.len() + 8 < plain_at_least => return Ok(w),
+        other => other,
+    };
+    let plain = encode_server(&ServerMsg::Update(update))?;
+    match (packed, wire) {
+        (Some(p), Some(w)) if p.len() + 8 < plain.len() && w.len() < plain.len() => Ok(w),
         _ => Ok(plain),
     }
 }
