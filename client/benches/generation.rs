@@ -129,7 +129,13 @@ fn main() {
     for (id, n) in &nodes {
         let _ = gpu.renderer.nodes().insert(*id, n);
     }
-    const FRAMES: u32 = 8;
+    // `cargo bench` passes --bench; under `cargo test --all-targets` (CI) one frame per path
+    // shows the bench still runs without spending minutes of lavapipe time.
+    let frames: u32 = if std::env::args().any(|a| a == "--bench") {
+        8
+    } else {
+        1
+    };
     // Generation alone (no drawing): the compute pass against CPU generation + upload.
     for generation in [Generation::Gpu, Generation::Cpu] {
         let s = RenderSettings {
@@ -154,17 +160,17 @@ fn main() {
         }
         let (mut upload, mut points) = (0, 0);
         let t = Instant::now();
-        for _ in 0..FRAMES {
+        for _ in 0..frames {
             let st = frame(&mut gpu.renderer);
             upload += st.uploaded_node_bytes + st.uploaded_point_bytes;
             points = st.generated_points.unwrap_or(0);
         }
-        let dt = t.elapsed().as_secs_f64() / f64::from(FRAMES);
+        let dt = t.elapsed().as_secs_f64() / f64::from(frames);
         println!(
             "{generation:?} generation only: {:.1} ms/frame, {:.1} M points/s, {points} points, upload {} B/frame",
             dt * 1e3,
             points as f64 / dt / 1e6,
-            upload / u64::from(FRAMES)
+            upload / u64::from(frames)
         );
     }
     for generation in [Generation::Gpu, Generation::VertexPulling, Generation::Cpu] {
@@ -177,12 +183,12 @@ fn main() {
         let mut upload = 0;
         let mut drawn = 0;
         let t = Instant::now();
-        for _ in 0..FRAMES {
+        for _ in 0..frames {
             let (_, st) = gpu.render_image(&camera(), VIEWPORT, &s).expect("render");
             upload += st.uploaded_node_bytes + st.uploaded_point_bytes;
             drawn = st.generated_points.unwrap_or(0);
         }
-        let dt = t.elapsed().as_secs_f64() / f64::from(FRAMES);
+        let dt = t.elapsed().as_secs_f64() / f64::from(frames);
         println!(
             "{generation:?} generation at {}x{}: {:.1} ms/frame (incl. read-back), {:.1} M points/s, {} points, upload {} B/frame (first frame {} B of node records)",
             VIEWPORT[0],
@@ -190,7 +196,7 @@ fn main() {
             dt * 1e3,
             drawn as f64 / dt / 1e6,
             drawn,
-            upload / u64::from(FRAMES),
+            upload / u64::from(frames),
             first.uploaded_node_bytes
         );
     }

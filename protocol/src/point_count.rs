@@ -47,8 +47,25 @@ pub const QUASI_POINTS_TABLE: [([u8; 3], u32); 20] = [
 /// Most points any node gets from the table.
 pub const MAX_POINTS_PER_NODE: u32 = 54;
 
-/// Largest factor [`point_size_scale`] grows a point by: past 8× (a node over 32 px on
-/// screen, i.e. a leaf seen from far too close) the squares would only turn into blocks.
+/// Most points a magnified node gets (nodes past 4 px, [`point_draw`]); past it the points
+/// grow instead. It bounds a close-up's cost: with 1,024 (the quasi table's length) the bunny
+/// at 1.5 radii in 1024² drew 2.1 M points for +0.3–0.6 dB over 256 (0.5 M points).
+pub const MAX_MAGNIFIED_POINTS: u32 = 256;
+
+// Every magnified point has its own quasi sample.
+const _: () =
+    assert!(MAX_MAGNIFIED_POINTS as usize <= crate::generate::unit_sample::QUASI_TABLE_LEN);
+
+/// How many times the table's 4 px density of points a magnified node gets. The table's own
+/// density leaves pepper holes once every node is past 4 px (a converged close-up): its
+/// points are Gaussian, sparse at the rim where neighbouring nodes meet. Measured with
+/// `cas-bench sweep --reference` on the bunny, armadillo and Venus from 1.2 to 6 radii at
+/// 512², 1024² and 1920×1080: density 1 leaves up to 0.6 % of the surface as holes, 2 up to
+/// 0.14 %, 3 at most 0.07 %.
+pub const MAGNIFIED_DENSITY: f32 = 3.0;
+
+/// Largest factor [`point_draw`] grows a point by, once a node has [`MAX_MAGNIFIED_POINTS`]:
+/// a node some 60 px across or more (a leaf seen from far too close).
 pub const MAX_POINT_SIZE_SCALE: f32 = 8.0;
 
 /// The table as a dense cube indexed by `[α¹−1][α²−1][α³−1]` (only sorted triples are set).
@@ -85,33 +102,52 @@ pub fn points_for_extents(alpha_px: [f32; 3]) -> u32 {
         .unwrap_or(MAX_POINTS_PER_NODE)
 }
 
-/// Factor by which a node's points are drawn larger than the base 1.8 px so that the table's
-/// count, clamped at α = 4, still covers a node whose extents exceed 4 px (§3.2.4 only
-/// tabulates up to 4 px; a leaf seen close up cannot split further).
+/// How one node is drawn this frame: [`PointDraw::count`] points, each
+/// [`PointDraw::size_scale`] times the base 1.8 px.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointDraw {
+    pub count: u32,
+    pub size_scale: f32,
+}
+
+/// Points and point size for a node whose screen extents are `extents_px` (any order).
 ///
-/// The rule is `min(max(1, α¹/4), max(1, 2α²/1.8))`, capped at [`MAX_POINT_SIZE_SCALE`]
-/// (α¹ ≥ α² the two largest extents):
-/// - with the count fixed at the clamped row, the sample pattern along axis i is stretched by
-///   `αⁱ / min(αⁱ, 4)`, so the gaps between neighbouring points grow by that factor along that
-///   axis. Points are isotropic squares, so the square must grow by the *largest* stretch,
-///   α¹/4. The area-based alternative (√ of the ellipse area α¹α²π per point relative to the
-///   4 px case, `√(max(1, α¹/4)·max(1, α²/4))`) is the same for round nodes but only the
-///   geometric mean of the stretches for an elongated one (α = 12, 3 px: √3 instead of 3),
-///   which leaves gaps along its long axis: on the bunny at 1024² (fitted and 0.6× closer) it
-///   left 1.8 % of the surface as holes, this rule 0.2–0.5 % (fixed 1.8 px points: 47–51 %;
-///   render_bunny's close-up test);
-/// - but a square never grows wider than the node itself across its narrow axis (2α², the
-///   node's full width at γσ), so a thin, long node (a stray leaf of two or three scan points,
-///   α = 30, 1, 1 px) stays a dotted line of small squares instead of a row of 14 px blocks.
+/// Up to 4 px this is Table 3.1 at the base size. Past it (§3.2.4 tabulates no more; a leaf
+/// seen close up cannot split further) the count grows with the node's projected area,
+/// `table(clamped) · max(1, α¹/4) · max(1, α²/4) · MAGNIFIED_DENSITY` (α¹ ≥ α² the two
+/// largest extents), so the density of 1.8 px points per pixel is a
+/// fixed multiple of what the table gives a 4 px node, and every point stays inside the node's
+/// Gaussian footprint: a magnified node is drawn with more small points, never as a few large
+/// squares. Only past [`MAX_MAGNIFIED_POINTS`] do the points grow, by the square root of the
+/// shortfall (area per point), capped at [`MAX_POINT_SIZE_SCALE`] and never wider than the
+/// node is across its narrow axis (2α² at γσ, so a thin stray leaf stays a line).
 ///
-/// Exactly 1 for every node the table covers (α¹ ≤ 4), so those render as before. Any order
-/// of the extents; NaN extents count as 0 and +∞ gives the cap.
-pub fn point_size_scale(extents_px: [f32; 3]) -> f32 {
+/// The f32 operations are mirrored by `magnified_draw` in the client's cull.wgsl; keep them
+/// in the same order. NaN extents count as 0 for the growth and +∞ gives the caps.
+pub fn point_draw(extents_px: [f32; 3]) -> PointDraw {
+    let table = points_for_extents(extents_px);
     let mut a = extents_px.map(|x| if x.is_nan() { 0.0 } else { x });
     a.sort_unstable_by(|x, y| y.total_cmp(x));
-    let stretch = a[0] / MAX_EXTENT_PX as f32;
-    let node_width = 2.0 * a[1] / POINT_DIAMETER_PX;
-    stretch.min(node_width).clamp(1.0, MAX_POINT_SIZE_SCALE)
+    let grow = |alpha: f32| (alpha / MAX_EXTENT_PX as f32).max(1.0);
+    let density = if a[0] > MAX_EXTENT_PX as f32 {
+        MAGNIFIED_DENSITY
+    } else {
+        1.0
+    };
+    let wanted = table as f32 * grow(a[0]) * grow(a[1]) * density;
+    let count = wanted.ceil().min(MAX_MAGNIFIED_POINTS as f32) as u32;
+    let shortfall = (wanted / count as f32).sqrt();
+    let node_width = (2.0 * a[1] / POINT_DIAMETER_PX).max(1.0);
+    let size_scale = shortfall.min(node_width).clamp(1.0, MAX_POINT_SIZE_SCALE);
+    PointDraw { count, size_scale }
+}
+
+/// The thesis' rule, for comparison: Table 3.1's count clamped at 4 px, at the base size.
+pub fn table_draw(extents_px: [f32; 3]) -> PointDraw {
+    PointDraw {
+        count: points_for_extents(extents_px),
+        size_scale: 1.0,
+    }
 }
 
 /// Screen extents `αⁱ = γσ_pⁱ·F/z` in pixels of a node at depth `depth` (view-space distance
@@ -124,9 +160,9 @@ pub fn screen_extents_px(sigma_p: Vec3, focal_px: f32, depth: f32) -> [f32; 3] {
     (sigma_p * (GAMMA * focal_px / depth)).to_array()
 }
 
-/// Points for `node` at `depth` with focal length `focal_px` (pixels).
+/// Points for `node` at `depth` with focal length `focal_px` (pixels), by [`point_draw`].
 pub fn points_for_node(node: &SpNode, focal_px: f32, depth: f32) -> u32 {
-    points_for_extents(screen_extents_px(node.sigma_p, focal_px, depth))
+    point_draw(screen_extents_px(node.sigma_p, focal_px, depth)).count
 }
 
 #[cfg(test)]
@@ -164,42 +200,90 @@ mod tests {
     }
 
     #[test]
-    fn point_size_scale_grows_past_the_table() {
-        // Everything the table covers keeps the base size.
-        for ([a, b, c], _) in QUASI_POINTS_TABLE {
+    fn magnified_nodes_get_more_points_not_larger_ones() {
+        // Everything the table covers is the table at the base size.
+        for ([a, b, c], n) in QUASI_POINTS_TABLE {
+            let e = [f32::from(a), f32::from(b), f32::from(c)];
             assert_eq!(
-                point_size_scale([f32::from(a), f32::from(b), f32::from(c)]),
-                1.0
+                point_draw(e),
+                PointDraw {
+                    count: n,
+                    size_scale: 1.0
+                }
             );
+            assert_eq!(table_draw(e), point_draw(e));
         }
-        assert_eq!(point_size_scale([0.0; 3]), 1.0);
-        assert_eq!(point_size_scale([-5.0, 0.5, 3.99]), 1.0);
-        // Beyond 4 px the largest extent decides, in any order.
-        assert_eq!(point_size_scale([6.0, 2.0, 1.0]), 1.5);
-        assert_eq!(point_size_scale([1.0, 16.0, 12.0]), 4.0);
-        assert_eq!(point_size_scale([12.0, 3.0, 0.5]), 3.0);
-        // ... unless the square would outgrow the node's width 2α² across.
-        assert_eq!(point_size_scale([30.0, 0.9, 0.1]), 1.0);
-        assert!((point_size_scale([30.0, 1.8, 0.1]) - 2.0).abs() < 1e-6);
-        assert!((point_size_scale([0.1, 2.7, 20.0]) - 3.0).abs() < 1e-6);
-        // Continuous at the table's edge, monotone, capped.
-        assert_eq!(point_size_scale([4.0, 4.0, 4.0]), 1.0);
-        assert!(point_size_scale([4.01, 4.0, 1.0]) > 1.0);
-        let mut last = 0.0;
-        for i in 0..400 {
-            let s = point_size_scale([i as f32 * 0.1, 20.0, 1.0]);
-            assert!(s >= last);
-            last = s;
+        assert_eq!(
+            point_draw([0.0; 3]),
+            PointDraw {
+                count: 1,
+                size_scale: 1.0
+            }
+        );
+        // Past 4 px the count grows with the projected area, at MAGNIFIED_DENSITY times the
+        // table's density, in any order of the extents.
+        assert_eq!(MAGNIFIED_DENSITY, 3.0);
+        assert_eq!(point_draw([8.0, 4.0, 1.0]).count, 26 * 2 * 3);
+        assert_eq!(point_draw([1.0, 4.0, 8.0]).count, 26 * 2 * 3);
+        assert_eq!(point_draw([12.0, 3.0, 0.5]).count, 12 * 3 * 3);
+        assert_eq!(point_draw([12.0, 3.0, 0.5]).size_scale, 1.0);
+        // Points per pixel of projected area are a fixed multiple of a 4 px node's.
+        for alpha in [5.0f32, 6.0, 7.0] {
+            let d = point_draw([alpha, alpha, 0.5]);
+            let per_px = d.count as f32 / (alpha * alpha);
+            let want = MAGNIFIED_DENSITY * 26.0 / 16.0;
+            assert!((per_px - want).abs() < 0.1, "{alpha}: {per_px}");
+            assert_eq!(d.size_scale, 1.0);
         }
-        assert_eq!(point_size_scale([32.0, 32.0, 1.0]), MAX_POINT_SIZE_SCALE);
-        assert_eq!(point_size_scale([1e9, 1e9, 1.0]), MAX_POINT_SIZE_SCALE);
-        assert_eq!(point_size_scale([f32::INFINITY; 3]), MAX_POINT_SIZE_SCALE);
-        assert_eq!(point_size_scale([f32::NAN, 8.0, 8.0]), 2.0);
-        assert_eq!(point_size_scale([f32::NAN; 3]), 1.0);
-        // The scaled 1.8 px square spans the same share of the node as at 4 px.
-        let alpha = 4.0 * 2.5;
-        let s = point_size_scale([alpha, alpha, 0.1]);
-        assert!((s * POINT_DIAMETER_PX / alpha - POINT_DIAMETER_PX / 4.0).abs() < 1e-6);
+        // A thin stray leaf is a line of base-size points, not a row of blocks.
+        let stray = point_draw([30.0, 1.0, 1.0]);
+        assert_eq!(
+            stray,
+            PointDraw {
+                count: 90,
+                size_scale: 1.0
+            }
+        );
+        // Monotone in every extent.
+        let mut last = 0;
+        for i in 0..600 {
+            let d = point_draw([i as f32 * 0.1, 20.0, 1.0]);
+            assert!(d.count >= last);
+            last = d.count;
+        }
+        // Past the quasi table the points grow by the area shortfall, capped.
+        let big = point_draw([16.0, 16.0, 1.0]);
+        assert_eq!(big.count, MAX_MAGNIFIED_POINTS);
+        let want = (26.0 * 4.0 * 4.0 * 3.0 / MAX_MAGNIFIED_POINTS as f32).sqrt();
+        assert!((big.size_scale - want).abs() < 1e-5);
+        let huge = point_draw([1e9, 1e9, 1.0]);
+        assert_eq!(
+            huge,
+            PointDraw {
+                count: MAX_MAGNIFIED_POINTS,
+                size_scale: MAX_POINT_SIZE_SCALE
+            }
+        );
+        assert_eq!(point_draw([f32::INFINITY; 3]), huge);
+        // Never wider than the node across: a long thin leaf past the cap stays thin.
+        let needle = point_draw([1e6, 2.7, 0.1]);
+        assert_eq!(needle.count, MAX_MAGNIFIED_POINTS);
+        assert!((needle.size_scale - 3.0).abs() < 1e-5);
+        // NaN counts as the largest class for the table but as 0 for the growth.
+        assert_eq!(
+            point_draw([f32::NAN, 6.0, 4.0]),
+            PointDraw {
+                count: 54 * 3 * 3 / 2,
+                size_scale: 1.0
+            }
+        );
+        assert_eq!(
+            point_draw([f32::NAN; 3]),
+            PointDraw {
+                count: 54,
+                size_scale: 1.0
+            }
+        );
     }
 
     #[test]

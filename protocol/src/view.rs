@@ -8,7 +8,7 @@
 use glam::{Mat4, Vec3, Vec4};
 
 use crate::msg::Camera;
-use crate::point_count::{GAMMA, points_for_extents};
+use crate::point_count::{GAMMA, point_draw};
 use crate::sp::SpNode;
 
 /// A visible node whose largest screen extent α¹ is above this many pixels is split (§5.2.3).
@@ -391,10 +391,12 @@ impl ViewGeometry {
         }
     }
 
-    /// Points the client generates for the node: 0 when culled, else Table 3.1.
+    /// Points the client generates for the node: 0 outside the frustum, else Table 3.1, grown
+    /// past 4 px by [`point_draw`]. Back-facing nodes count: the default client draws them (they fill the thinned rims of
+    /// the front surface's nodes along occluding contours).
     pub fn points_to_generate(&self, b: &NodeBounds) -> u32 {
-        if self.visibility(b).is_visible() {
-            points_for_extents(self.extents_px(b))
+        if b.is_finite() && self.sphere_in_frustum(b.center, b.radius()) {
+            point_draw(self.extents_px(b)).count
         } else {
             0
         }

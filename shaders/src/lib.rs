@@ -5,7 +5,7 @@
 
 pub mod types;
 
-/// Point generation: cull, Table 3.1 count, atomic allocation, §3.2.2 sampling.
+/// Point generation: cull, Table 3.1 count (grown past 4 px), atomic allocation, §3.2.2 sampling.
 pub const GENERATE: &str = concat!(
     include_str!("../wgsl/common.wgsl"),
     include_str!("../wgsl/cull.wgsl"),

@@ -36,8 +36,9 @@ pub const SAMPLE_MODE_PSEUDO: u32 = 1;
 pub const FLAG_BACKFACE_CULL: u32 = 1;
 pub const FLAG_WRITE_POINTS: u32 = 2;
 pub const FLAG_TWO_SIDED: u32 = 4;
-/// Every point at the base size, even for nodes past 4 px (no `point_size_scale`).
-pub const FLAG_FIXED_POINT_SIZE: u32 = 8;
+/// Nodes past 4 px drawn as the thesis did: Table 3.1's 4 px count at the base size (no
+/// growth by `cas_protocol::point_count::point_draw`).
+pub const FLAG_TABLE_POINTS: u32 = 8;
 
 /// `GpuNode.flags` bits.
 pub const NODE_OCCUPIED: u32 = 1;
@@ -82,6 +83,20 @@ pub struct GpuPoint {
 /// `cas_protocol::point_count::MAX_POINT_SIZE_SCALE` (checked by cas-client) and to
 /// `POINT_SCALE_MAX` in sprite.wgsl (checked by the naga test).
 pub const POINT_SCALE_MAX: f32 = 8.0;
+
+/// Most points a magnified node gets: `MAX_MAGNIFIED_POINTS` in cull.wgsl (checked by the
+/// naga test) and in `cas_protocol::point_count` (checked by cas-client).
+pub const MAX_MAGNIFIED_POINTS: f32 = 256.0;
+
+/// `MAX_POINTS` in pull.wgsl (checked by the naga test): the points per node the
+/// vertex-pulling draw has vertices for, six each. Table 3.1's largest count: every node pays
+/// this many vertex invocations every frame, so the pull path stays at the thesis' cost and
+/// draws magnified nodes as fewer, larger points.
+pub const PULL_MAX_POINTS: u32 = 54;
+
+/// `MAGNIFIED_DENSITY` in cull.wgsl, equal to `cas_protocol::point_count::MAGNIFIED_DENSITY`
+/// (checked by cas-client and the naga test).
+pub const MAGNIFIED_DENSITY: f32 = 3.0;
 
 /// The fourth colour byte for a point-size scale in 1..=[`POINT_SCALE_MAX`]:
 /// `(scale − 1)/(max − 1)` as unorm8, so the common scale 1 is exactly 0 and steps are

@@ -71,28 +71,70 @@ fn host_mirrors_match_wgsl_layouts() {
     assert_eq!(found.len(), expected.len(), "structs seen: {found:?}");
 }
 
-/// The point-size scale's range is the same number in WGSL and on the host, so the fourth
-/// colour byte of a point means the same size on every path.
-#[test]
-fn point_scale_max_matches_the_host() {
+/// Every module that declares the f32 constant `name` gives it the host's `value`; returns
+/// how many do.
+fn f32_constant_modules(name: &str, value: f32) -> usize {
     let mut seen = 0;
-    for (name, source) in cas_shaders::MODULES {
+    for (module_name, source) in cas_shaders::MODULES {
         let module = naga::front::wgsl::parse_str(source).expect("parse");
         for (_, c) in module.constants.iter() {
-            if c.name.as_deref() != Some("POINT_SCALE_MAX") {
+            if c.name.as_deref() != Some(name) {
                 continue;
             }
             match module.global_expressions[c.init] {
                 naga::Expression::Literal(naga::Literal::F32(v)) => {
-                    assert_eq!(v, cas_shaders::types::POINT_SCALE_MAX, "{name}");
+                    assert_eq!(v, value, "{module_name}: {name}");
                     seen += 1;
                 }
-                ref e => panic!("{name}: POINT_SCALE_MAX is {e:?}"),
+                ref e => panic!("{module_name}: {name} is {e:?}"),
             }
         }
     }
+    seen
+}
+
+/// The point-size scale's range is the same number in WGSL and on the host, so the fourth
+/// colour byte of a point means the same size on every path.
+#[test]
+fn point_scale_max_matches_the_host() {
+    let seen = f32_constant_modules("POINT_SCALE_MAX", cas_shaders::types::POINT_SCALE_MAX);
     // generate, points and pull include sprite.wgsl.
     assert!(seen >= 3, "POINT_SCALE_MAX seen in {seen} modules");
+}
+
+/// Magnified nodes grow to the same count on the GPU as on the host.
+#[test]
+fn magnified_point_cap_matches_the_host() {
+    let seen = f32_constant_modules(
+        "MAX_MAGNIFIED_POINTS",
+        cas_shaders::types::MAX_MAGNIFIED_POINTS,
+    );
+    // generate and pull include cull.wgsl.
+    assert!(seen >= 2, "MAX_MAGNIFIED_POINTS seen in {seen} modules");
+    let seen = f32_constant_modules("MAGNIFIED_DENSITY", cas_shaders::types::MAGNIFIED_DENSITY);
+    assert!(seen >= 2, "MAGNIFIED_DENSITY seen in {seen} modules");
+}
+
+/// The vertex-pulling draw issues as many vertices per node as pull.wgsl expects.
+#[test]
+fn pull_point_count_matches_the_host() {
+    let source = cas_shaders::MODULES
+        .iter()
+        .find(|(name, _)| name.contains("pull"))
+        .map(|(_, s)| *s)
+        .expect("pull module");
+    let module = naga::front::wgsl::parse_str(source).expect("parse");
+    let value = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some("MAX_POINTS"))
+        .map(|(_, c)| &module.global_expressions[c.init]);
+    match value {
+        Some(naga::Expression::Literal(naga::Literal::U32(v))) => {
+            assert_eq!(*v, cas_shaders::types::PULL_MAX_POINTS);
+        }
+        other => panic!("pull.wgsl MAX_POINTS is {other:?}"),
+    }
 }
 
 #[test]

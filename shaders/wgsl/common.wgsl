@@ -27,7 +27,7 @@ struct Frame {
 const FLAG_BACKFACE_CULL: u32 = 1u;
 const FLAG_WRITE_POINTS: u32 = 2u;
 const FLAG_TWO_SIDED: u32 = 4u;
-const FLAG_FIXED_POINT_SIZE: u32 = 8u;
+const FLAG_TABLE_POINTS: u32 = 8u;
 
 // GpuNode.flags bits.
 const NODE_OCCUPIED: u32 = 1u;

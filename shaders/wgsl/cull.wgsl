@@ -64,9 +64,44 @@ fn count_for_extents(alpha_px: vec3<f32>) -> u32 {
     return tables.counts[i / 4u][i % 4u];
 }
 
-fn points_to_generate(node: GpuNode) -> u32 {
-    if !node_visible(node) {
-        return 0u;
+// Most points of a magnified node: MAX_MAGNIFIED_POINTS of cas_protocol::point_count.
+const MAX_MAGNIFIED_POINTS: f32 = 256.0;
+// MAGNIFIED_DENSITY of cas_protocol::point_count: past 4 px, this many times the table's
+// density (the table's own leaves pepper holes once every node is magnified).
+const MAGNIFIED_DENSITY: f32 = 3.0;
+
+// How a node is drawn, the mirror of cas_protocol::point_count::point_draw operation for
+// operation: (count, point-size scale). Past Table 3.1's 4 px the count grows with the
+// projected area, table(clamped) * max(1, a1 / 4) * max(1, a2 / 4) * MAGNIFIED_DENSITY
+// (a1 >= a2 the two largest extents), up to MAX_MAGNIFIED_POINTS; only past that do the points grow, by the square root
+// of the shortfall, capped at POINT_SCALE_MAX and never wider than the node across (2 a2).
+// FLAG_TABLE_POINTS keeps the table's count at the base size, as the thesis drew them.
+struct PointDraw {
+    count: u32,
+    size_scale: f32,
+}
+
+fn magnified_draw(alpha_px: vec3<f32>) -> PointDraw {
+    let table = count_for_extents(alpha_px);
+    if (frame.params.w & FLAG_TABLE_POINTS) != 0u {
+        return PointDraw(table, 1.0);
     }
-    return count_for_extents(extents_px(node));
+    // NaN extents count as 0 for the growth, as on the CPU.
+    let a = select(alpha_px, vec3<f32>(0.0), alpha_px != alpha_px);
+    let largest = max(max(a.x, a.y), a.z);
+    let middle = max(min(a.x, a.y), min(max(a.x, a.y), a.z));
+    let density = select(1.0, MAGNIFIED_DENSITY, largest > 4.0);
+    let wanted = f32(table) * max(largest / 4.0, 1.0) * max(middle / 4.0, 1.0) * density;
+    let count = min(ceil(wanted), MAX_MAGNIFIED_POINTS);
+    let shortfall = sqrt(wanted / count);
+    let node_width = max(2.0 * middle / 1.8, 1.0); // POINT_DIAMETER_PX of cas_protocol::point_count
+    return PointDraw(u32(count), clamp(min(shortfall, node_width), 1.0, POINT_SCALE_MAX));
+}
+
+// Culled nodes draw nothing.
+fn node_draw(node: GpuNode) -> PointDraw {
+    if !node_visible(node) {
+        return PointDraw(0u, 1.0);
+    }
+    return magnified_draw(extents_px(node));
 }

@@ -1,5 +1,5 @@
 // Compute expansion (§3.2.2–3.2.4 on the GPU): one invocation per node slot culls the node,
-// looks up its Table 3.1 count, reserves that many entries of the point buffer with one
+// looks up its Table 3.1 count (grown past 4 px, cull.wgsl's magnified_draw), reserves that many entries of the point buffer with one
 // atomic add and writes the generated points there. The atomic counter is the instance count
 // of the indirect draw that follows; `cs_finalize` clamps it to the buffer's capacity.
 
@@ -35,7 +35,8 @@ fn cs_generate(@builtin(workgroup_id) group: vec3<u32>, @builtin(num_workgroups)
         return;
     }
     let node = nodes[slot];
-    let count = points_to_generate(node);
+    let draw = node_draw(node);
+    let count = draw.count;
     if count == 0u {
         draws[slot] = NodeDraw(0u, 0u);
         return;
@@ -50,10 +51,8 @@ fn cs_generate(@builtin(workgroup_id) group: vec3<u32>, @builtin(num_workgroups)
     // Write whatever fits so [0, min(requested, capacity)) is always fully written.
     let fits = select(0u, min(count, capacity - offset), offset < capacity);
     draws[slot] = NodeDraw(offset, fits);
-    // Nodes past Table 3.1's 4 px draw their clamped count as larger points (sprite.wgsl).
-    let size_scale = point_size_scale(extents_px(node));
     for (var i = 0u; i < fits; i++) {
-        points[offset + i] = generate_point(node, slot, i, size_scale);
+        points[offset + i] = generate_point(node, slot, i, draw.size_scale);
     }
 }
 

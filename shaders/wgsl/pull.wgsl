@@ -2,15 +2,20 @@
 // generation benchmark): instance = node slot, vertex = point index × 6 + corner of a
 // two-triangle square. Every vertex repeats the node's culling and count and generates its
 // point, so nothing is stored between passes, at the price of MAX_POINTS × 6 vertex
-// invocations per node, most of them collapsed. Nodes past 4 px draw larger squares
-// (point_size_scale, computed here per vertex).
+// invocations per node, most of them collapsed. A node past 4 px gets more points
+// (cull.wgsl's magnified_draw) up to the MAX_POINTS this draw has vertices for; beyond that
+// it draws MAX_POINTS larger ones, of the same total area, up to POINT_SCALE_MAX (approximate:
+// the compute path and the CPU draw every point; pulled close-ups leave up to a few tenths of
+// a percent of holes and larger squares). Growing MAX_POINTS to the quasi table's 1024 would
+// cost 6,144 vertex invocations per node every frame, far views included.
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> tables: Tables;
 @group(0) @binding(2) var<storage, read> nodes: array<GpuNode>;
 @group(0) @binding(3) var<storage, read> quasi: array<vec4<f32>>;
 
-// Table 3.1's largest count.
+// Points per node this draw has vertices for (cas_shaders::types::PULL_MAX_POINTS): Table
+// 3.1's largest count; the larger nodes of a close-up draw this many larger points.
 const MAX_POINTS: u32 = 54u;
 
 struct PullOut {
@@ -25,10 +30,13 @@ fn vs_pull(@builtin(vertex_index) vertex: u32, @builtin(instance_index) slot: u3
     out.color = vec4<f32>(0.0);
     let index = vertex / 6u;
     let node = nodes[slot];
-    if index >= points_to_generate(node) {
+    let draw = node_draw(node);
+    let drawn = min(draw.count, MAX_POINTS);
+    if index >= drawn {
         return out;
     }
-    let p = generate_point(node, slot, index, point_size_scale(extents_px(node)));
+    let area_scale = sqrt(f32(draw.count) / f32(max(drawn, 1u)));
+    let p = generate_point(node, slot, index, min(draw.size_scale * area_scale, POINT_SCALE_MAX));
     // Triangle list corners of the square in strip numbering: 0 1 2 / 2 1 3.
     let corner = array<u32, 6>(0u, 1u, 2u, 2u, 1u, 3u)[vertex % 6u];
     // The scale read back from the packed colour, so the size is quantized as on every path.

@@ -101,7 +101,8 @@ fn pseudo_sample(node: GpuNode, index: u32) -> UnitSample {
     return UnitSample(radial_3d(u[0], u[1], u[2]), vec2<f32>(tau_n * cos(b), tau_n * sin(b)), radial_3d(u[5], u[6], u[7]));
 }
 
-// `size_scale` is the node's point_size_scale, stored in the colour's fourth byte.
+// `size_scale` is the node's point-size scale (cull.wgsl's magnified_draw), stored in the
+// colour's fourth byte.
 fn generate_point(node: GpuNode, slot: u32, index: u32, size_scale: f32) -> GpuPoint {
     var g: UnitSample;
     if frame.params.z == 0u {

@@ -22,23 +22,8 @@ fn node_albedo(node: GpuNode) -> vec3<f32> {
     return NEUTRAL_GREY;
 }
 
-// Point-size scale of a magnified node, the mirror of cas_protocol::point_count::point_size_scale:
-// min(max(1, a1 / 4), max(1, 2 a2 / 1.8)) capped at POINT_SCALE_MAX (a1 >= a2 the two largest
-// extents). Table 3.1 stops at 4 px, so a larger node (a leaf seen close up) keeps the 4 px
-// count and its squares grow by the largest stretch of the sample pattern instead, but never
-// wider than the node across (2 a2); nodes up to 4 px keep exactly the base size.
-// FLAG_FIXED_POINT_SIZE turns it off (every point at the base size, as the thesis drew them).
-const POINT_SCALE_MAX: f32 = 8.0; // cas_shaders::types::POINT_SCALE_MAX
-fn point_size_scale(alpha_px: vec3<f32>) -> f32 {
-    if (frame.params.w & FLAG_FIXED_POINT_SIZE) != 0u {
-        return 1.0;
-    }
-    let largest = max(max(alpha_px.x, alpha_px.y), alpha_px.z);
-    let middle = max(min(alpha_px.x, alpha_px.y), min(max(alpha_px.x, alpha_px.y), alpha_px.z));
-    let stretch = largest / 4.0;
-    let node_width = 2.0 * middle / 1.8; // POINT_DIAMETER_PX of cas_protocol::point_count
-    return clamp(min(stretch, node_width), 1.0, POINT_SCALE_MAX);
-}
+// Largest point-size scale: cas_shaders::types::POINT_SCALE_MAX.
+const POINT_SCALE_MAX: f32 = 8.0;
 
 // GpuPoint.color: RGB in the low three bytes, the point-size scale as (scale - 1) / (max - 1)
 // in the fourth (cas_shaders::types::pack_point_scale), so scale 1 is exactly 0.

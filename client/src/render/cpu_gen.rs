@@ -2,13 +2,20 @@
 //! itself): the same per-node count from the camera as the GPU pass and the protocol's
 //! reference generator, spread over all cores with rayon, producing the point records the
 //! GPU draws (or the software rasteriser splats), each carrying its node's point-size scale.
+//! Nodes past 4 px get more points by `cas_protocol::point_count::point_draw`, as on the GPU.
 
 use cas_protocol::generate::{GeneratedPoint, SampleMode, generate_points};
 use cas_protocol::msg::Camera;
-use cas_protocol::point_count::{MAX_POINT_SIZE_SCALE, point_size_scale, points_for_extents};
+use cas_protocol::point_count::{
+    MAGNIFIED_DENSITY, MAX_MAGNIFIED_POINTS, MAX_POINT_SIZE_SCALE, PointDraw, point_draw,
+    table_draw,
+};
 use cas_protocol::prng::splitmix64;
-use cas_protocol::view::{NodeBounds, ViewGeometry};
+use cas_protocol::view::ViewGeometry;
 use cas_shaders::types::{GpuPoint, POINT_SCALE_MAX, pack_point_scale};
+use cas_shaders::types::{
+    MAGNIFIED_DENSITY as WGSL_MAGNIFIED_DENSITY, MAX_MAGNIFIED_POINTS as WGSL_MAX_MAGNIFIED_POINTS,
+};
 use rayon::prelude::*;
 
 use super::node_store::{NodeStore, StoredNode};
@@ -19,34 +26,33 @@ const SLOTS_PER_TASK: usize = 512;
 
 // The colour byte that carries the size scale must span the protocol's whole range.
 const _: () = assert!(POINT_SCALE_MAX == MAX_POINT_SIZE_SCALE);
+// cull.wgsl grows magnified nodes to the same count as the protocol.
+const _: () = assert!(WGSL_MAX_MAGNIFIED_POINTS == MAX_MAGNIFIED_POINTS as f32);
+const _: () = assert!(WGSL_MAGNIFIED_DENSITY == MAGNIFIED_DENSITY);
 
-/// How much larger than `point_size_px` the node's points are drawn this frame (1 up to
-/// 4 px on screen; see `cas_protocol::point_count::point_size_scale`), as the GPU pass;
-/// always 1 when `settings.grow_magnified_points` is off.
-pub fn node_point_size_scale(
+/// How the node is drawn this frame: `None` when culled, else its count and point-size
+/// scale (`cas_protocol::point_count::point_draw`, as the GPU pass; Table 3.1 at the base
+/// size for every node when `settings.grow_magnified_points` is off).
+pub fn node_draw(
     geometry: &ViewGeometry,
-    bounds: &NodeBounds,
+    stored: &StoredNode,
     settings: &RenderSettings,
-) -> f32 {
-    if settings.grow_magnified_points {
-        point_size_scale(geometry.extents_px(bounds))
-    } else {
-        1.0
-    }
-}
-
-/// Points the node gets this frame: 0 when culled, else Table 3.1 (as the GPU pass).
-pub fn node_point_count(geometry: &ViewGeometry, bounds: &NodeBounds, backface_cull: bool) -> u32 {
-    let visible = if backface_cull {
+) -> Option<PointDraw> {
+    let bounds = &stored.bounds;
+    let visible = if settings.backface_cull {
         geometry.visibility(bounds).is_visible()
     } else {
         geometry.sphere_in_frustum(bounds.center, bounds.radius())
     };
-    if visible {
-        points_for_extents(geometry.extents_px(bounds))
-    } else {
-        0
+    if !visible {
+        return None;
     }
+    let extents = geometry.extents_px(bounds);
+    Some(if settings.grow_magnified_points {
+        point_draw(extents)
+    } else {
+        table_draw(extents)
+    })
 }
 
 /// The sampling mode of one node: quasi is shared; pseudo mixes the frame seed and node id.
@@ -94,20 +100,22 @@ pub fn generate_gpu_points(
             let mut scratch = Vec::new();
             for (i, stored) in slots.iter().enumerate() {
                 let Some(stored) = stored else { continue };
-                let count = node_point_count(&geometry, &stored.bounds, settings.backface_cull);
-                if count == 0 {
+                let Some(draw) = node_draw(&geometry, stored, settings) else {
                     continue;
-                }
+                };
                 scratch.clear();
                 generate_points(
                     &stored.node,
-                    count,
+                    draw.count,
                     node_sample_mode(settings, stored),
                     &mut scratch,
                 );
                 let slot = (chunk * SLOTS_PER_TASK + i) as u32;
-                let scale = node_point_size_scale(&geometry, &stored.bounds, settings);
-                out.extend(scratch.iter().map(|p| to_gpu_point(p, slot, scale)));
+                out.extend(
+                    scratch
+                        .iter()
+                        .map(|p| to_gpu_point(p, slot, draw.size_scale)),
+                );
             }
             out
         })

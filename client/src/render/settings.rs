@@ -101,14 +101,21 @@ pub struct RenderSettings {
     pub seed: u64,
     /// Point diameter in pixels (the thesis draws 1.8 px points).
     pub point_size_px: f32,
-    /// Draw the points of a node larger than Table 3.1's 4 px proportionally larger
-    /// (`cas_protocol::point_count::point_size_scale`, up to 8×), so close-ups of leaves stay
-    /// hole-free; `false` keeps every point at `point_size_px`, as the thesis did.
+    /// Give a node larger than Table 3.1's 4 px proportionally more points
+    /// (`cas_protocol::point_count::point_draw`), so close-ups of leaves stay hole-free and
+    /// inside the node's footprint; `false` keeps the 4 px count at `point_size_px`, as the
+    /// thesis did.
     pub grow_magnified_points: bool,
     /// Splat radius in σ for the splat views.
     pub splat_scale: f32,
     pub shading: Shading,
-    /// Skip nodes whose normal cone faces away (as the server's refinement does).
+    /// Skip nodes whose normal cone faces away (as the server's refinement does). Off by
+    /// default: a node's points are Gaussian, so they thin out at its rim, and along an
+    /// occluding contour inside the silhouette (an arm against the chest) the front surface's
+    /// last nodes leave gaps that only the back-facing surface behind them fills. Culled, the
+    /// background shows through (measured on the armadillo at 1024²: 0.3–0.6 % of the
+    /// surface, against under 0.05 % drawn). The depth test hides the back faces otherwise,
+    /// at the cost of generating their points.
     pub backface_cull: bool,
     /// Clear colour, linear RGBA; alpha 0 marks background in read-back images.
     pub background: [f32; 4],
@@ -125,7 +132,7 @@ impl Default for RenderSettings {
             grow_magnified_points: true,
             splat_scale: 2.0,
             shading: Shading::default(),
-            backface_cull: true,
+            backface_cull: false,
             background: [0.0, 0.0, 0.0, 0.0],
         }
     }

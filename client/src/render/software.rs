@@ -159,10 +159,7 @@ impl SoftwareRenderer {
         let splats: Vec<Splat> = if settings.mode == RenderMode::NodeMeans {
             self.store
                 .iter()
-                .filter(|(_, s)| {
-                    super::cpu_gen::node_point_count(&geometry, &s.bounds, settings.backface_cull)
-                        > 0
-                })
+                .filter(|(_, s)| super::cpu_gen::node_draw(&geometry, s, settings).is_some())
                 .map(|(_, s)| {
                     let albedo = s
                         .node

@@ -4,7 +4,7 @@
 use cas_protocol::msg::Camera;
 use cas_protocol::view::ViewGeometry;
 use cas_shaders::types::{
-    FLAG_BACKFACE_CULL, FLAG_FIXED_POINT_SIZE, FLAG_TWO_SIDED, FLAG_WRITE_POINTS, FrameUniforms,
+    FLAG_BACKFACE_CULL, FLAG_TABLE_POINTS, FLAG_TWO_SIDED, FLAG_WRITE_POINTS, FrameUniforms,
     SAMPLE_MODE_PSEUDO, SAMPLE_MODE_QUASI,
 };
 
@@ -38,7 +38,7 @@ pub fn frame_uniforms(
         flags |= FLAG_TWO_SIDED;
     }
     if !settings.grow_magnified_points {
-        flags |= FLAG_FIXED_POINT_SIZE;
+        flags |= FLAG_TABLE_POINTS;
     }
     let sample_mode = match settings.sampling {
         Sampling::Quasi => SAMPLE_MODE_QUASI,

@@ -2,8 +2,8 @@
 //! mirror; each [`Renderer::render`] uploads only the slots that changed, then either expands
 //! every visible node into points in a compute pass (count from the camera, atomic
 //! allocation, indirect draw) or draws points the CPU generated and uploaded, or one of the
-//! node inspection views; points are 1.8 px squares (larger for nodes past 4 px on screen, by
-//! `cas_protocol::point_count::point_size_scale`), depth-tested, shaded and multisampled.
+//! node inspection views; points are 1.8 px squares (nodes past 4 px on screen get more of
+//! them, by `cas_protocol::point_count::point_draw`), depth-tested, shaded and multisampled.
 
 mod buffers;
 mod pipelines;

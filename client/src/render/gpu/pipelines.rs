@@ -150,7 +150,7 @@ impl Pipelines {
 }
 
 /// Vertices per node of the vertex-pulling draw: `MAX_POINTS` × 6 in pull.wgsl.
-pub const PULL_VERTICES: u32 = 54 * 6;
+pub const PULL_VERTICES: u32 = cas_shaders::types::PULL_MAX_POINTS * 6;
 
 /// `ELLIPSOID_VERTICES` of nodes.wgsl.
 const ELLIPSOID_VERTICES: u32 = 288;

@@ -1,47 +1,61 @@
 //! The compute pass generates, for every node, the count and the points of the CPU reference
-//! (`cas_protocol::generate`), read back and compared per slot, the point-size scale in the
-//! fourth colour byte included.
+//! (`cas_protocol::generate`), read back and compared per slot, the grown counts of
+//! magnified nodes and the point-size scale in the fourth colour byte included.
 
 use cas_protocol::generate::generate_points;
 use cas_protocol::msg::Camera;
 use cas_protocol::view::ViewGeometry;
 
 use super::fixtures::{front_camera, gpu, sheet};
-use crate::render::cpu_gen::{
-    node_point_count, node_point_size_scale, node_sample_mode, pack_color,
-};
+use cas_protocol::point_count::{MAX_MAGNIFIED_POINTS, MAX_POINTS_PER_NODE};
+
+use crate::render::cpu_gen::{node_draw, node_sample_mode, pack_color};
 use crate::render::settings::{RenderSettings, Sampling};
 
 #[test]
 fn gpu_points_equal_the_cpu_reference() {
     let largest = compare_with_reference(front_camera(), true);
-    println!("largest point-size scale {largest}");
+    println!("largest node {largest:?}");
 }
 
-/// Close enough that most nodes exceed Table 3.1's 4 px: the compute pass stores the same
-/// point-size scale in every point's fourth colour byte as the CPU path.
+/// Close enough that most nodes exceed Table 3.1's 4 px: the compute pass grows their counts
+/// as the CPU path does; closer still, past the quasi table, both store the same point-size
+/// scale in every point's fourth colour byte.
 #[test]
-fn gpu_point_size_scales_equal_the_cpu_reference() {
-    let camera = Camera {
+fn gpu_magnified_nodes_equal_the_cpu_reference() {
+    let close = Camera {
         eye: [0.1, -0.1, 0.7],
         target: [0.1, 0.0, 0.0],
         ..front_camera()
     };
-    let largest = compare_with_reference(camera, true);
-    println!("largest point-size scale {largest}");
-    if largest > 0.0 {
-        assert!(largest > 2.0, "close camera gave scale {largest} only");
-    }
-    // Switched off, every point is at the base size on both sides.
-    let fixed = compare_with_reference(camera, false);
-    assert!(fixed <= 1.0, "fixed point size gave scale {fixed}");
+    let Some((count, scale)) = compare_with_reference(close, true) else {
+        return;
+    };
+    assert!(
+        count > MAX_POINTS_PER_NODE,
+        "close camera gave {count} points only"
+    );
+    println!("close camera: largest node {count} points at scale {scale}");
+    let closer = Camera {
+        eye: [0.1, -0.1, 0.25],
+        ..close
+    };
+    let (count, scale) = compare_with_reference(closer, true).unwrap_or_default();
+    assert_eq!(count, MAX_MAGNIFIED_POINTS);
+    assert!(scale > 1.2, "closer camera gave scale {scale} only");
+    // Switched off, every node keeps the table's count at the base size on both sides.
+    let (count, scale) = compare_with_reference(closer, false).unwrap_or_default();
+    assert!(
+        count <= MAX_POINTS_PER_NODE && scale <= 1.0,
+        "table points gave {count}, {scale}"
+    );
 }
 
 /// Renders the sheet with `camera` and compares every generated point against the CPU
-/// reference; returns the largest point-size scale the CPU side gives a visible node (0
-/// without a GPU).
-fn compare_with_reference(camera: Camera, grow_magnified_points: bool) -> f32 {
-    let Some(mut g) = gpu() else { return 0.0 };
+/// reference; returns the largest count and point-size scale the CPU side gives a visible
+/// node (`None` without a GPU).
+fn compare_with_reference(camera: Camera, grow_magnified_points: bool) -> Option<(u32, f32)> {
+    let mut g = gpu()?;
     let nodes = sheet(40, 11);
     for (id, n) in &nodes {
         g.renderer.nodes().insert(*id, n).expect("insert");
@@ -61,9 +75,11 @@ fn compare_with_reference(camera: Camera, grow_magnified_points: bool) -> f32 {
     let (mut compared, mut max_pos, mut max_normal, mut max_color) = (0usize, 0f32, 0f32, 0u32);
     let mut reference = Vec::new();
     let mut visible = 0;
-    let mut largest = 0f32;
+    let mut largest = (0u32, 0f32);
     for (slot, stored) in store.iter() {
-        let count = node_point_count(&geometry, &stored.bounds, settings.backface_cull);
+        let want_draw = node_draw(&geometry, stored, &settings);
+        let count = want_draw.map_or(0, |d| d.count);
+        let size_scale = want_draw.map_or(1.0, |d| d.size_scale);
         let draw = draws[slot as usize];
         assert_eq!(draw.count, count, "count of slot {slot}");
         visible += u64::from(count > 0);
@@ -75,9 +91,8 @@ fn compare_with_reference(camera: Camera, grow_magnified_points: bool) -> f32 {
             &mut reference,
         );
         let scale = stored.node.mu_p.length() + stored.node.sigma_p.x;
-        let size_scale = node_point_size_scale(&geometry, &stored.bounds, &settings);
         if count > 0 {
-            largest = largest.max(size_scale);
+            largest = (largest.0.max(count), largest.1.max(size_scale));
         }
         for (i, want) in reference.iter().enumerate() {
             let got = points[draw.offset as usize + i];
@@ -104,5 +119,5 @@ fn compare_with_reference(camera: Camera, grow_magnified_points: bool) -> f32 {
     assert!(max_pos <= 1e-4, "position error {max_pos}");
     assert!(max_normal <= 1e-4, "normal error {max_normal}");
     assert!(max_color <= 1, "colour error {max_color}");
-    largest
+    Some(largest)
 }
