@@ -90,7 +90,7 @@ pub fn run_curve(args: &CurveArgs) -> anyhow::Result<Vec<CurvePoint>> {
         let refine_px = size.map(|v| ((v as f32 * s).round() as u32).clamp(1, 16_384));
         let (mut stream, first) = ours.open_stream()?;
         let view = stream.view(camera, refine_px)?;
-        let image = render_ours(stream.session(), &camera, size);
+        let image = render_ours(stream.session(), &camera, size).image;
         let fidelity = compare(&image, &reference_image).context("image sizes")?;
         points.push(CurvePoint {
             system: "ours",
@@ -105,7 +105,7 @@ pub fn run_curve(args: &CurveArgs) -> anyhow::Result<Vec<CurvePoint>> {
         let update = QsStream::new(&qsplat).update_with(&view, t, |s| {
             drawn.push((s.node, s.diameter_px));
         });
-        let image = render_qsplat(&qsplat, &drawn, offset, &camera, size);
+        let image = render_qsplat(&qsplat, &drawn, offset, &camera, size).image;
         let fidelity = compare(&image, &reference_image).context("image sizes")?;
         points.push(CurvePoint {
             system: "QSplat",

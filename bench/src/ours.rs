@@ -3,7 +3,7 @@
 //! with its TCP frame prefix. No socket is involved, so the figures are the wire bytes
 //! without the noise of a loopback run; `tests/` checks that a real session sends the same.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::Context;
@@ -16,6 +16,28 @@ use cas_protocol::msg::{
 };
 use cas_server::archive::Archive;
 use cas_server::cut::{CutMirror, ServedModel};
+
+/// Our archive of `input`, built into `dir` unless it is there already.
+pub fn archive(dir: &Path, name: &str, input: &Path) -> anyhow::Result<PathBuf> {
+    let path = dir.join(format!("{name}.cas"));
+    if path.exists() {
+        return Ok(path);
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let options = cas_server::cli::build::BuildOptions {
+        params: cas_server::sp::BuildParams::default(),
+        import: cas_server::import::ImportOptions::default(),
+        point_map: false,
+    };
+    cas_server::cli::build::build_archive(
+        &[input.to_path_buf()],
+        &options,
+        &path,
+        &cas_server::cli::progress::NoProgress,
+    )
+    .with_context(|| format!("building {}", path.display()))?;
+    Ok(path)
+}
 
 /// One archive, ready to stream.
 pub struct OursModel {

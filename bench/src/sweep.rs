@@ -87,6 +87,12 @@ pub struct SweepRow {
     pub copc_points: Option<u64>,
     pub ours_fidelity: Option<Fidelity>,
     pub qsplat_fidelity: Option<Fidelity>,
+    /// With a reference: points our frame drew and the software renderer's time for it.
+    pub ours_points: Option<u64>,
+    pub ours_frame_ms: Option<f64>,
+    /// With a reference: QSplat's splats and the same renderer's time for them.
+    pub qsplat_splats: Option<u64>,
+    pub qsplat_frame_ms: Option<f64>,
 }
 
 pub fn parse_distances(text: &str) -> anyhow::Result<Vec<f32>> {
@@ -192,10 +198,12 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             })
         };
         if let Some(reference_image) = &reference_image {
-            let image = render_ours(fresh.session(), &camera, size);
-            row.ours_fidelity = compare(&image, reference_image);
+            let drawn = render_ours(fresh.session(), &camera, size);
+            row.ours_fidelity = compare(&drawn.image, reference_image);
+            row.ours_points = Some(drawn.points);
+            row.ours_frame_ms = Some(drawn.frame_ms);
             save(reference_image, "reference")?;
-            save(&image, "ours")?;
+            save(&drawn.image, "ours")?;
         }
         if let (Some(model), Some(stream)) = (&qsplat, qs_stepping.as_mut()) {
             // QSplat files keep the mesh's own coordinates.
@@ -208,9 +216,11 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             row.qsplat_cut = Some(scratch.cut_nodes);
             row.qsplat_step = Some(stream.update(&view, args.qsplat_px).new_bytes);
             if let Some(reference_image) = &reference_image {
-                let image = render_qsplat(model, &drawn, offset, &camera, size);
-                row.qsplat_fidelity = compare(&image, reference_image);
-                save(&image, "qsplat")?;
+                let splatted = render_qsplat(model, &drawn, offset, &camera, size);
+                row.qsplat_fidelity = compare(&splatted.image, reference_image);
+                row.qsplat_splats = Some(splatted.points);
+                row.qsplat_frame_ms = Some(splatted.frame_ms);
+                save(&splatted.image, "qsplat")?;
             }
         }
         if let (Some(file), Some(stream)) = (&copc, copc_stepping.as_mut()) {
@@ -241,6 +251,10 @@ fn fidelity_csv(f: Option<Fidelity>) -> String {
     )
 }
 
+fn ms(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.1}")).unwrap_or_default()
+}
+
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map(|v| v.to_string()).unwrap_or_default()
 }
@@ -250,12 +264,13 @@ pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()>
         out,
         "distance_radii,ours_scratch_plain,ours_scratch_packed,ours_step_plain,ours_step_packed,\
          ours_startup,ours_initial_packed,ours_cut,ours_splits,qsplat_scratch,qsplat_step,qsplat_cut,copc_scratch,copc_step,copc_points,\
-         ours_psnr_db,ours_ssim,ours_iou,ours_holes,qsplat_psnr_db,qsplat_ssim,qsplat_iou,qsplat_holes"
+         ours_psnr_db,ours_ssim,ours_iou,ours_holes,qsplat_psnr_db,qsplat_ssim,qsplat_iou,qsplat_holes,\
+         ours_points,ours_frame_ms,qsplat_splats,qsplat_frame_ms"
     )?;
     for r in rows {
         writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.distance_radii,
             r.ours_scratch_plain,
             r.ours_scratch_packed,
@@ -273,6 +288,10 @@ pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()>
             opt(r.copc_points),
             fidelity_csv(r.ours_fidelity),
             fidelity_csv(r.qsplat_fidelity),
+            opt(r.ours_points),
+            ms(r.ours_frame_ms),
+            opt(r.qsplat_splats),
+            ms(r.qsplat_frame_ms),
         )?;
     }
     Ok(())

@@ -1,7 +1,8 @@
 //! The web client in a real headless Chromium against a live server on loopback: WebGPU with
 //! the guide's flags, WebGL2 (CPU generation) without them, a message on a browser with
 //! neither, a scripted orbit compared frame by frame with a native client following the same
-//! cameras, the screenshot's coverage against the desktop renderer's image of the same view,
+//! cameras, the screenshot's coverage against the desktop renderer's image of the same view
+//! and its holes against the input mesh,
 //! and a server killed mid-session that the page survives by Resume, without any node being
 //! sent again.
 
@@ -87,6 +88,47 @@ fn check_coverage(server: &WebServer, page: &PageReport, shot: &std::path::Path)
     );
 }
 
+/// The page's screenshot against the input mesh drawn for the page's camera: at most 0.1 % of
+/// the pixels the mesh covers show the page's background (the hole bound of the desktop paths,
+/// `bench/tests/hole_free.rs`, on the browser's WebGPU and WebGL2 paths).
+fn check_holes(page: &PageReport, shot: &std::path::Path) {
+    let Some(mesh) = browser_support::bunny_mesh() else {
+        return;
+    };
+    let camera = page.camera.expect("the page reports its camera");
+    let page_img = load_shot(shot);
+    assert_eq!(
+        [page_img.width, page_img.height],
+        page.viewport_px,
+        "screenshot and viewport differ"
+    );
+    let reference = cas_bench::fidelity::Reference::open(&mesh)
+        .expect("reference mesh")
+        .render(&camera, page.viewport_px);
+    let bg = cas_web::report::VIEW_BACKGROUND_RGB;
+    let (mut covered, mut holes) = (0usize, 0usize);
+    for (r, p) in reference
+        .rgba
+        .chunks_exact(4)
+        .zip(page_img.rgba.chunks_exact(4))
+    {
+        if r[3] < 128 {
+            continue;
+        }
+        covered += 1;
+        if cas_web::report::covered_pixels(p, bg) == 0 {
+            holes += 1;
+        }
+    }
+    let fraction = holes as f64 / covered.max(1) as f64;
+    println!("holes against the mesh: {holes} of {covered} px ({fraction:.5})");
+    assert!(covered > 1_000, "the reference covers {covered} px only");
+    assert!(
+        fraction <= 0.001,
+        "the page leaves {fraction:.5} of the surface as holes"
+    );
+}
+
 fn setup() -> Option<(BrowserEnv, std::path::PathBuf)> {
     let env = browser_env()?;
     let archive = bunny_archive()?;
@@ -112,6 +154,7 @@ fn webgpu_page_streams_renders_and_covers_what_the_desktop_does() {
     let r = check_clean_run(&summary, "WebGPU", "gpu");
     println!("webgpu page: {}", r.line("RESULT"));
     check_coverage(&server, &r, &shot);
+    check_holes(&r, &shot);
 }
 
 #[test]
@@ -133,6 +176,7 @@ fn webgl2_page_falls_back_to_cpu_generation() {
     let r = check_clean_run(&summary, "WebGL2", "cpu");
     println!("webgl2 page: {}", r.line("RESULT"));
     check_coverage(&server, &r, &shot);
+    check_holes(&r, &shot);
 }
 
 /// Each scripted frame is settled before the next, so the server refines the same cut with the

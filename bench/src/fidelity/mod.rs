@@ -9,6 +9,7 @@ pub mod mesh;
 pub mod metrics;
 
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::Context;
 use cas_client::app::stream::sync_store;
@@ -64,17 +65,26 @@ impl Reference {
     }
 }
 
+/// One system's frame: the image, how many points or splats it drew, and the software
+/// renderer's time for it (this machine's cores; the node or splat list is built first and
+/// not counted).
+pub struct Drawn {
+    pub image: RenderedImage,
+    pub points: u64,
+    pub frame_ms: f64,
+}
+
 /// Our converged cut as the viewer's software renderer draws it (default settings).
-pub fn render_ours(
-    session: &ClientSession,
-    camera: &Camera,
-    viewport_px: [u32; 2],
-) -> RenderedImage {
+pub fn render_ours(session: &ClientSession, camera: &Camera, viewport_px: [u32; 2]) -> Drawn {
     let mut renderer = SoftwareRenderer::new();
     sync_store(renderer.nodes(), session);
-    renderer
-        .render(camera, viewport_px, &RenderSettings::default())
-        .0
+    let start = Instant::now();
+    let (image, points) = renderer.render(camera, viewport_px, &RenderSettings::default());
+    Drawn {
+        image,
+        points,
+        frame_ms: start.elapsed().as_secs_f64() * 1e3,
+    }
 }
 
 /// QSplat's drawn nodes (`(node index, projected diameter)`) as squares of that diameter,
@@ -86,7 +96,8 @@ pub fn render_qsplat(
     offset: DVec3,
     camera: &Camera,
     viewport_px: [u32; 2],
-) -> RenderedImage {
+) -> Drawn {
+    let start = Instant::now();
     let view = ViewGeometry::new(camera, viewport_px).view_from_model();
     let shading = Shading::default();
     let to_u8 = |v: f32| (0.5 + 255.0 * v.clamp(0.0, 1.0)) as u8;
@@ -106,5 +117,10 @@ pub fn render_qsplat(
             })
         })
         .collect();
-    splat_points(&splats, camera, viewport_px, 1.0, [0, 0, 0, 0], 4)
+    let image = splat_points(&splats, camera, viewport_px, 1.0, [0, 0, 0, 0], 4);
+    Drawn {
+        image,
+        points: splats.len() as u64,
+        frame_ms: start.elapsed().as_secs_f64() * 1e3,
+    }
 }

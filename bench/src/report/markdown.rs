@@ -27,6 +27,13 @@ fn fidelity(f: Option<crate::fidelity::Fidelity>) -> String {
     })
 }
 
+fn frame(ms: Option<f64>, points: Option<u64>) -> String {
+    match (ms, points) {
+        (Some(ms), Some(points)) => format!("{ms:.0} ({:.0} K)", points as f64 / 1e3),
+        _ => String::new(),
+    }
+}
+
 fn curves_section(md: &mut String, curves: &[CurveRun]) {
     if curves.is_empty() {
         return;
@@ -97,14 +104,20 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String 
         "Image fidelity (meshes): every view is also drawn from the input mesh — its triangles, \
          z-buffered, vertex normals interpolated, 3×3 supersampled — with the same camera and \
          the viewer's Blinn–Phong shading; ours is the converged cut drawn by the viewer's \
-         software renderer (default settings: Sobol points of 1.8 px, grown past 4 px, 4× \
-         MSAA), QSplat's its cut as square splats of each sphere's projected diameter lit \
-         from its normal. PSNR over the RGB of the whole window (black background), SSIM of \
-         the luma in 8×8 windows, holes = reference pixels left at background.\n"
+         software renderer (default settings: Sobol points of 1.8 px, three times Table 3.1's \
+         density per pixel for nodes past 4 px, back faces drawn, 4× MSAA), QSplat's its cut \
+         as square splats of each sphere's projected diameter lit from its normal. PSNR over \
+         the RGB of the whole window (black background), SSIM of the luma in 8×8 windows, holes = reference pixels left at background.\n"
     );
     let _ = writeln!(
         md,
-        "Not in this report yet: COPC image fidelity (a point-cloud reference), frame times, \
+        "Frame time (meshes): each system's frame drawn once by the same software renderer on \
+         this machine's CPU cores — ours generating its points from the cut, QSplat splatting \
+         its drawn spheres — with the points or splats it drew; a GPU is not timed here.\n"
+    );
+    let _ = writeln!(
+        md,
+        "Not in this report yet: COPC image fidelity (a point-cloud reference), GPU frame times, \
          the orbit/approach/fly-through paths, bytes-against-PSNR curves over a threshold, \
          Draco rate–distortion, the octree comparison of Table 6.3 and shaped links.\n"
     );
@@ -115,9 +128,10 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String 
         let _ = writeln!(
             md,
             "| d | ours packed KB | ours plain KB | ours cut | {peer} KB | ours / {peer} | \
-             ours PSNR dB / SSIM / holes | {peer} PSNR dB / SSIM / holes |"
+             ours PSNR dB / SSIM / holes | {peer} PSNR dB / SSIM / holes | \
+             ours ms (points) | {peer} ms (splats) |"
         );
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
         let (mut ours, mut plain, mut theirs, mut ours_step, mut their_step) = (0, 0, 0, 0, 0);
         for r in &run.rows {
             let peer_bytes = r.qsplat_scratch.or(r.copc_scratch).unwrap_or(0);
@@ -128,7 +142,7 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String 
             their_step += r.qsplat_step.or(r.copc_step).unwrap_or(0);
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.distance_radii,
                 kb(r.ours_scratch_packed),
                 kb(r.ours_scratch_plain),
@@ -137,11 +151,13 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String 
                 ratio(r.ours_scratch_packed, peer_bytes),
                 fidelity(r.ours_fidelity),
                 fidelity(r.qsplat_fidelity),
+                frame(r.ours_frame_ms, r.ours_points),
+                frame(r.qsplat_frame_ms, r.qsplat_splats),
             );
         }
         let _ = writeln!(
             md,
-            "| **sum** | **{}** | {} | | **{}** | **{}** | | |",
+            "| **sum** | **{}** | {} | | **{}** | **{}** | | | | |",
             kb(ours),
             kb(plain),
             kb(theirs),
@@ -149,7 +165,7 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String 
         );
         let _ = writeln!(
             md,
-            "| step | {} | | | {} | {} | | |\n",
+            "| step | {} | | | {} | {} | | | | |\n",
             kb(ours_step),
             kb(their_step),
             ratio(ours_step, their_step)

@@ -8,7 +8,7 @@
 mod markdown;
 mod plot;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
@@ -126,28 +126,6 @@ fn machine() -> String {
     format!("{cores} cores, {cpu}")
 }
 
-/// Our archive of `input`, built into `dir` unless it is there already.
-fn archive(dir: &Path, name: &str, input: &Path) -> anyhow::Result<PathBuf> {
-    let path = dir.join(format!("{name}.cas"));
-    if path.exists() {
-        return Ok(path);
-    }
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let options = cas_server::cli::build::BuildOptions {
-        params: cas_server::sp::BuildParams::default(),
-        import: cas_server::import::ImportOptions::default(),
-        point_map: false,
-    };
-    cas_server::cli::build::build_archive(
-        &[input.to_path_buf()],
-        &options,
-        &path,
-        &cas_server::cli::progress::NoProgress,
-    )
-    .with_context(|| format!("building {}", path.display()))?;
-    Ok(path)
-}
-
 pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
     let (curve_distances, curve_scales, curve_qsplat_px): (Vec<f32>, &str, &str) = if args.quick {
         (vec![24.0], "0.25,0.5,1", "16,8,4")
@@ -186,7 +164,7 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
         };
         let input = args.data.join(input);
         anyhow::ensure!(input.exists(), "{} not found (see --data)", input.display());
-        let ours = archive(&args.out.join("archives"), name, &input)?;
+        let ours = crate::ours::archive(&args.out.join("archives"), name, &input)?;
         let (qsplat, copc) = match peer {
             Peer::Qsplat(p) => (Some(args.data.join(p)), None),
             Peer::Copc(p) => (None, Some(args.data.join(p))),

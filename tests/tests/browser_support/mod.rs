@@ -76,14 +76,20 @@ pub fn one_browser() -> MutexGuard<'static, ()> {
 }
 
 /// The bunny archive, built once per test binary; `None` when its input is absent.
-pub fn bunny_archive() -> Option<PathBuf> {
-    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+/// The bunny mesh the archive is built from (the bundled copy, else shared data).
+pub fn bunny_mesh() -> Option<PathBuf> {
     let local = repo().join("data/bunny.obj");
     let shared = repo().join("../shared/data/meshes/bunny.obj");
-    let Some(source) = [local, shared].into_iter().find(|p| p.exists()) else {
+    let found = [local, shared].into_iter().find(|p| p.exists());
+    if found.is_none() {
         println!("bunny.obj not found in data/ or ../shared/data; skipping");
-        return None;
-    };
+    }
+    found
+}
+
+pub fn bunny_archive() -> Option<PathBuf> {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    let source = bunny_mesh()?;
     let dir = DIR.get_or_init(|| tempfile::tempdir().expect("temp dir"));
     let archive = dir.path().join("bunny.cas");
     if !archive.exists() {
