@@ -4,8 +4,9 @@
 //! length in pixels, z the depth of μ_p). The extents are sorted descending, rounded up and
 //! clamped to 1..=4, and the table gives the points that cover that ellipse when each point is
 //! drawn 1.8 px wide. Nodes larger than 4 px (only when the camera is very close, typically
-//! leaves that cannot split further) get the 4 px count; the renderer enlarges their points by
-//! [`point_size_scale`] instead, so the clamped count still covers the node.
+//! leaves that cannot split further) get more points in proportion to their projected area,
+//! and larger ones only past a cap ([`point_draw`]); the thesis' rule, the 4 px count at the
+//! base size, is [`table_draw`].
 
 use glam::Vec3;
 
@@ -49,7 +50,7 @@ pub const MAX_POINTS_PER_NODE: u32 = 54;
 
 /// Most points a magnified node gets (nodes past 4 px, [`point_draw`]); past it the points
 /// grow instead. It bounds a close-up's cost: with 1,024 (the quasi table's length) the bunny
-/// at 1.5 radii in 1024² drew 2.1 M points for +0.3–0.6 dB over 256 (0.5 M points).
+/// at 1.5 radii in 1024² drew 2.1 M points for +0.3–0.9 dB over 256 (0.5 M points).
 pub const MAX_MAGNIFIED_POINTS: u32 = 256;
 
 // Every magnified point has its own quasi sample.
@@ -115,9 +116,8 @@ pub struct PointDraw {
 /// Up to 4 px this is Table 3.1 at the base size. Past it (§3.2.4 tabulates no more; a leaf
 /// seen close up cannot split further) the count grows with the node's projected area,
 /// `table(clamped) · max(1, α¹/4) · max(1, α²/4) · MAGNIFIED_DENSITY` (α¹ ≥ α² the two
-/// largest extents), so the density of 1.8 px points per pixel is a
-/// fixed multiple of what the table gives a 4 px node, and every point stays inside the node's
-/// Gaussian footprint: a magnified node is drawn with more small points, never as a few large
+/// largest extents), so the density of 1.8 px points per pixel is a fixed multiple of what
+/// the table gives a 4 px node, and every point stays inside the node's Gaussian footprint: a magnified node is drawn with more small points, never as a few large
 /// squares. Only past [`MAX_MAGNIFIED_POINTS`] do the points grow, by the square root of the
 /// shortfall (area per point), capped at [`MAX_POINT_SIZE_SCALE`] and never wider than the
 /// node is across its narrow axis (2α² at γσ, so a thin stray leaf stays a line).

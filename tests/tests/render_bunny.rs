@@ -45,7 +45,8 @@ fn bunny_silhouette_matches_the_input_and_software_matches_gpu() {
 
 /// Background pixels with surface within this many pixels on all four sides count as holes.
 const HOLE_REACH_PX: u32 = 16;
-/// Holes the grown points may leave in a close-up (share of the pixels inside the silhouette).
+/// Holes a close-up may leave with magnified nodes' points (`point_draw`; share of the pixels
+/// inside the silhouette; `bench/tests/hole_free.rs` bounds them against the mesh).
 const MAX_HOLES_GROWN: f64 = 0.02;
 
 /// `camera` moved along its view ray to `factor` of its distance from the target.

@@ -89,9 +89,9 @@ fn gpu_cpu_and_software_paths_agree() {
 }
 
 /// Nodes far past Table 3.1's 4 px (a close-up of overlapping flat tiles): with the points
-/// grown by `point_size_scale` the plane has (almost) no holes, where fixed 1.8 px points leave many,
-/// and the GPU compute path, CPU generation, vertex pulling and the software rasteriser
-/// still draw the same silhouette.
+/// `cas_protocol::point_count::point_draw` gives magnified nodes the plane has (almost) no
+/// holes, where the table's 4 px count at 1.8 px leaves many, and the GPU compute path, CPU
+/// generation, vertex pulling and the software rasteriser still draw the same silhouette.
 #[test]
 fn magnified_nodes_grow_their_points_on_every_path() {
     let nodes = flat_tiles(30);
