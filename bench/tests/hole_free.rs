@@ -4,10 +4,10 @@
 //! adapter exists, lavapipe in CI) the GPU compute path and CPU generation. Vertex pulling
 //! draws at most Table 3.1's 54 points per node (larger ones past that, pull.wgsl) and is held to
 //! [`MAX_PULL_HOLES`].
-//! Laurana misses that target (up to 0.24 % at 2 radii, along the relief of its base) and is held
-//! to 0.3 % so that it cannot get worse unnoticed.
+//! Laurana misses that target (0.10 % at 3 radii, along the relief of its base) and is held to
+//! 0.3 % so that it cannot get worse unnoticed.
 //! Drawn as the thesis did (Table 3.1's 4 px count at 1.8 px for every larger node) the same
-//! close-up leaves several percent of holes, so the check can fail.
+//! close-up leaves more than half the surface as holes, so the check can fail.
 //!
 //! Skipped with a note when `../shared/data` is absent.
 
@@ -25,9 +25,9 @@ use cas_client::render::{RenderSettings, RenderedImage};
 
 /// The bound: reference-covered pixels left at background.
 const MAX_HOLES: f64 = 0.001;
-/// Vertex pulling's enlarged points for nodes past 54 points (measured up to 0.18 %).
+/// Vertex pulling's enlarged points for nodes past 54 points (measured up to 0.42 %).
 const MAX_PULL_HOLES: f64 = 0.005;
-/// The thesis' rule leaves at least this much at 1.5 radii (measured 1.5–5 %).
+/// The thesis' rule leaves at least this much at 1.5 radii (measured 57–80 %).
 const MIN_TABLE_HOLES: f64 = 0.005;
 
 const SIZES: [[u32; 2]; 3] = [[512, 512], [1024, 1024], [1920, 1080]];

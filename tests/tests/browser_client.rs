@@ -105,23 +105,21 @@ fn check_holes(page: &PageReport, shot: &std::path::Path) {
     let reference = cas_bench::fidelity::Reference::open(&mesh)
         .expect("reference mesh")
         .render(&camera, page.viewport_px);
+    // The screenshot has no alpha: the page's background colour marks what it left empty.
+    let mut page_img = page_img;
     let bg = cas_web::report::VIEW_BACKGROUND_RGB;
-    let (mut covered, mut holes) = (0usize, 0usize);
-    for (r, p) in reference
-        .rgba
-        .chunks_exact(4)
-        .zip(page_img.rgba.chunks_exact(4))
-    {
-        if r[3] < 128 {
-            continue;
-        }
-        covered += 1;
-        if cas_web::report::covered_pixels(p, bg) == 0 {
-            holes += 1;
-        }
+    for p in page_img.rgba.chunks_exact_mut(4) {
+        p[3] = if cas_web::report::covered_pixels(p, bg) == 0 {
+            0
+        } else {
+            255
+        };
     }
-    let fraction = holes as f64 / covered.max(1) as f64;
-    println!("holes against the mesh: {holes} of {covered} px ({fraction:.5})");
+    let covered = reference.covered_pixels();
+    let fraction = cas_bench::fidelity::compare(&page_img, &reference)
+        .expect("same size")
+        .hole_fraction;
+    println!("holes against the mesh: {fraction:.5} of {covered} px");
     assert!(covered > 1_000, "the reference covers {covered} px only");
     assert!(
         fraction <= 0.001,

@@ -65,9 +65,9 @@ impl Reference {
     }
 }
 
-/// One system's frame: the image, how many points or splats it drew, and the software
-/// renderer's time for it (this machine's cores; the node or splat list is built first and
-/// not counted).
+/// One system's frame: the image, how many points or splats it drew, and its time on this
+/// machine's cores (ours: point generation, shading and splatting, after the node store is
+/// filled; QSplat: shading its drawn nodes and splatting them).
 pub struct Drawn {
     pub image: RenderedImage,
     pub points: u64,
