@@ -1,7 +1,9 @@
 //! Image fidelity against a reference image of the same size: PSNR over the RGB of the whole
 //! window (8-bit peak), SSIM of the luma (Wang et al. 2004: 8×8 windows at a stride of 4,
 //! C1 = (0.01·255)², C2 = (0.03·255)², averaged over the windows), silhouette IoU, and the
-//! hole fraction: the share of the reference's covered pixels the system leaves at background.
+//! hole fraction: the share of the reference's covered pixels the system leaves at background,
+//! and the stray fraction: pixels the system draws more than [`STRAY_MARGIN_PX`] from any
+//! pixel the reference covers (blocks sticking out of the silhouette), in the same unit.
 
 use cas_client::render::RenderedImage;
 use serde::Serialize;
@@ -13,7 +15,13 @@ pub struct Fidelity {
     pub ssim: f64,
     pub silhouette_iou: f64,
     pub hole_fraction: f64,
+    pub stray_fraction: f64,
 }
+
+/// Drawn pixels within this Chebyshev distance of the reference's silhouette are not stray: a
+/// point at the rim of a surface reaches half its size (and a magnified one a little more)
+/// past it.
+pub const STRAY_MARGIN_PX: usize = 2;
 
 const WINDOW: usize = 8;
 const STRIDE: usize = 4;
@@ -115,7 +123,37 @@ pub fn compare(image: &RenderedImage, reference: &RenderedImage) -> Option<Fidel
         } else {
             holes as f64 / reference_px as f64
         },
+        stray_fraction: if reference_px == 0 {
+            0.0
+        } else {
+            stray_pixels(image, reference) as f64 / reference_px as f64
+        },
     })
+}
+
+/// Pixels `image` covers that lie more than [`STRAY_MARGIN_PX`] from every pixel `reference`
+/// covers: the reference's coverage is dilated by a square of that radius, separably.
+fn stray_pixels(image: &RenderedImage, reference: &RenderedImage) -> usize {
+    let (w, h) = (image.width as usize, image.height as usize);
+    let r = STRAY_MARGIN_PX;
+    let mut rows = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let lo = x.saturating_sub(r);
+            let hi = (x + r).min(w - 1);
+            rows[y * w + x] = (lo..=hi).any(|xx| covered(reference, y * w + xx));
+        }
+    }
+    let mut stray = 0;
+    for y in 0..h {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r).min(h - 1);
+        for x in 0..w {
+            let near = (lo..=hi).any(|yy| rows[yy * w + x]);
+            stray += usize::from(!near && covered(image, y * w + x));
+        }
+    }
+    stray
 }
 
 #[cfg(test)]
@@ -162,6 +200,16 @@ mod tests {
         let f = compare(&more, &reference).expect("size");
         assert_eq!(f.hole_fraction, 0.0);
         assert!((f.silhouette_iou - 0.5).abs() < 1e-12);
+        // Of the 8 columns past the reference's edge, the 2 nearest are within the margin.
+        assert!((f.stray_fraction - 6.0 / 8.0).abs() < 1e-12);
+        let rim = image(16, 16, |x, _| (x < 10).then_some([200, 200, 200]));
+        assert_eq!(compare(&rim, &reference).expect("size").stray_fraction, 0.0);
+        // One isolated block far outside: its pixels, over the reference's 128.
+        let block = image(16, 16, |x, y| {
+            (x < 8 || (x >= 13 && y < 2)).then_some([200, 200, 200])
+        });
+        let f = compare(&block, &reference).expect("size");
+        assert!((f.stray_fraction - 6.0 / 128.0).abs() < 1e-12);
         // A structural change costs SSIM; a constant brightness offset far less.
         let stripes = image(32, 32, |x, _| {
             Some(if x % 2 == 0 { [255; 3] } else { [0; 3] })
