@@ -5,6 +5,7 @@ use std::io::Write;
 use clap::{Parser, Subcommand};
 
 use cas_bench::curve::{CurveArgs, psnr_gain_at_equal_bytes, run_curve};
+use cas_bench::points::{ExportArgs, PointsArgs, run_export, run_points};
 use cas_bench::report::{ReportArgs, run_report};
 use cas_bench::sweep::{SweepArgs, print_table, run_sweep, write_csv};
 
@@ -27,6 +28,12 @@ enum Command {
     Report(ReportArgs),
     /// Bytes against image PSNR at one distance, ours and QSplat each over its threshold.
     Curve(CurveArgs),
+    /// A decoded point set (e.g. Draco's) against its input, as JSON: the measures of
+    /// `cas-server eval`.
+    Points(PointsArgs),
+    /// Write an input's points as the importer reads them (binary PLY, local frame), for a
+    /// peer encoder.
+    ExportPoints(ExportArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -38,6 +45,16 @@ fn main() -> anyhow::Result<()> {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 write_csv(&rows, &mut file)?;
             }
+            Ok(())
+        }
+        Command::ExportPoints(args) => {
+            let n = run_export(&args)?;
+            eprintln!("wrote {} ({n} points)", args.out.display());
+            Ok(())
+        }
+        Command::Points(args) => {
+            let report = run_points(&args)?;
+            println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
         Command::Curve(args) => {

@@ -14,6 +14,7 @@
 
 mod cut;
 pub mod nearest;
+pub mod points;
 
 use std::borrow::Cow;
 
