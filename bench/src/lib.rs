@@ -6,6 +6,7 @@ pub mod copc;
 pub mod curve;
 pub mod fidelity;
 pub mod ours;
+pub mod path;
 pub mod points;
 pub mod qsplat;
 pub mod report;

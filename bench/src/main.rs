@@ -5,6 +5,7 @@ use std::io::Write;
 use clap::{Parser, Subcommand};
 
 use cas_bench::curve::{CurveArgs, psnr_gain_at_equal_bytes, run_curve};
+use cas_bench::path::{PathArgs, run_path};
 use cas_bench::points::{ExportArgs, PointsArgs, run_export, run_points};
 use cas_bench::report::{ReportArgs, run_report};
 use cas_bench::sweep::{SweepArgs, print_table, run_sweep, write_csv};
@@ -31,6 +32,9 @@ enum Command {
     /// A decoded point set (e.g. Draco's) against its input, as JSON: the measures of
     /// `cas-server eval`.
     Points(PointsArgs),
+    /// Bytes per frame along a camera path (orbit, approach, fly-through): ours against the
+    /// real peers, each keeping what it fetched.
+    Path(PathArgs),
     /// Write an input's points as the importer reads them (binary PLY, local frame), for a
     /// peer encoder.
     ExportPoints(ExportArgs),
@@ -44,6 +48,16 @@ fn main() -> anyhow::Result<()> {
             if let Some(path) = &args.csv {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 write_csv(&rows, &mut file)?;
+            }
+            Ok(())
+        }
+        Command::Path(args) => {
+            let rows = run_path(&args)?;
+            let mut out = std::io::stdout().lock();
+            cas_bench::path::write_csv(&rows, &mut out)?;
+            if let Some(path) = &args.csv {
+                let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+                cas_bench::path::write_csv(&rows, &mut file)?;
             }
             Ok(())
         }

@@ -1,7 +1,7 @@
 //! `cas-bench report --quick` end to end on the real bunny and its real QSplat file: CSV rows
 //! for every distance with both systems' bytes and image PSNR, the bytes-against-PSNR curve of
-//! each system, PNG plots that decode and are not blank, a report.md naming every system and
-//! embedding its plots. Skipped with a note when `../shared/data` is absent.
+//! each system, bytes per frame of both along an orbit, PNG plots that decode and are not
+//! blank, a report.md naming every system and embedding its plots. Skipped with a note when `../shared/data` is absent.
 
 #![allow(clippy::unwrap_used)]
 
@@ -31,6 +31,8 @@ fn quick_report_writes_rows_plots_and_markdown() {
         "COPC",
         "bunny-512x512.png",
         "**sum**",
+        "## Paths: bytes per frame",
+        "bunny-path-orbit-512x512.png",
     ] {
         assert!(md.contains(needle), "report.md lacks {needle:?}:\n{md}");
     }
@@ -59,6 +61,24 @@ fn quick_report_writes_rows_plots_and_markdown() {
         "{curve}"
     );
     assert!(image::open(out.path().join("bunny-curve-d24-512x512.png")).is_ok());
+    // The orbit: every frame has both systems; the first carries our startup and initial cut,
+    // and an orbit keeps asking both for nodes the first view did not need.
+    let path = std::fs::read_to_string(out.path().join("bunny-path-orbit-512x512.csv")).unwrap();
+    let frames: Vec<Vec<u64>> = path
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .take(6)
+                .map(|f| f.parse().unwrap_or(0))
+                .collect()
+        })
+        .collect();
+    assert_eq!(frames.len(), 8, "{path}");
+    assert!(frames[0][2] > 5_000 && frames[0][4] > 5_000, "{path}");
+    let later = |col: usize| frames[1..].iter().map(|f| f[col]).sum::<u64>();
+    assert!(later(2) > 0 && later(4) > 0, "{path}");
+    assert!(image::open(out.path().join("bunny-path-orbit-512x512.png")).is_ok());
     let png = image::open(out.path().join("bunny-512x512.png"))
         .unwrap()
         .to_rgb8();

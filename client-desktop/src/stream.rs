@@ -21,8 +21,8 @@ pub struct StreamArgs {
     /// Model name as the server lists it (the archive's file stem).
     #[arg(long)]
     pub model: String,
-    /// Camera path: orbit:DIST,FRAMES or approach:FAR,NEAR,FRAMES (distances in bounding-box
-    /// radii; add ,axis=z for z-up scans).
+    /// Camera path: orbit:DIST,FRAMES, approach:FAR,NEAR,FRAMES or fly:DIST,FRAMES (distances
+    /// in bounding-box radii; add ,axis=z for z-up scans).
     #[arg(long, value_name = "SPEC", value_parser = parse_path)]
     pub path: CameraPath,
     /// Viewport in pixels.

@@ -1,7 +1,10 @@
 //! Scripted camera paths for headless runs (bandwidth and load measurements, renders):
 //! `orbit:DIST,FRAMES[,axis=y|z]` — one full horizontal turn around the model's up axis at DIST
 //! bounding-box radii from its centre; `approach:FAR,NEAR,FRAMES[,axis=y|z]` — a straight line
-//! toward the centre from FAR to NEAR radii (FAR < NEAR retreats). The up axis defaults to +y
+//! toward the centre from FAR to NEAR radii (FAR < NEAR retreats); `fly:DIST,FRAMES[,axis=y|z]`
+//! — the orbit's circle flown close to the surface (DIST ≈ 1.2), looking ahead along it at a
+//! point [`FLY_LOOK_AHEAD_RAD`] further round and [`FLY_TARGET_RADII`] from the centre, so the
+//! view grazes the surface it is about to pass. The up axis defaults to +y
 //! (meshes); LIDAR is z-up. The centre and radius come from the model's quantization box, in
 //! the model-local frame the server refines in.
 
@@ -15,10 +18,17 @@ use thiserror::Error;
 /// Vertical field of view of path cameras.
 pub const PATH_FOV_Y_RAD: f32 = std::f32::consts::FRAC_PI_4;
 
+/// How far round its circle a fly-through looks ahead.
+pub const FLY_LOOK_AHEAD_RAD: f32 = std::f32::consts::FRAC_PI_3;
+/// How far from the centre, in radii, the point a fly-through looks at lies.
+pub const FLY_TARGET_RADII: f32 = 0.6;
+
 /// A path spec that cannot be used.
 #[derive(Clone, Debug, Error, PartialEq, Eq)]
 pub enum PathError {
-    #[error("camera path {0:?}: expected orbit:DIST,FRAMES or approach:FAR,NEAR,FRAMES")]
+    #[error(
+        "camera path {0:?}: expected orbit:DIST,FRAMES, approach:FAR,NEAR,FRAMES or fly:DIST,FRAMES"
+    )]
     UnknownKind(String),
     #[error("camera path {spec:?}: {kind} takes {expected}")]
     WrongArity {
@@ -67,6 +77,7 @@ impl UpAxis {
 pub enum PathKind {
     Orbit { distance_radii: f32 },
     Approach { far_radii: f32, near_radii: f32 },
+    Fly { distance_radii: f32 },
 }
 
 /// A parsed camera path.
@@ -157,6 +168,18 @@ impl CameraPath {
                 frames: frames(n)?,
                 up,
             }),
+            ("fly", [dist, n]) => Ok(CameraPath {
+                kind: PathKind::Fly {
+                    distance_radii: positive("DIST", dist)?,
+                },
+                frames: frames(n)?,
+                up,
+            }),
+            ("fly", _) => Err(PathError::WrongArity {
+                spec: spec.into(),
+                kind: "fly",
+                expected: "DIST,FRAMES",
+            }),
             ("orbit", _) => Err(PathError::WrongArity {
                 spec: spec.into(),
                 kind: "orbit",
@@ -174,7 +197,7 @@ impl CameraPath {
     /// Distance of the eye from the centre at `frame`, in radii.
     pub fn distance_radii(&self, frame: u32) -> f32 {
         match self.kind {
-            PathKind::Orbit { distance_radii } => distance_radii,
+            PathKind::Orbit { distance_radii } | PathKind::Fly { distance_radii } => distance_radii,
             PathKind::Approach {
                 far_radii,
                 near_radii,
@@ -193,18 +216,24 @@ impl CameraPath {
     pub fn camera(&self, frame: u32, model: &ModelFrame) -> Camera {
         let up = self.up.vector();
         let front = self.up.front();
+        let side = up.cross(front);
+        let around = |angle: f32| front * angle.cos() + side * angle.sin();
+        let angle = TAU * frame as f32 / self.frames as f32;
         let direction = match self.kind {
-            PathKind::Orbit { .. } => {
-                let angle = TAU * frame as f32 / self.frames as f32;
-                let side = up.cross(front);
-                front * angle.cos() + side * angle.sin()
-            }
+            PathKind::Orbit { .. } | PathKind::Fly { .. } => around(angle),
             PathKind::Approach { .. } => front,
         };
         let distance = self.distance_radii(frame) * model.radius;
+        let target = match self.kind {
+            PathKind::Fly { .. } => {
+                model.center
+                    + around(angle + FLY_LOOK_AHEAD_RAD) * (FLY_TARGET_RADII * model.radius)
+            }
+            _ => model.center,
+        };
         Camera {
             eye: (model.center + direction * distance).into(),
-            target: model.center.into(),
+            target: target.into(),
             up: up.into(),
             fov_y_rad: PATH_FOV_Y_RAD,
             // The near plane follows the eye so close views keep their depth precision; the far
@@ -227,6 +256,7 @@ impl fmt::Display for CameraPath {
             PathKind::Orbit { distance_radii } => {
                 write!(f, "orbit:{distance_radii},{}", self.frames)?
             }
+            PathKind::Fly { distance_radii } => write!(f, "fly:{distance_radii},{}", self.frames)?,
             PathKind::Approach {
                 far_radii,
                 near_radii,
@@ -257,6 +287,7 @@ mod tests {
             "approach:6,1.2,60",
             "orbit:3,90,axis=z",
             "approach:1.5,4,10",
+            "fly:1.2,240",
         ] {
             let path = CameraPath::parse(spec).unwrap();
             assert_eq!(path.to_string(), spec);
@@ -308,6 +339,10 @@ mod tests {
             err("orbit:2,10,axis=x"),
             PathError::BadOption { .. }
         ));
+        assert!(matches!(
+            err("fly:1.2"),
+            PathError::WrongArity { kind: "fly", .. }
+        ));
         assert!(
             err("approach:x,1,3")
                 .to_string()
@@ -338,6 +373,32 @@ mod tests {
                 .all(|c| (c.eye[2] - m.center.z).abs() < 1e-4)
         );
         assert!(z_up.cameras(&m).all(|c| c.up == [0.0, 0.0, 1.0]));
+    }
+
+    /// A fly-through keeps the orbit's eye but looks ahead and inward: toward the model's
+    /// surface ahead, not its centre, with the target inside the model's sphere.
+    #[test]
+    fn fly_looks_ahead_along_its_circle() {
+        let m = frame();
+        let fly = CameraPath::parse("fly:1.2,12").unwrap();
+        let orbit = CameraPath::parse("orbit:1.2,12").unwrap();
+        for (f, o) in fly.cameras(&m).zip(orbit.cameras(&m)) {
+            assert_eq!(f.eye, o.eye);
+            let eye = Vec3::from(f.eye);
+            let target = Vec3::from(f.target);
+            assert!(((target - m.center).length() - FLY_TARGET_RADII * m.radius).abs() < 1e-4);
+            let to_centre = (m.center - eye).normalize();
+            let look = (target - eye).normalize();
+            let angle = to_centre.dot(look).clamp(-1.0, 1.0).acos();
+            assert!(
+                angle > 0.3 && angle < 1.2,
+                "looks {angle} rad off the centre"
+            );
+            // Ahead: toward the next frame's side of the circle.
+            let next = Vec3::from(orbit.camera(1, &m).eye) - Vec3::from(orbit.camera(0, &m).eye);
+            let first = fly.camera(0, &m);
+            assert!((Vec3::from(first.target) - Vec3::from(first.eye)).dot(next) > 0.0);
+        }
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use super::{CurveRun, ModelRun, RunInfo};
+use super::{CurveRun, ModelRun, PathRun, RunInfo};
 
 fn kb(bytes: u64) -> String {
     format!("{:.1}", bytes as f64 / 1000.0)
@@ -75,7 +75,61 @@ fn curves_section(md: &mut String, curves: &[CurveRun]) {
     }
 }
 
-pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String {
+fn paths_section(md: &mut String, paths: &[PathRun]) {
+    if paths.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "## Paths: bytes per frame\n");
+    let _ = writeln!(
+        md,
+        "Each system follows the path frame by frame keeping what it has (ours: one session, \
+         the server refining its cut per frame, packed Updates, frame 0 with the startup \
+         messages and the initial cut; QSplat and COPC: the groups or chunks the new view needs \
+         that were not fetched before), converging at every frame. `orbit:D,N` turns once \
+         around the model at D radii in N frames; `approach:F,N,K` flies straight in from F to \
+         N radii; `fly:D,N` follows the orbit's circle at D radii looking 60° ahead at a point \
+         0.6 radii from the centre, so the view grazes the surface ahead.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| model | path | window | ours KB | peer KB | ours / peer | ours first frame KB | \
+         peer first frame KB | ours largest later frame KB | peer largest later frame KB |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    for p in paths {
+        let (ours, peer) = crate::path::totals(&p.rows);
+        let peer_bytes = |r: &crate::path::PathRow| r.qsplat_bytes.or(r.copc_bytes);
+        let first = p.rows.first();
+        let later_max = |f: &dyn Fn(&crate::path::PathRow) -> Option<u64>| {
+            p.rows.iter().skip(1).filter_map(f).max().unwrap_or(0)
+        };
+        let _ = writeln!(
+            md,
+            "| {} | `{}` | {} | {} | {} ({}) | {} | {} | {} | {} | {} |",
+            p.model,
+            p.spec,
+            p.size,
+            kb(ours),
+            peer.map_or(String::new(), kb),
+            p.peer,
+            peer.map_or(String::new(), |b| ratio(ours, b)),
+            first.map_or(String::new(), |r| kb(r.ours_bytes)),
+            first.and_then(peer_bytes).map_or(String::new(), kb),
+            kb(later_max(&|r| Some(r.ours_bytes))),
+            kb(later_max(&peer_bytes)),
+        );
+    }
+    let _ = writeln!(md);
+    for p in paths {
+        let _ = writeln!(
+            md,
+            "![{} {}]({})  Rows: [{}]({})\n",
+            p.model, p.spec, p.png, p.csv, p.csv
+        );
+    }
+}
+
+pub fn report(runs: &[ModelRun], curves: &[CurveRun], paths: &[PathRun], info: &RunInfo) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -118,10 +172,11 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], info: &RunInfo) -> String 
     let _ = writeln!(
         md,
         "Not in this report yet: COPC image fidelity (a point-cloud reference), GPU frame times, \
-         the orbit/approach/fly-through paths, bytes-against-PSNR curves over a threshold, \
-         Draco rate–distortion, the octree comparison of Table 6.3 and shaped links.\n"
+         image fidelity along the paths, the octree comparison of Table 6.3 and shaped links. \
+         Draco's rate–distortion is measured by `scripts/draco-rd.sh` (BENCHMARKS.md).\n"
     );
     curves_section(&mut md, curves);
+    paths_section(&mut md, paths);
     for run in runs {
         let peer = run.peer;
         let _ = writeln!(md, "## {} at {} against {peer}\n", run.model, run.size);

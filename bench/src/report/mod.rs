@@ -95,6 +95,17 @@ pub struct CurveRun {
     pub png: String,
 }
 
+/// One model along one camera path.
+pub struct PathRun {
+    pub model: String,
+    pub peer: &'static str,
+    pub spec: String,
+    pub size: String,
+    pub rows: Vec<crate::path::PathRow>,
+    pub csv: String,
+    pub png: String,
+}
+
 /// One model at one window.
 pub struct ModelRun {
     pub model: String,
@@ -155,8 +166,14 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    let paths: &[&str] = if args.quick {
+        &["orbit:4,8"]
+    } else {
+        &["orbit:4,48", "approach:24,1.5,40", "fly:1.2,48"]
+    };
     let mut runs = Vec::new();
     let mut curves = Vec::new();
+    let mut path_runs = Vec::new();
     for name in &names {
         let Some(&(_, input, peer)) = MODELS.iter().find(|m| m.0 == name) else {
             let known: Vec<&str> = MODELS.iter().map(|m| m.0).collect();
@@ -197,6 +214,51 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
                 model: name.clone(),
                 peer: peer.name(),
                 size: (*size).into(),
+                rows,
+                csv,
+                png,
+            });
+        }
+        for spec in paths {
+            let size = sizes[0];
+            let args_path = crate::path::PathArgs {
+                ours: ours.clone(),
+                qsplat: qsplat.clone(),
+                copc: copc.clone(),
+                path: (*spec).into(),
+                size: size.into(),
+                qsplat_px: 4.0,
+                copc_px: 2.0,
+                csv: None,
+            };
+            let rows = crate::path::run_path(&args_path)
+                .with_context(|| format!("path {spec} of {name}"))?;
+            let kind = spec.split(':').next().unwrap_or("path");
+            let stem = format!("{name}-path-{kind}-{size}");
+            let (csv, png) = (format!("{stem}.csv"), format!("{stem}.png"));
+            let mut file = std::io::BufWriter::new(
+                std::fs::File::create(args.out.join(&csv)).context("creating the CSV")?,
+            );
+            crate::path::write_csv(&rows, &mut file)?;
+            let kb = |b: u64| b as f64 / 1000.0;
+            let ours_kb: Vec<f64> = rows.iter().map(|r| kb(r.ours_bytes)).collect();
+            let peer_kb: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| r.qsplat_bytes.or(r.copc_bytes).map(kb))
+                .collect();
+            plot::path_plot(
+                &args.out.join(&png),
+                &format!("{name}, {spec}, {size}: bytes along the path"),
+                &[
+                    ("ours (statistical points, packed)", ours_kb),
+                    (peer.name(), peer_kb),
+                ],
+            )?;
+            path_runs.push(PathRun {
+                model: name.clone(),
+                peer: peer.name(),
+                spec: (*spec).into(),
+                size: size.into(),
                 rows,
                 csv,
                 png,
@@ -259,7 +321,7 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
         machine: machine(),
     };
     let report = args.out.join("report.md");
-    std::fs::write(&report, markdown::report(&runs, &curves, &info))
+    std::fs::write(&report, markdown::report(&runs, &curves, &path_runs, &info))
         .with_context(|| format!("writing {}", report.display()))?;
     Ok(report)
 }

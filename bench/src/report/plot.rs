@@ -224,3 +224,69 @@ pub fn psnr_plot(
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+/// Writes `path` (PNG): cumulative KB against frame along a camera path, one line per system
+/// (`(label, KB per frame)`).
+pub fn path_plot(path: &Path, title: &str, lines: &[(&str, Vec<f64>)]) -> anyhow::Result<()> {
+    fonts();
+    let colors = [RGBColor(200, 40, 40), RGBColor(40, 80, 200)];
+    let cumulative: Vec<Vec<(f64, f64)>> = lines
+        .iter()
+        .map(|(_, kb)| {
+            kb.iter()
+                .scan(0.0, |sum, k| {
+                    *sum += k;
+                    Some(*sum)
+                })
+                .enumerate()
+                .map(|(i, s)| (i as f64, s))
+                .collect()
+        })
+        .collect();
+    let (_, x_hi, _, y_hi) = extent(cumulative.iter().flat_map(|c| c.iter()));
+    anyhow::ensure!(x_hi > 0.0 && y_hi > 0.0, "nothing to plot for {title}");
+    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
+    root.fill(&WHITE).context("plot background")?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..x_hi, 0.0..y_hi * 1.1)
+        .context("plot axes")?;
+    chart
+        .configure_mesh()
+        .x_desc("frame")
+        .y_desc("KB streamed so far")
+        .label_style(("sans-serif", 15))
+        .light_line_style(WHITE)
+        .bold_line_style(BLACK.mix(0.12))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| tick(*v))
+        .draw()
+        .context("plot grid")?;
+    for (i, ((label, _), points)) in lines.iter().zip(&cumulative).enumerate() {
+        let color = colors[i % colors.len()];
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))
+            .context("plot line")?
+            .label(label.to_string())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .context("plot legend")?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
