@@ -329,3 +329,34 @@ fn progress_reaches_the_totals() {
             .any(|p| p.done == tree.len() as u64 && p.total == tree.len() as u64)
     );
 }
+
+/// The octree hierarchy of Table 6.3 satisfies the same invariants, and its splits are cell
+/// midpoints: the two children of the root part at the bounding cube's centre along x.
+#[test]
+fn octree_tree_satisfies_invariants_and_splits_at_midpoints() {
+    let cloud = sphere(20_000, 2.0, [10.0, -5.0, 3.0]);
+    let params = BuildParams {
+        hierarchy: cas_server::sp::Hierarchy::Octree,
+        ..BuildParams::default()
+    };
+    let tree = build(&cloud, &params).unwrap();
+    check_tree(&cloud, &tree, &params);
+    let c = tree.first_child[0] as usize;
+    let x = |node: usize| {
+        tree.points_of(node)
+            .iter()
+            .map(|&i| cloud.positions[i as usize][0])
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            })
+    };
+    assert!(
+        x(c).1 < 10.0 && x(c + 1).0 >= 10.0,
+        "{:?} {:?}",
+        x(c),
+        x(c + 1)
+    );
+    // A different tree from the 2-means one over the same points.
+    let two_means = build(&cloud, &BuildParams::default()).unwrap();
+    assert_ne!(tree.len(), two_means.len());
+}

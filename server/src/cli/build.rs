@@ -43,6 +43,10 @@ pub struct BuildArgs {
     /// Leave out the node → input point map (only `eval` uses it; smaller file).
     #[arg(long)]
     pub no_point_map: bool,
+    /// Statistical points: split nodes by 2-means (the thesis) or by octree cell midpoints
+    /// (Table 6.3's comparison; same node statistics and encoding).
+    #[arg(long, value_enum, default_value_t = HierarchyArg::TwoMeans)]
+    pub hierarchy: HierarchyArg,
     /// Samples to build: statistical points (scans, point clouds) or differential points
     /// (triangle meshes, or one .bpt file of bicubic Bezier patches).
     #[arg(long, value_enum, default_value_t = SampleKind::Statistical)]
@@ -60,6 +64,13 @@ pub struct BuildArgs {
     /// Differential points from patches: samples per side of each patch's (u, v) grid.
     #[arg(long, default_value_t = 70, value_name = "N")]
     pub patch_samples: u32,
+}
+
+/// `--hierarchy`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HierarchyArg {
+    TwoMeans,
+    Octree,
 }
 
 /// What `build` makes.
@@ -108,6 +119,10 @@ impl From<&BuildArgs> for BuildOptions {
                 codebook_sizes: args.codebook_sizes,
                 color: !args.no_color,
                 beta: !args.no_beta,
+                hierarchy: match args.hierarchy {
+                    HierarchyArg::TwoMeans => crate::sp::Hierarchy::TwoMeans,
+                    HierarchyArg::Octree => crate::sp::Hierarchy::Octree,
+                },
             },
             import: ImportOptions::default(),
             point_map: !args.no_point_map,

@@ -9,8 +9,9 @@ use cas_protocol::node_id::MAX_DEPTH;
 use rayon::prelude::*;
 
 use super::node_stats::{SIGMA_P_FLOOR_REL, StatsContext, node_stats};
+use super::octree::{Cell, octree_split};
 use super::split::{PointRec, SplitKind, split_points};
-use super::{BuildError, BuildParams, BuildPhase, BuildProgress, SpTree};
+use super::{BuildError, BuildParams, BuildPhase, BuildProgress, Hierarchy, SpTree};
 use crate::import::PointCloud;
 
 /// Subtrees at least this large build their two halves on separate threads.
@@ -44,9 +45,11 @@ pub fn build_tree(
         leaf_size: params.leaf_size,
         progress: Reporter::new(BuildPhase::Split, n as u64, progress),
         kinds: Default::default(),
+        hierarchy: params.hierarchy,
     };
     let mut preorder = Vec::new();
-    build_subtree(&mut recs, 0, 0, &ctx, &mut preorder)?;
+    let cell = Cell::bounding_cube(&cloud.positions);
+    build_subtree(&mut recs, 0, 0, cell, &ctx, &mut preorder)?;
     let [maha, euclid, median] = ctx.kinds.each_ref().map(|k| k.load(Ordering::Relaxed));
     tracing::debug!(
         nodes = preorder.len(),
@@ -183,14 +186,38 @@ struct SplitContext<'a> {
     sigma_floor: f64,
     leaf_size: usize,
     progress: Reporter<'a>,
-    /// Splits by rule: Mahalanobis, Euclidean, median.
+    /// Splits by rule: Mahalanobis, Euclidean, median (2-means hierarchy only).
     kinds: [AtomicU64; 3],
+    hierarchy: Hierarchy,
+}
+
+/// One split by the context's rule: the left side's length and both children's cells (the
+/// 2-means tree passes its cell down unused).
+fn split_node(
+    recs: &mut [PointRec],
+    cell: Cell,
+    ctx: &SplitContext,
+) -> Option<(usize, Cell, Cell)> {
+    match ctx.hierarchy {
+        Hierarchy::TwoMeans => {
+            let (k, kind) = split_points(recs, ctx.sigma_floor)?;
+            let slot = match kind {
+                SplitKind::Mahalanobis => 0,
+                SplitKind::Euclidean => 1,
+                SplitKind::Median => 2,
+            };
+            ctx.kinds[slot].fetch_add(1, Ordering::Relaxed);
+            Some((k, cell, cell))
+        }
+        Hierarchy::Octree => octree_split(recs, cell, ctx.sigma_floor as f32),
+    }
 }
 
 fn build_subtree(
     recs: &mut [PointRec],
     start: u32,
     depth: u32,
+    cell: Cell,
     ctx: &SplitContext,
     out: &mut Vec<PreorderNode>,
 ) -> Result<(), BuildError> {
@@ -205,36 +232,33 @@ fn build_subtree(
         right: 0,
     });
     let split = if n >= ctx.leaf_size {
-        split_points(recs, ctx.sigma_floor)
+        split_node(recs, cell, ctx)
     } else {
         None
     };
-    let Some((k, kind)) = split else {
+    let Some((k, left_cell, right_cell)) = split else {
         ctx.progress.add(n as u64);
         return Ok(());
     };
-    let slot = match kind {
-        SplitKind::Mahalanobis => 0,
-        SplitKind::Euclidean => 1,
-        SplitKind::Median => 2,
-    };
-    ctx.kinds[slot].fetch_add(1, Ordering::Relaxed);
     let (left, right) = recs.split_at_mut(k);
     let right_start = start + k as u32;
     if n >= PARALLEL_SUBTREE_MIN {
-        let subtree = |recs: &mut [PointRec], start| {
+        let subtree = |recs: &mut [PointRec], start, cell| {
             let mut nodes = Vec::new();
-            build_subtree(recs, start, depth + 1, ctx, &mut nodes).map(|()| nodes)
+            build_subtree(recs, start, depth + 1, cell, ctx, &mut nodes).map(|()| nodes)
         };
-        let (l, r) = rayon::join(|| subtree(left, start), || subtree(right, right_start));
+        let (l, r) = rayon::join(
+            || subtree(left, start, left_cell),
+            || subtree(right, right_start, right_cell),
+        );
         let (l, r) = (l?, r?);
         out[me].right = 1 + l.len() as u32;
         out.extend_from_slice(&l);
         out.extend_from_slice(&r);
     } else {
-        build_subtree(left, start, depth + 1, ctx, out)?;
+        build_subtree(left, start, depth + 1, left_cell, ctx, out)?;
         out[me].right = (out.len() - me) as u32;
-        build_subtree(right, right_start, depth + 1, ctx, out)?;
+        build_subtree(right, right_start, depth + 1, right_cell, ctx, out)?;
     }
     Ok(())
 }

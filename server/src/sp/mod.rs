@@ -10,6 +10,7 @@ mod kdtree;
 mod kmeans2;
 mod moments;
 mod node_stats;
+mod octree;
 mod quant;
 mod split;
 
@@ -38,6 +39,18 @@ pub struct BuildParams {
     pub color: bool,
     /// Apply the β curvature shrink of §2.3 to σ_p (off only to measure what it buys).
     pub beta: bool,
+    /// How nodes are split: the thesis' 2-means, or the octree of Table 6.3's comparison.
+    pub hierarchy: Hierarchy,
+}
+
+/// The rule that splits a node.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Hierarchy {
+    /// 2-means with the Mahalanobis metric and its fallbacks (§3.2.1).
+    #[default]
+    TwoMeans,
+    /// Cell midpoints, cycling x, y, z: an octree in binary form (`octree` module).
+    Octree,
 }
 
 impl Default for BuildParams {
@@ -47,6 +60,7 @@ impl Default for BuildParams {
             codebook_sizes: [4096, 4096, 64],
             color: true,
             beta: true,
+            hierarchy: Hierarchy::TwoMeans,
         }
     }
 }

@@ -73,9 +73,11 @@ pub fn check_tree(cloud: &PointCloud, tree: &SpTree, params: &BuildParams) {
             assert_eq!(a + b, count, "children of {i} do not add up");
             assert_eq!(tree.point_start[c], tree.point_start[i]);
             assert_eq!(tree.point_start[c + 1], tree.point_start[i] + a);
+            // 2-means splits are balanced (§3.2.1); octree cells are not.
             let share = f64::from(a) / f64::from(count);
             assert!(
-                (0.3..=0.7).contains(&share),
+                params.hierarchy == cas_server::sp::Hierarchy::Octree
+                    || (0.3..=0.7).contains(&share),
                 "split of node {i} is {share:.3}"
             );
         }
