@@ -5,6 +5,7 @@
 pub mod copc;
 pub mod curve;
 pub mod fidelity;
+pub mod link;
 pub mod ours;
 pub mod path;
 pub mod points;

@@ -5,6 +5,7 @@ use std::io::Write;
 use clap::{Parser, Subcommand};
 
 use cas_bench::curve::{CurveArgs, psnr_gain_at_equal_bytes, run_curve};
+use cas_bench::link::{LinksArgs, run_links};
 use cas_bench::path::{PathArgs, run_path};
 use cas_bench::points::{ExportArgs, PointsArgs, run_export, run_points};
 use cas_bench::report::{ReportArgs, run_report};
@@ -35,6 +36,9 @@ enum Command {
     /// Bytes per frame along a camera path (orbit, approach, fly-through): ours against the
     /// real peers, each keeping what it fetched.
     Path(PathArgs),
+    /// Time to the first image and to convergence over 2, 10 and 50 Mbit/s links with 20
+    /// and 100 ms round trips (a model from each system's bytes and request rounds), as CSV.
+    Links(LinksArgs),
     /// Write an input's points as the importer reads them (binary PLY, local frame), for a
     /// peer encoder.
     ExportPoints(ExportArgs),
@@ -49,6 +53,11 @@ fn main() -> anyhow::Result<()> {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 write_csv(&rows, &mut file)?;
             }
+            Ok(())
+        }
+        Command::Links(args) => {
+            let rows = run_links(&args)?;
+            cas_bench::link::write_csv(&rows, &mut std::io::stdout().lock())?;
             Ok(())
         }
         Command::Path(args) => {

@@ -74,6 +74,10 @@ pub struct QsUpdate {
     pub backface_culled: usize,
     /// Bytes fetched since the stream started (or was reset).
     pub total_bytes: u64,
+    /// Fetch rounds this update needed: a group's offset is known only once its parent's group
+    /// has arrived, so each level of newly fetched groups is one more request–response round
+    /// (the header and root group are the first round of the first update).
+    pub rounds: usize,
 }
 
 /// A node drawn by the traversal, handed to [`QsStream::update_with`]'s callback.
@@ -90,6 +94,8 @@ pub struct Splat {
 #[derive(Clone, Copy)]
 struct Pending {
     parent: usize,
+    /// Round in which `parent`'s group arrives (0: held before this update).
+    round: usize,
     frustum: bool,
     backface: bool,
     /// Draw the children without any test (the viewer's `draw_hierarchy_leaves`).
@@ -160,12 +166,17 @@ impl<'a> QsStream<'a> {
         mut draw: impl FnMut(Splat),
     ) -> QsUpdate {
         let mut out = QsUpdate::default();
+        let mut root_round = 0;
         if !self.started {
             self.started = true;
             self.total_bytes += HEADER_BYTES as u64;
             out.new_bytes += HEADER_BYTES as u64;
+            root_round = 1;
         }
-        self.fetch(0, &mut out);
+        if self.fetch(0, &mut out) {
+            root_round = 1;
+        }
+        out.rounds = root_round;
         let nodes = self.model.nodes();
         let eye = view.eye();
         let focal_px = view.focal_px();
@@ -173,6 +184,7 @@ impl<'a> QsStream<'a> {
         let shortcuts = self.rules.viewer_shortcuts;
         let mut stack = vec![Pending {
             parent: 0,
+            round: root_round,
             frustum: self.rules.frustum_cull,
             backface: self.rules.backface_cull,
             untested: false,
@@ -229,12 +241,18 @@ impl<'a> QsStream<'a> {
                     }
                     continue;
                 }
-                self.fetch(c, &mut out);
+                let round = if self.fetch(c, &mut out) {
+                    p.round + 1
+                } else {
+                    p.round
+                };
+                out.rounds = out.rounds.max(round);
                 let untested = shortcuts
                     && (!node.group_has_offset
                         || (z > 0.0 && diameter_px <= FAST_CUTOFF_FACTOR * threshold_px));
                 stack.push(Pending {
                     parent: c,
+                    round,
                     frustum,
                     backface,
                     untested,
@@ -245,12 +263,13 @@ impl<'a> QsStream<'a> {
         out
     }
 
-    fn fetch(&mut self, node: usize, out: &mut QsUpdate) {
+    /// Fetches the child group of `node` unless held; whether it was fetched now.
+    fn fetch(&mut self, node: usize, out: &mut QsUpdate) -> bool {
         let Some(held) = self.held.get_mut(node) else {
-            return;
+            return false;
         };
         if *held {
-            return;
+            return false;
         }
         *held = true;
         if let Some(n) = self.model.nodes().get(node) {
@@ -260,6 +279,7 @@ impl<'a> QsStream<'a> {
             out.groups_fetched += 1;
             out.nodes_fetched += usize::from(n.child_count);
         }
+        true
     }
 }
 
