@@ -90,7 +90,7 @@ pub fn run_curve(args: &CurveArgs) -> anyhow::Result<Vec<CurvePoint>> {
         let refine_px = size.map(|v| ((v as f32 * s).round() as u32).clamp(1, 16_384));
         let (mut stream, first) = ours.open_stream()?;
         let view = stream.view(camera, refine_px)?;
-        let image = render_ours(stream.session(), &camera, size).image;
+        let image = render_ours(stream.session(), &camera, size, &reference.settings()).image;
         let fidelity = compare(&image, &reference_image).context("image sizes")?;
         points.push(CurvePoint {
             system: "ours",

@@ -24,7 +24,7 @@ use glam::{DVec3, Vec3};
 use serde::Serialize;
 
 use crate::copc::{CopcFile, CopcStream, POTREE_POINT_BUDGET};
-use crate::fidelity::{Fidelity, Reference, compare, render_ours, render_qsplat};
+use crate::fidelity::{Fidelity, Reference, compare, render_copc, render_ours, render_qsplat};
 use crate::ours::OursModel;
 use crate::qsplat::{QsModel, QsStream};
 
@@ -55,8 +55,9 @@ pub struct SweepArgs {
     /// COPC fetches a node's children while its spacing projects above this many pixels.
     #[arg(long, default_value_t = 2.0)]
     pub copc_px: f32,
-    /// The input mesh: also render every view from it as the reference and measure each
-    /// system's image against it (PSNR, SSIM, silhouette IoU, holes).
+    /// The input (a mesh, or a point cloud such as the COPC file itself): also render every
+    /// view from it as the reference and measure each system's image against it (PSNR, SSIM,
+    /// silhouette IoU, holes); a point cloud is compared unlit.
     #[arg(long, value_name = "MESH")]
     pub reference: Option<PathBuf>,
     /// With --reference: also write each distance's images (reference, ours, QSplat) here.
@@ -93,6 +94,9 @@ pub struct SweepRow {
     /// With a reference: QSplat's splats and the same renderer's time for them.
     pub qsplat_splats: Option<u64>,
     pub qsplat_frame_ms: Option<f64>,
+    /// With a point-cloud reference: the COPC viewer's frame against it, and its time.
+    pub copc_fidelity: Option<Fidelity>,
+    pub copc_frame_ms: Option<f64>,
 }
 
 pub fn parse_distances(text: &str) -> anyhow::Result<Vec<f32>> {
@@ -198,7 +202,11 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             })
         };
         if let Some(reference_image) = &reference_image {
-            let drawn = render_ours(fresh.session(), &camera, size);
+            let settings = reference
+                .as_ref()
+                .map(Reference::settings)
+                .unwrap_or_default();
+            let drawn = render_ours(fresh.session(), &camera, size, &settings);
             row.ours_fidelity = compare(&drawn.image, reference_image);
             row.ours_points = Some(drawn.points);
             row.ours_frame_ms = Some(drawn.frame_ms);
@@ -225,7 +233,15 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
         }
         if let (Some(file), Some(stream)) = (&copc, copc_stepping.as_mut()) {
             let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
-            let scratch = CopcStream::new(file).update(&view, args.copc_px, POTREE_POINT_BUDGET);
+            let mut fresh = CopcStream::new(file);
+            let scratch = fresh.update(&view, args.copc_px, POTREE_POINT_BUDGET);
+            if let Some(reference_image) = &reference_image {
+                let keys: Vec<_> = fresh.held_chunks().collect();
+                let drawn = render_copc(file, &keys, offset, &camera, size)?;
+                row.copc_fidelity = compare(&drawn.image, reference_image);
+                row.copc_frame_ms = Some(drawn.frame_ms);
+                save(&drawn.image, "copc")?;
+            }
             row.copc_scratch = Some(scratch.new_bytes);
             row.copc_points = Some(scratch.points_visible);
             row.copc_step = Some(
@@ -265,12 +281,13 @@ pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()>
         "distance_radii,ours_scratch_plain,ours_scratch_packed,ours_step_plain,ours_step_packed,\
          ours_startup,ours_initial_packed,ours_cut,ours_splits,qsplat_scratch,qsplat_step,qsplat_cut,copc_scratch,copc_step,copc_points,\
          ours_psnr_db,ours_ssim,ours_iou,ours_holes,qsplat_psnr_db,qsplat_ssim,qsplat_iou,qsplat_holes,\
-         ours_points,ours_frame_ms,qsplat_splats,qsplat_frame_ms"
+         ours_points,ours_frame_ms,qsplat_splats,qsplat_frame_ms,\
+         copc_psnr_db,copc_ssim,copc_iou,copc_holes,copc_frame_ms"
     )?;
     for r in rows {
         writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.distance_radii,
             r.ours_scratch_plain,
             r.ours_scratch_packed,
@@ -292,6 +309,8 @@ pub fn write_csv(rows: &[SweepRow], out: &mut impl Write) -> std::io::Result<()>
             ms(r.ours_frame_ms),
             opt(r.qsplat_splats),
             ms(r.qsplat_frame_ms),
+            fidelity_csv(r.copc_fidelity),
+            ms(r.copc_frame_ms),
         )?;
     }
     Ok(())

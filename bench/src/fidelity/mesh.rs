@@ -101,6 +101,13 @@ pub fn render_mesh(
             }
         }
     }
+    resolve([w, h], &color, &covered)
+}
+
+/// The supersampled buffers (`SUPERSAMPLE`² samples per pixel, row-major) averaged per pixel
+/// over the black background, coverage as alpha, as MSAA resolves it.
+pub(crate) fn resolve([w, h]: [u32; 2], color: &[Vec3], covered: &[bool]) -> RenderedImage {
+    let sw = w * SUPERSAMPLE;
     let mut image = RenderedImage::new(w, h, [0, 0, 0, 0]);
     let to_u8 = |v: f32| (0.5 + 255.0 * v.clamp(0.0, 1.0)) as u8;
     let per_pixel = (SUPERSAMPLE * SUPERSAMPLE) as f32;

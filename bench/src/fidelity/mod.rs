@@ -3,8 +3,11 @@
 //! (`mesh`), ours is the converged cut drawn by the viewer's software renderer (the same
 //! Sobol points and shading as the GPU path), QSplat's is its cut drawn as QSplat draws it —
 //! a square splat of the node sphere's projected diameter, lit from its normal — all with the
-//! same camera, window and shading, over black.
+//! same camera, window and shading, over black. A point-cloud input (a scan) is drawn as
+//! oriented discs instead (`cloud`) and every system unlit; a COPC viewer's frame is its
+//! visible chunks' points as squares of Potree's adaptive size ([`render_copc`]).
 
+pub mod cloud;
 pub mod mesh;
 pub mod metrics;
 
@@ -28,25 +31,46 @@ pub use metrics::{Fidelity, compare};
 
 use crate::qsplat::QsModel;
 
-/// The input mesh, in the model-local frame of an archive built from it.
+/// The full-resolution input, in the model-local frame of an archive built from it: a mesh
+/// as its shaded triangles, a point cloud as unlit oriented discs.
 pub struct Reference {
     cloud: PointCloud,
+    discs: Option<cloud::Discs>,
 }
 
 impl Reference {
-    /// Imports `path` (a mesh: OBJ, OFF, PLY with faces) with its vertex normals.
+    /// Imports `path` with its normals: a mesh (OBJ, OFF, PLY with faces) or a point cloud.
     pub fn open(path: &Path) -> anyhow::Result<Self> {
         let cloud = import_paths(&[path.to_path_buf()], &ImportOptions::default())
             .with_context(|| format!("importing {}", path.display()))?;
         anyhow::ensure!(
-            cloud.faces.as_ref().is_some_and(|f| !f.is_empty()),
-            "{} has no triangles; the reference renderer draws meshes only",
+            !cloud.positions.is_empty(),
+            "{} has no points",
             path.display()
         );
-        Ok(Reference { cloud })
+        let discs = cloud.faces.as_ref().is_none_or(|f| f.is_empty()).then(|| {
+            let colors: Vec<Vec3> = cloud.colors.as_ref().map_or_else(Vec::new, |c| {
+                c.iter()
+                    .map(|c| Vec3::new(f32::from(c[0]), f32::from(c[1]), f32::from(c[2])) / 255.0)
+                    .collect()
+            });
+            cloud::Discs::new(&cloud.positions, &cloud.normals, &colors)
+        });
+        Ok(Reference { cloud, discs })
+    }
+
+    /// The settings every system is drawn with against this reference: the viewer's
+    /// defaults, unlit for a point cloud.
+    pub fn settings(&self) -> RenderSettings {
+        let mut s = RenderSettings::default();
+        s.shading.lit = self.discs.is_none();
+        s
     }
 
     pub fn render(&self, camera: &Camera, viewport_px: [u32; 2]) -> RenderedImage {
+        if let Some(discs) = &self.discs {
+            return discs.render(camera, viewport_px);
+        }
         let colors = self.cloud.colors.as_ref();
         let albedo = |i: usize| {
             colors
@@ -74,12 +98,18 @@ pub struct Drawn {
     pub frame_ms: f64,
 }
 
-/// Our converged cut as the viewer's software renderer draws it (default settings).
-pub fn render_ours(session: &ClientSession, camera: &Camera, viewport_px: [u32; 2]) -> Drawn {
+/// Our converged cut as the viewer's software renderer draws it (`settings`: the
+/// reference's, [`Reference::settings`]).
+pub fn render_ours(
+    session: &ClientSession,
+    camera: &Camera,
+    viewport_px: [u32; 2],
+    settings: &RenderSettings,
+) -> Drawn {
     let mut renderer = SoftwareRenderer::new();
     sync_store(renderer.nodes(), session);
     let start = Instant::now();
-    let (image, points) = renderer.render(camera, viewport_px, &RenderSettings::default());
+    let (image, points) = renderer.render(camera, viewport_px, settings);
     Drawn {
         image,
         points,
@@ -124,3 +154,63 @@ pub fn render_qsplat(
         frame_ms: start.elapsed().as_secs_f64() * 1e3,
     }
 }
+
+/// A COPC viewer's frame: the points of `keys` (the chunks it shows) as squares of Potree's
+/// adaptive size — the node level's spacing projected at the point's depth, at least 1 px —
+/// in their colours, unlit; `offset` is our local frame's origin in world coordinates.
+/// Approximate: Potree also scales by a user point size (1 here) and blends nothing.
+pub fn render_copc(
+    file: &crate::copc::CopcFile,
+    keys: &[crate::copc::VoxelKey],
+    offset: DVec3,
+    camera: &Camera,
+    viewport_px: [u32; 2],
+) -> anyhow::Result<Drawn> {
+    let mut decoder = file.decoder()?;
+    let mut chunks = Vec::with_capacity(keys.len());
+    for &key in keys {
+        chunks.push((key, decoder.read(file, key)?));
+    }
+    let start = Instant::now();
+    let geometry = ViewGeometry::new(camera, viewport_px);
+    // 16-bit colours unless every value fits 8 bits, as the importer decides.
+    let max = chunks
+        .iter()
+        .flat_map(|(_, p)| p.iter().filter_map(|p| p.rgb))
+        .flatten()
+        .max()
+        .unwrap_or(0);
+    let to_u8 = |v: u16| {
+        if max <= 255 {
+            v as u8
+        } else {
+            ((u32::from(v) + 128) / 257) as u8
+        }
+    };
+    let mut splats = Vec::new();
+    for (key, points) in &chunks {
+        let spacing = file.spacing_at(key.level) as f32;
+        for p in points {
+            let position = (p.position - offset).as_vec3();
+            let z = geometry.depth(position);
+            if !(z > geometry.near()) {
+                continue;
+            }
+            let rgb = p.rgb.map_or([NO_COLOR_BYTE; 3], |c| c.map(to_u8));
+            splats.push(Splat {
+                position,
+                rgba: [rgb[0], rgb[1], rgb[2], 255],
+                scale: (spacing * geometry.focal_px() / z).max(1.0),
+            });
+        }
+    }
+    let image = splat_points(&splats, camera, viewport_px, 1.0, [0, 0, 0, 0], 4);
+    Ok(Drawn {
+        image,
+        points: splats.len() as u64,
+        frame_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// [`NO_COLOR_GREY`] as a byte.
+const NO_COLOR_BYTE: u8 = (NO_COLOR_GREY * 255.0 + 0.5) as u8;

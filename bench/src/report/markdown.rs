@@ -171,9 +171,17 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], paths: &[PathRun], info: &
     );
     let _ = writeln!(
         md,
-        "Not in this report yet: COPC image fidelity (a point-cloud reference), GPU frame times, \
-         image fidelity along the paths, the octree comparison of Table 6.3 and shaped links. \
-         Draco's rate–distortion is measured by `scripts/draco-rd.sh` (BENCHMARKS.md).\n"
+        "Image fidelity (scans, against COPC): every input point is drawn as a disc in its \
+         tangent plane with the radius of its 8th nearest neighbour (at most 3× the median), \
+         3×3 supersampled, unlit; ours is drawn unlit too, and the COPC viewer's visible chunks \
+         as squares of Potree's adaptive size (the level's spacing projected, at least 1 px), \
+         unlit.\n"
+    );
+    let _ = writeln!(
+        md,
+        "Not in this report: GPU frame times, image fidelity along the paths. In BENCHMARKS.md: \
+         Draco's rate–distortion (`scripts/draco-rd.sh`), the octree comparison of Table 6.3 \
+         (`cas-server build --hierarchy octree`) and the link model (`cas-bench links`).\n"
     );
     curves_section(&mut md, curves);
     paths_section(&mut md, paths);
@@ -205,9 +213,12 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], paths: &[PathRun], info: &
                 kb(peer_bytes),
                 ratio(r.ours_scratch_packed, peer_bytes),
                 fidelity(r.ours_fidelity),
-                fidelity(r.qsplat_fidelity),
+                fidelity(r.qsplat_fidelity.or(r.copc_fidelity)),
                 frame(r.ours_frame_ms, r.ours_points),
-                frame(r.qsplat_frame_ms, r.qsplat_splats),
+                frame(
+                    r.qsplat_frame_ms.or(r.copc_frame_ms),
+                    r.qsplat_splats.or(r.copc_points)
+                ),
             );
         }
         let _ = writeln!(

@@ -195,8 +195,8 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
                 size: (*size).into(),
                 qsplat_px: 4.0,
                 copc_px: 2.0,
-                // Meshes are drawn as the reference; scans have no triangles to draw.
-                reference: matches!(peer, Peer::Qsplat(_)).then(|| input.clone()),
+                // Meshes are drawn as triangles, scans as discs (`fidelity::cloud`).
+                reference: Some(input.clone()),
                 images: None,
                 csv: None,
             };
