@@ -19,16 +19,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use cas_protocol::view::ViewGeometry;
 use clap::Args;
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::copc::{CopcFile, CopcStream, POTREE_POINT_BUDGET};
+use crate::copc::{CopcStream, POTREE_POINT_BUDGET};
 use crate::ours::OursModel;
-use crate::qsplat::{QsModel, QsStream};
-use crate::sweep::{camera_at, parse_distances, parse_size, shifted};
+use crate::qsplat::QsStream;
+use crate::sweep::{camera_at, open_peers, parse_distances, parse_size, shifted};
 
 /// The links: rates in Mbit/s and round trips in ms.
 pub const RATES_MBIT_S: [f64; 3] = [2.0, 10.0, 50.0];
@@ -93,14 +92,7 @@ pub fn run_links(args: &LinksArgs) -> anyhow::Result<Vec<LinkRow>> {
     let ours = OursModel::open(&args.ours)?;
     let offset = DVec3::from(ours.info().codec.quant.offset);
     let startup = ours.startup_bytes()?;
-    let qsplat = match &args.qsplat {
-        Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
-    let copc = match &args.copc {
-        Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
+    let (qsplat, copc) = open_peers(args.qsplat.as_deref(), args.copc.as_deref())?;
     let mut rows = Vec::new();
     for d in parse_distances(&args.distances)? {
         let camera = camera_at(ours.info(), d);

@@ -7,7 +7,6 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::Context;
 use cas_client::camera_path::{CameraPath, ModelFrame, UpAxis};
 use cas_protocol::msg::UpAxisHint;
 use cas_protocol::view::ViewGeometry;
@@ -15,10 +14,10 @@ use clap::Args;
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::copc::{CopcFile, CopcStream, POTREE_POINT_BUDGET};
+use crate::copc::{CopcStream, POTREE_POINT_BUDGET};
 use crate::ours::OursModel;
-use crate::qsplat::{QsModel, QsStream};
-use crate::sweep::{parse_size, shifted};
+use crate::qsplat::QsStream;
+use crate::sweep::{open_peers, parse_size, shifted};
 
 #[derive(Args, Debug, Clone)]
 pub struct PathArgs {
@@ -76,14 +75,7 @@ pub fn run_path(args: &PathArgs) -> anyhow::Result<Vec<PathRow>> {
     let ours = OursModel::open(&args.ours)?;
     let path = path_for(&args.path, ours.info().up)?;
     let offset = DVec3::from(ours.info().codec.quant.offset);
-    let qsplat = match &args.qsplat {
-        Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
-    let copc = match &args.copc {
-        Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
+    let (qsplat, copc) = open_peers(args.qsplat.as_deref(), args.copc.as_deref())?;
     let (mut stream, first) = ours.open_stream()?;
     let mut pending = ours.startup_bytes()? + first.packed;
     let mut qs_stream = qsplat.as_ref().map(QsStream::new);

@@ -150,20 +150,29 @@ pub(crate) fn shifted(camera: &Camera, ours_offset: DVec3, peer_offset: DVec3) -
     }
 }
 
+/// The real peer files named on a command line, read.
+pub fn open_peers(
+    qsplat: Option<&std::path::Path>,
+    copc: Option<&std::path::Path>,
+) -> anyhow::Result<(Option<QsModel>, Option<CopcFile>)> {
+    let qsplat = match qsplat {
+        Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
+        None => None,
+    };
+    let copc = match copc {
+        Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
+        None => None,
+    };
+    Ok((qsplat, copc))
+}
+
 pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
     let distances = parse_distances(&args.distances)?;
     let size = parse_size(&args.size)?;
     let ours = OursModel::open(&args.ours)?;
     let offset = DVec3::from(ours.info().codec.quant.offset);
     let startup = ours.startup_bytes()?;
-    let qsplat = match &args.qsplat {
-        Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
-    let copc = match &args.copc {
-        Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
+    let (qsplat, copc) = open_peers(args.qsplat.as_deref(), args.copc.as_deref())?;
     let reference = match &args.reference {
         Some(p) => Some(Reference::open(p)?),
         None => None,

@@ -6,7 +6,7 @@
 //! octant in a real octree is therefore merged with it (approximate: the real octree has one
 //! more node there, which holds the same points).
 
-use super::split::PointRec;
+use super::split::{PointRec, partition};
 
 /// A node's axis-aligned cell and the axis its next split halves.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,17 +77,6 @@ pub fn octree_split(
             return Some((k, left, right));
         }
     }
-}
-
-fn partition(recs: &mut [PointRec], left: impl Fn(&PointRec) -> bool) -> usize {
-    let mut k = 0;
-    for i in 0..recs.len() {
-        if left(&recs[i]) {
-            recs.swap(i, k);
-            k += 1;
-        }
-    }
-    k
 }
 
 #[cfg(test)]

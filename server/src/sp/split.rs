@@ -125,7 +125,7 @@ fn moments(recs: &[PointRec], origin: [f32; 3]) -> Moments3 {
 }
 
 /// Moves the records for which `left` holds to the front; returns how many there are.
-fn partition(recs: &mut [PointRec], left: impl Fn(&PointRec) -> bool) -> usize {
+pub(super) fn partition(recs: &mut [PointRec], left: impl Fn(&PointRec) -> bool) -> usize {
     let (mut i, mut j) = (0, recs.len());
     loop {
         while i < j && left(&recs[i]) {
