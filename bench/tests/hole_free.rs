@@ -4,7 +4,7 @@
 //! adapter exists, lavapipe in CI) the GPU compute path and CPU generation. Vertex pulling
 //! draws at most Table 3.1's 54 points per node (larger ones past that, pull.wgsl) and is held to
 //! [`MAX_PULL_HOLES`].
-//! Laurana misses that target (0.13 %, along the relief of its base) and is held to
+//! Laurana misses that target (0.10 % at 3 radii, along the relief of its base) and is held to
 //! 0.3 % so that it cannot get worse unnoticed.
 //! Drawn as the thesis did (Table 3.1's 4 px count at 1.8 px for every larger node) the same
 //! close-up leaves more than half the surface as holes, so the check can fail.

@@ -98,14 +98,6 @@ pub const PULL_MAX_POINTS: u32 = 54;
 /// (checked by cas-client and the naga test).
 pub const MAGNIFIED_DENSITY: f32 = 3.0;
 
-/// `BACK_FACING_SPREAD` in cull.wgsl (checked by the naga test): a node whose normal cone
-/// faces away, drawn because back-face culling is off, scatters its points over its position
-/// Gaussian shrunk by this factor, at the count of its full size. Such nodes stay coarse (the
-/// server does not refine them), so their full footprint sticks out of the silhouette as dark
-/// blocks; the shrunk one still fills the gaps along occluding contours that are the reason
-/// to draw them (`RenderSettings::backface_cull` in cas-client).
-pub const BACK_FACING_SPREAD: f32 = 0.9;
-
 /// The fourth colour byte for a point-size scale in 1..=[`POINT_SCALE_MAX`]:
 /// `(scale − 1)/(max − 1)` as unorm8, so the common scale 1 is exactly 0 and steps are
 /// 7/255 ≈ 0.03. Rounds as WGSL's `pack4x8unorm` specifies, ⌊0.5 + 255·x⌋.

@@ -113,8 +113,6 @@ fn magnified_point_cap_matches_the_host() {
     assert!(seen >= 2, "MAX_MAGNIFIED_POINTS seen in {seen} modules");
     let seen = f32_constant_modules("MAGNIFIED_DENSITY", cas_shaders::types::MAGNIFIED_DENSITY);
     assert!(seen >= 2, "MAGNIFIED_DENSITY seen in {seen} modules");
-    let seen = f32_constant_modules("BACK_FACING_SPREAD", cas_shaders::types::BACK_FACING_SPREAD);
-    assert!(seen >= 2, "BACK_FACING_SPREAD seen in {seen} modules");
 }
 
 /// The vertex-pulling draw issues as many vertices per node as pull.wgsl expects.

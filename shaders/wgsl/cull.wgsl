@@ -76,21 +76,15 @@ const MAGNIFIED_DENSITY: f32 = 3.0;
 // (a1 >= a2 the two largest extents), up to MAX_MAGNIFIED_POINTS; only past that do the points grow, by the square root
 // of the shortfall, capped at POINT_SCALE_MAX and never wider than the node across (2 a2).
 // FLAG_TABLE_POINTS keeps the table's count at the base size, as the thesis drew them.
-// `spread` scales the position Gaussian the points are drawn from (BACK_FACING_SPREAD for a
-// back-facing node drawn with culling off, else 1), as cas-client's cpu_gen::node_draw.
 struct PointDraw {
     count: u32,
     size_scale: f32,
-    spread: f32,
 }
-
-// BACK_FACING_SPREAD of cas_shaders::types.
-const BACK_FACING_SPREAD: f32 = 0.9;
 
 fn magnified_draw(alpha_px: vec3<f32>) -> PointDraw {
     let table = count_for_extents(alpha_px);
     if (frame.params.w & FLAG_TABLE_POINTS) != 0u {
-        return PointDraw(table, 1.0, 1.0);
+        return PointDraw(table, 1.0);
     }
     // NaN extents count as 0 for the growth, as on the CPU.
     let a = select(alpha_px, vec3<f32>(0.0), alpha_px != alpha_px);
@@ -101,17 +95,13 @@ fn magnified_draw(alpha_px: vec3<f32>) -> PointDraw {
     let count = min(ceil(wanted), MAX_MAGNIFIED_POINTS);
     let shortfall = sqrt(wanted / count);
     let node_width = max(2.0 * middle / 1.8, 1.0); // POINT_DIAMETER_PX of cas_protocol::point_count
-    return PointDraw(u32(count), clamp(min(shortfall, node_width), 1.0, POINT_SCALE_MAX), 1.0);
+    return PointDraw(u32(count), clamp(min(shortfall, node_width), 1.0, POINT_SCALE_MAX));
 }
 
-// Culled nodes draw nothing; back-facing ones (culling off) a narrower Gaussian.
+// Culled nodes draw nothing.
 fn node_draw(node: GpuNode) -> PointDraw {
     if !node_visible(node) {
-        return PointDraw(0u, 1.0, 1.0);
+        return PointDraw(0u, 1.0);
     }
-    var draw = magnified_draw(extents_px(node));
-    if cone_faces_away(node) {
-        draw.spread = BACK_FACING_SPREAD;
-    }
-    return draw;
+    return magnified_draw(extents_px(node));
 }

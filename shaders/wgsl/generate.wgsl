@@ -52,7 +52,7 @@ fn cs_generate(@builtin(workgroup_id) group: vec3<u32>, @builtin(num_workgroups)
     let fits = select(0u, min(count, capacity - offset), offset < capacity);
     draws[slot] = NodeDraw(offset, fits);
     for (var i = 0u; i < fits; i++) {
-        points[offset + i] = generate_point(node, slot, i, draw.size_scale, draw.spread);
+        points[offset + i] = generate_point(node, slot, i, draw.size_scale);
     }
 }
 

@@ -36,7 +36,7 @@ fn vs_pull(@builtin(vertex_index) vertex: u32, @builtin(instance_index) slot: u3
         return out;
     }
     let area_scale = sqrt(f32(draw.count) / f32(max(drawn, 1u)));
-    let p = generate_point(node, slot, index, min(draw.size_scale * area_scale, POINT_SCALE_MAX), draw.spread);
+    let p = generate_point(node, slot, index, min(draw.size_scale * area_scale, POINT_SCALE_MAX));
     // Triangle list corners of the square in strip numbering: 0 1 2 / 2 1 3.
     let corner = array<u32, 6>(0u, 1u, 2u, 2u, 1u, 3u)[vertex % 6u];
     // The scale read back from the packed colour, so the size is quantized as on every path.

@@ -102,17 +102,17 @@ fn pseudo_sample(node: GpuNode, index: u32) -> UnitSample {
 }
 
 // `size_scale` is the node's point-size scale (cull.wgsl's magnified_draw), stored in the
-// colour's fourth byte; `spread` scales σ_p (cull.wgsl's node_draw).
-fn generate_point(node: GpuNode, slot: u32, index: u32, size_scale: f32, spread: f32) -> GpuPoint {
+// colour's fourth byte.
+fn generate_point(node: GpuNode, slot: u32, index: u32, size_scale: f32) -> GpuPoint {
     var g: UnitSample;
     if frame.params.z == 0u {
         g = quasi_sample(index);
     } else {
         g = pseudo_sample(node, index);
     }
-    let a0 = node.frame_p[0].xyz * (node.frame_p[0].w * spread);
-    let a1 = node.frame_p[1].xyz * (node.frame_p[1].w * spread);
-    let a2 = node.frame_p[2].xyz * (node.frame_p[2].w * spread);
+    let a0 = node.frame_p[0].xyz * node.frame_p[0].w;
+    let a1 = node.frame_p[1].xyz * node.frame_p[1].w;
+    let a2 = node.frame_p[2].xyz * node.frame_p[2].w;
     let position = node.mu_p + a0 * g.position.x + a1 * g.position.y + a2 * g.position.z;
     let alpha = node.frame_n[0].w * g.normal.x;
     let beta = node.frame_n[1].w * g.normal.y;

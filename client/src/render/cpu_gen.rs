@@ -11,9 +11,8 @@ use cas_protocol::point_count::{
     table_draw,
 };
 use cas_protocol::prng::splitmix64;
-use cas_protocol::sp::SpNode;
 use cas_protocol::view::ViewGeometry;
-use cas_shaders::types::{BACK_FACING_SPREAD, GpuPoint, POINT_SCALE_MAX, pack_point_scale};
+use cas_shaders::types::{GpuPoint, POINT_SCALE_MAX, pack_point_scale};
 use cas_shaders::types::{
     MAGNIFIED_DENSITY as WGSL_MAGNIFIED_DENSITY, MAX_MAGNIFIED_POINTS as WGSL_MAX_MAGNIFIED_POINTS,
 };
@@ -31,53 +30,29 @@ const _: () = assert!(POINT_SCALE_MAX == MAX_POINT_SIZE_SCALE);
 const _: () = assert!(WGSL_MAX_MAGNIFIED_POINTS == MAX_MAGNIFIED_POINTS as f32);
 const _: () = assert!(WGSL_MAGNIFIED_DENSITY == MAGNIFIED_DENSITY);
 
-/// How a visible node is drawn this frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct NodeDraw {
-    /// Count and point-size scale.
-    pub points: PointDraw,
-    /// Factor on σ_p for the Gaussian the points are drawn from:
-    /// [`BACK_FACING_SPREAD`] for a back-facing node drawn with culling off, else 1.
-    pub spread: f32,
-}
-
 /// How the node is drawn this frame: `None` when culled, else its count and point-size
 /// scale (`cas_protocol::point_count::point_draw`, as the GPU pass; Table 3.1 at the base
-/// size for every node when `settings.grow_magnified_points` is off) and its spread.
+/// size for every node when `settings.grow_magnified_points` is off).
 pub fn node_draw(
     geometry: &ViewGeometry,
     stored: &StoredNode,
     settings: &RenderSettings,
-) -> Option<NodeDraw> {
+) -> Option<PointDraw> {
     let bounds = &stored.bounds;
-    if !geometry.sphere_in_frustum(bounds.center, bounds.radius()) {
-        return None;
-    }
-    let back_facing = geometry.cone_faces_away(bounds);
-    if back_facing && settings.backface_cull {
+    let visible = if settings.backface_cull {
+        geometry.visibility(bounds).is_visible()
+    } else {
+        geometry.sphere_in_frustum(bounds.center, bounds.radius())
+    };
+    if !visible {
         return None;
     }
     let extents = geometry.extents_px(bounds);
-    let points = if settings.grow_magnified_points {
+    Some(if settings.grow_magnified_points {
         point_draw(extents)
     } else {
         table_draw(extents)
-    };
-    let spread = if back_facing { BACK_FACING_SPREAD } else { 1.0 };
-    Some(NodeDraw { points, spread })
-}
-
-/// The node the points of `draw` are generated from: `node` with σ_p scaled by the spread
-/// (the product first, as sample.wgsl forms it).
-pub fn drawn_node(node: &SpNode, draw: &NodeDraw) -> SpNode {
-    if draw.spread == 1.0 {
-        *node
-    } else {
-        SpNode {
-            sigma_p: node.sigma_p * draw.spread,
-            ..*node
-        }
-    }
+    })
 }
 
 /// The sampling mode of one node: quasi is shared; pseudo mixes the frame seed and node id.
@@ -130,14 +105,17 @@ pub fn generate_gpu_points(
                 };
                 scratch.clear();
                 generate_points(
-                    &drawn_node(&stored.node, &draw),
-                    draw.points.count,
+                    &stored.node,
+                    draw.count,
                     node_sample_mode(settings, stored),
                     &mut scratch,
                 );
                 let slot = (chunk * SLOTS_PER_TASK + i) as u32;
-                let size_scale = draw.points.size_scale;
-                out.extend(scratch.iter().map(|p| to_gpu_point(p, slot, size_scale)));
+                out.extend(
+                    scratch
+                        .iter()
+                        .map(|p| to_gpu_point(p, slot, draw.size_scale)),
+                );
             }
             out
         })

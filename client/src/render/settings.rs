@@ -115,9 +115,7 @@ pub struct RenderSettings {
     /// last nodes leave gaps that only the back-facing surface behind them fills. Culled, the
     /// background shows through (measured on the armadillo at 1024²: 0.3–0.6 % of the
     /// surface, against under 0.05 % drawn). The depth test hides the back faces otherwise,
-    /// at the cost of generating their points. Drawn, they scatter their points over a
-    /// narrower Gaussian (`cas_shaders::types::BACK_FACING_SPREAD`): they stay coarse, and at
-    /// full size they stick out of the silhouette as dark blocks.
+    /// at the cost of generating their points.
     pub backface_cull: bool,
     /// Clear colour, linear RGBA; alpha 0 marks background in read-back images.
     pub background: [f32; 4],

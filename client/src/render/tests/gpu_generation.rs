@@ -4,35 +4,18 @@
 
 use cas_protocol::generate::generate_points;
 use cas_protocol::msg::Camera;
-use cas_protocol::view::{NodeBounds, ViewGeometry};
+use cas_protocol::view::ViewGeometry;
 
 use super::fixtures::{front_camera, gpu, sheet};
 use cas_protocol::point_count::{MAX_MAGNIFIED_POINTS, MAX_POINTS_PER_NODE};
 
-use crate::render::cpu_gen::{drawn_node, node_draw, node_sample_mode, pack_color};
+use crate::render::cpu_gen::{node_draw, node_sample_mode, pack_color};
 use crate::render::settings::{RenderSettings, Sampling};
 
 #[test]
 fn gpu_points_equal_the_cpu_reference() {
     let largest = compare_with_reference(front_camera(), true);
     println!("largest node {largest:?}");
-}
-
-/// Seen from behind, most nodes of the sheet face away: drawn (culling is off by default),
-/// the compute pass narrows their Gaussians by the same spread as the CPU path.
-#[test]
-fn gpu_back_facing_nodes_equal_the_cpu_reference() {
-    let behind = Camera {
-        eye: [0.0, 0.4, -3.0],
-        ..front_camera()
-    };
-    let geometry = ViewGeometry::new(&behind, [400, 300]);
-    let back_facing = sheet(40, 11)
-        .iter()
-        .filter(|(_, n)| geometry.cone_faces_away(&NodeBounds::from_node(n)))
-        .count();
-    assert!(back_facing > 500, "{back_facing} back-facing nodes only");
-    compare_with_reference(behind, true);
 }
 
 /// Close enough that most nodes exceed Table 3.1's 4 px: the compute pass grows their counts
@@ -95,15 +78,14 @@ fn compare_with_reference(camera: Camera, grow_magnified_points: bool) -> Option
     let mut largest = (0u32, 0f32);
     for (slot, stored) in store.iter() {
         let want_draw = node_draw(&geometry, stored, &settings);
-        let count = want_draw.map_or(0, |d| d.points.count);
-        let size_scale = want_draw.map_or(1.0, |d| d.points.size_scale);
+        let count = want_draw.map_or(0, |d| d.count);
+        let size_scale = want_draw.map_or(1.0, |d| d.size_scale);
         let draw = draws[slot as usize];
         assert_eq!(draw.count, count, "count of slot {slot}");
         visible += u64::from(count > 0);
         reference.clear();
-        let node = want_draw.map_or(stored.node, |d| drawn_node(&stored.node, &d));
         generate_points(
-            &node,
+            &stored.node,
             count,
             node_sample_mode(&settings, stored),
             &mut reference,
