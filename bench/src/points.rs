@@ -8,7 +8,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use cas_server::eval::points::{PointSetReport, evaluate_point_set, positions_in_frame_of};
+use cas_server::eval::points::{PointSetReport, evaluate_point_set};
+use cas_server::eval::positions_relative_to;
 use cas_server::import::{ImportOptions, PointCloud, import_paths};
 use clap::Args;
 
@@ -48,7 +49,7 @@ pub fn run_points(args: &PointsArgs) -> anyhow::Result<PointSetReport> {
     )
     .with_context(|| format!("reading {}", args.points.display()))?;
     // The decoded file's coordinates are the input's local frame: its origin is 0 there.
-    let points = positions_in_frame_of([0.0; 3], &decoded);
+    let points = positions_relative_to(&decoded, [0.0; 3]);
     Ok(evaluate_point_set(&input, &points)?)
 }
 

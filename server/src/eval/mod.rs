@@ -100,8 +100,13 @@ pub enum CutSpec {
 /// Moves `cloud` into the archive's frame (its offset may differ from the archive's by
 /// float rounding of the import, or entirely if another tool produced it).
 pub fn reference_positions<'a>(archive: &Archive, cloud: &'a PointCloud) -> Cow<'a, [[f32; 3]]> {
-    let offset = archive.codec().quant.offset;
-    let delta = [0, 1, 2].map(|k| cloud.offset[k] - offset[k]);
+    positions_relative_to(cloud, archive.codec().quant.offset)
+}
+
+/// `cloud`'s positions in the frame whose origin is `origin` in `cloud`'s world coordinates
+/// (each import picks its own offset); borrowed when that is the cloud's own frame.
+pub fn positions_relative_to(cloud: &PointCloud, origin: [f64; 3]) -> Cow<'_, [[f32; 3]]> {
+    let delta = [0, 1, 2].map(|k| cloud.offset[k] - origin[k]);
     if delta == [0.0; 3] {
         Cow::Borrowed(&cloud.positions)
     } else {
@@ -113,6 +118,14 @@ pub fn reference_positions<'a>(archive: &Archive, cloud: &'a PointCloud) -> Cow<
                 .collect(),
         )
     }
+}
+
+/// Squared distance of `g` to the tangent plane of input point `q` (its normal; none: 0).
+fn plane_dist2(positions: &[[f32; 3]], normals: &[[f32; 3]], q: usize, g: &[f32; 3]) -> f64 {
+    let p = positions[q];
+    let n = normals.get(q).copied().unwrap_or([0.0; 3]);
+    let d = (g[0] - p[0]) * n[0] + (g[1] - p[1]) * n[1] + (g[2] - p[2]) * n[2];
+    f64::from(d * d)
 }
 
 fn bbox_diagonal(points: &[[f32; 3]]) -> f64 {
@@ -344,16 +357,10 @@ impl CutContext<'_> {
             }
             None => self.whole.sum_nearest_dist2(out),
         };
-        let plane_one = |g: &[f32; 3]| match self.whole.nearest(g) {
-            Some((q, _)) => {
-                let (p, n) = (
-                    self.positions[q],
-                    self.normals.get(q).copied().unwrap_or([0.0; 3]),
-                );
-                let d = (g[0] - p[0]) * n[0] + (g[1] - p[1]) * n[1] + (g[2] - p[2]) * n[2];
-                f64::from(d * d)
-            }
-            None => 0.0,
+        let plane_one = |g: &[f32; 3]| {
+            self.whole.nearest(g).map_or(0.0, |(q, _)| {
+                plane_dist2(self.positions, self.normals, q, g)
+            })
         };
         let plane = if out.len() > 4096 {
             out.par_chunks(4096)

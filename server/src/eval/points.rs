@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::nearest::PointIndex;
-use super::{EvalError, bbox_diagonal, psnr_db};
+use super::{EvalError, bbox_diagonal, plane_dist2, psnr_db};
 use crate::import::PointCloud;
 
 /// A point set against its input. Field names are part of the CLI's JSON contract.
@@ -43,10 +43,7 @@ pub fn evaluate_point_set(
                     continue;
                 };
                 sums.0 += f64::from(d2);
-                let p = input.positions[q];
-                let n = input.normals.get(q).copied().unwrap_or([0.0; 3]);
-                let d = (g[0] - p[0]) * n[0] + (g[1] - p[1]) * n[1] + (g[2] - p[2]) * n[2];
-                sums.1 += f64::from(d * d);
+                sums.1 += plane_dist2(&input.positions, &input.normals, q, g);
             }
             sums
         })
@@ -65,17 +62,6 @@ pub fn evaluate_point_set(
         psnr_reverse_db: psnr_db(peak, rms_reverse),
         peak,
     })
-}
-
-/// `other`'s positions moved into the frame whose origin is `origin` in `other`'s world
-/// coordinates (each import picks its own offset).
-pub fn positions_in_frame_of(origin: [f64; 3], other: &PointCloud) -> Vec<[f32; 3]> {
-    let delta = [0, 1, 2].map(|k| other.offset[k] - origin[k]);
-    other
-        .positions
-        .iter()
-        .map(|p| [0, 1, 2].map(|k| (f64::from(p[k]) + delta[k]) as f32))
-        .collect()
 }
 
 #[cfg(test)]
@@ -112,7 +98,7 @@ mod tests {
         }
         // The same points imported with another offset are moved back before measuring.
         let moved = grid([1.0, 0.0, 0.0], -1.0);
-        let back = positions_in_frame_of(input.offset, &moved);
+        let back = crate::eval::positions_relative_to(&moved, input.offset);
         assert!(evaluate_point_set(&input, &back).unwrap().rms < 1e-6);
         assert!(evaluate_point_set(&input, &[]).is_err());
     }
