@@ -17,8 +17,6 @@
 //! "First image" is what each can draw first: our initial cut (about a hundred Gaussians),
 //! QSplat's root children (a handful of splats), COPC's root chunk (its coarsest points).
 
-use std::path::PathBuf;
-
 use cas_protocol::view::ViewGeometry;
 use clap::Args;
 use glam::DVec3;
@@ -27,7 +25,7 @@ use serde::Serialize;
 use crate::copc::{CopcStream, POTREE_POINT_BUDGET};
 use crate::ours::OursModel;
 use crate::qsplat::QsStream;
-use crate::sweep::{camera_at, open_peers, parse_distances, parse_size, shifted};
+use crate::sweep::{Systems, camera_at, parse_distances, parse_size, shifted};
 
 /// The links: rates in Mbit/s and round trips in ms.
 pub const RATES_MBIT_S: [f64; 3] = [2.0, 10.0, 50.0];
@@ -35,21 +33,11 @@ pub const ROUND_TRIPS_MS: [f64; 2] = [20.0, 100.0];
 
 #[derive(Args, Debug, Clone)]
 pub struct LinksArgs {
-    /// Our archive (.cas).
-    #[arg(long, value_name = "FILE")]
-    pub ours: PathBuf,
-    /// A real QSplat file of the same model.
-    #[arg(long, value_name = "FILE")]
-    pub qsplat: Option<PathBuf>,
-    /// A real COPC file of the same model.
-    #[arg(long, value_name = "FILE")]
-    pub copc: Option<PathBuf>,
+    #[command(flatten)]
+    pub systems: Systems,
     /// Eye distances (bounding radii), each a view from scratch.
     #[arg(long, default_value = "1.5,4,12,48")]
     pub distances: String,
-    /// Viewport, WxH pixels.
-    #[arg(long, default_value = "1024x1024")]
-    pub size: String,
 }
 
 /// A link.
@@ -88,18 +76,19 @@ pub struct LinkRow {
 }
 
 pub fn run_links(args: &LinksArgs) -> anyhow::Result<Vec<LinkRow>> {
-    let size = parse_size(&args.size)?;
-    let ours = OursModel::open(&args.ours)?;
+    let systems = &args.systems;
+    let size = parse_size(&systems.size)?;
+    let ours = OursModel::open(&systems.ours)?;
     let offset = DVec3::from(ours.info().codec.quant.offset);
     let startup = ours.startup_bytes()?;
-    let (qsplat, copc) = open_peers(args.qsplat.as_deref(), args.copc.as_deref())?;
+    let (qsplat, copc) = systems.open_peers()?;
     let mut rows = Vec::new();
     for d in parse_distances(&args.distances)? {
         let camera = camera_at(ours.info(), d);
-        let mut systems: Vec<(&'static str, Fetches)> = Vec::new();
+        let mut fetched: Vec<(&'static str, Fetches)> = Vec::new();
         let (mut stream, first) = ours.open_stream()?;
         let view = stream.view(camera, size)?;
-        systems.push((
+        fetched.push((
             "ours",
             Fetches {
                 first_rounds: 2,
@@ -110,13 +99,13 @@ pub fn run_links(args: &LinksArgs) -> anyhow::Result<Vec<LinkRow>> {
         ));
         if let Some(model) = &qsplat {
             let view = ViewGeometry::new(&shifted(&camera, offset, DVec3::ZERO), size);
-            let u = QsStream::new(model).update(&view, 4.0);
+            let u = QsStream::new(model).update(&view, systems.qsplat_px);
             let first_bytes = crate::qsplat::HEADER_BYTES as u64
                 + model
                     .nodes()
                     .first()
                     .map_or(0, |n| u64::from(n.group_bytes));
-            systems.push((
+            fetched.push((
                 "QSplat",
                 Fetches {
                     first_rounds: 2,
@@ -128,13 +117,13 @@ pub fn run_links(args: &LinksArgs) -> anyhow::Result<Vec<LinkRow>> {
         }
         if let Some(file) = &copc {
             let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
-            let u = CopcStream::new(file).update(&view, 2.0, POTREE_POINT_BUDGET);
+            let u = CopcStream::new(file).update(&view, systems.copc_px, POTREE_POINT_BUDGET);
             let root_chunk = file
                 .hierarchy()
                 .node(crate::copc::VoxelKey::ROOT)
                 .map_or(0, |n| n.byte_size);
             let before_chunks = u.new_header_bytes + u.new_hierarchy_bytes;
-            systems.push((
+            fetched.push((
                 "COPC",
                 Fetches {
                     first_rounds: 4,
@@ -144,7 +133,7 @@ pub fn run_links(args: &LinksArgs) -> anyhow::Result<Vec<LinkRow>> {
                 },
             ));
         }
-        for (system, fetches) in systems {
+        for (system, fetches) in fetched {
             for rate_mbit_s in RATES_MBIT_S {
                 for round_trip_ms in ROUND_TRIPS_MS {
                     let link = Link {

@@ -17,32 +17,16 @@ use serde::Serialize;
 use crate::copc::{CopcStream, POTREE_POINT_BUDGET};
 use crate::ours::OursModel;
 use crate::qsplat::QsStream;
-use crate::sweep::{open_peers, parse_size, shifted};
+use crate::sweep::{Systems, parse_size, shifted};
 
 #[derive(Args, Debug, Clone)]
 pub struct PathArgs {
-    /// Our archive (.cas).
-    #[arg(long, value_name = "FILE")]
-    pub ours: PathBuf,
-    /// A real QSplat file of the same model.
-    #[arg(long, value_name = "FILE")]
-    pub qsplat: Option<PathBuf>,
-    /// A real COPC file of the same model.
-    #[arg(long, value_name = "FILE")]
-    pub copc: Option<PathBuf>,
+    #[command(flatten)]
+    pub systems: Systems,
     /// orbit:DIST,FRAMES, approach:FAR,NEAR,FRAMES or fly:DIST,FRAMES (bounding radii); the
     /// up axis comes from the model unless the spec names one.
     #[arg(long)]
     pub path: String,
-    /// Viewport, WxH pixels.
-    #[arg(long, default_value = "1024x1024")]
-    pub size: String,
-    /// QSplat refines a node whose sphere projects above this diameter.
-    #[arg(long, default_value_t = 4.0)]
-    pub qsplat_px: f32,
-    /// COPC fetches a node's children while its spacing projects above this many pixels.
-    #[arg(long, default_value_t = 2.0)]
-    pub copc_px: f32,
     /// Write the rows here as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -71,11 +55,12 @@ pub fn path_for(spec: &str, up: Option<UpAxisHint>) -> anyhow::Result<CameraPath
 }
 
 pub fn run_path(args: &PathArgs) -> anyhow::Result<Vec<PathRow>> {
-    let size = parse_size(&args.size)?;
-    let ours = OursModel::open(&args.ours)?;
+    let systems = &args.systems;
+    let size = parse_size(&systems.size)?;
+    let ours = OursModel::open(&systems.ours)?;
     let path = path_for(&args.path, ours.info().up)?;
     let offset = DVec3::from(ours.info().codec.quant.offset);
-    let (qsplat, copc) = open_peers(args.qsplat.as_deref(), args.copc.as_deref())?;
+    let (qsplat, copc) = systems.open_peers()?;
     let (mut stream, first) = ours.open_stream()?;
     let mut pending = ours.startup_bytes()? + first.packed;
     let mut qs_stream = qsplat.as_ref().map(QsStream::new);
@@ -95,13 +80,13 @@ pub fn run_path(args: &PathArgs) -> anyhow::Result<Vec<PathRow>> {
         pending = 0;
         if let Some(qs) = qs_stream.as_mut() {
             let view = ViewGeometry::new(&shifted(&camera, offset, DVec3::ZERO), size);
-            let u = qs.update(&view, args.qsplat_px);
+            let u = qs.update(&view, systems.qsplat_px);
             row.qsplat_bytes = Some(u.new_bytes);
             row.qsplat_cut = Some(u.cut_nodes);
         }
         if let (Some(file), Some(cs)) = (&copc, copc_stream.as_mut()) {
             let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
-            let u = cs.update(&view, args.copc_px, POTREE_POINT_BUDGET);
+            let u = cs.update(&view, systems.copc_px, POTREE_POINT_BUDGET);
             row.copc_bytes = Some(u.new_bytes);
             row.copc_points = Some(u.points_visible);
         }

@@ -26,13 +26,20 @@ use serde::Serialize;
 use crate::copc::{CopcFile, CopcStream, POTREE_POINT_BUDGET};
 use crate::fidelity::{Fidelity, Reference, compare, render_copc, render_ours, render_qsplat};
 use crate::ours::OursModel;
+use crate::qsplat::stream::DEFAULT_THRESHOLD_PX;
 use crate::qsplat::{QsModel, QsStream};
 
 /// The thesis sweep's default distances, in bounding radii.
 pub const DEFAULT_DISTANCES: &str = "1.5,2,3,4,6,8,12,16,24,32,48";
 
+/// COPC's default threshold: a node's children are fetched while its spacing projects above
+/// this many pixels.
+pub const DEFAULT_COPC_PX: f32 = 2.0;
+
+/// The systems a measurement compares in one window: our archive and the real peer files of
+/// the same model, with the peers' refinement thresholds.
 #[derive(Args, Debug, Clone)]
-pub struct SweepArgs {
+pub struct Systems {
     /// Our archive (.cas).
     #[arg(long, value_name = "FILE")]
     pub ours: PathBuf,
@@ -42,19 +49,57 @@ pub struct SweepArgs {
     /// A real COPC file of the same model.
     #[arg(long, value_name = "FILE")]
     pub copc: Option<PathBuf>,
-    /// Eye distances from the model centre, in bounding radii, comma-separated.
-    #[arg(long, default_value = DEFAULT_DISTANCES)]
-    pub distances: String,
     /// Viewport, WxH pixels.
     #[arg(long, default_value = "1024x1024")]
     pub size: String,
     /// QSplat refines a node whose sphere projects above this diameter (our split rule is
     /// α¹ > 2 px, a radius).
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = DEFAULT_THRESHOLD_PX)]
     pub qsplat_px: f32,
     /// COPC fetches a node's children while its spacing projects above this many pixels.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = DEFAULT_COPC_PX)]
     pub copc_px: f32,
+}
+
+impl Systems {
+    /// The systems at the peers' default thresholds.
+    pub fn new(
+        ours: PathBuf,
+        qsplat: Option<PathBuf>,
+        copc: Option<PathBuf>,
+        size: &str,
+    ) -> Systems {
+        Systems {
+            ours,
+            qsplat,
+            copc,
+            size: size.into(),
+            qsplat_px: DEFAULT_THRESHOLD_PX,
+            copc_px: DEFAULT_COPC_PX,
+        }
+    }
+
+    /// The peer files, read.
+    pub fn open_peers(&self) -> anyhow::Result<(Option<QsModel>, Option<CopcFile>)> {
+        let qsplat = match &self.qsplat {
+            Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
+            None => None,
+        };
+        let copc = match &self.copc {
+            Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
+            None => None,
+        };
+        Ok((qsplat, copc))
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub systems: Systems,
+    /// Eye distances from the model centre, in bounding radii, comma-separated.
+    #[arg(long, default_value = DEFAULT_DISTANCES)]
+    pub distances: String,
     /// The input (a mesh, or a point cloud such as the COPC file itself): also render every
     /// view from it as the reference and measure each system's image against it (PSNR, SSIM,
     /// silhouette IoU, holes); a point cloud is compared unlit.
@@ -150,29 +195,14 @@ pub(crate) fn shifted(camera: &Camera, ours_offset: DVec3, peer_offset: DVec3) -
     }
 }
 
-/// The real peer files named on a command line, read.
-pub fn open_peers(
-    qsplat: Option<&std::path::Path>,
-    copc: Option<&std::path::Path>,
-) -> anyhow::Result<(Option<QsModel>, Option<CopcFile>)> {
-    let qsplat = match qsplat {
-        Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
-    let copc = match copc {
-        Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
-        None => None,
-    };
-    Ok((qsplat, copc))
-}
-
 pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
+    let systems = &args.systems;
     let distances = parse_distances(&args.distances)?;
-    let size = parse_size(&args.size)?;
-    let ours = OursModel::open(&args.ours)?;
+    let size = parse_size(&systems.size)?;
+    let ours = OursModel::open(&systems.ours)?;
     let offset = DVec3::from(ours.info().codec.quant.offset);
     let startup = ours.startup_bytes()?;
-    let (qsplat, copc) = open_peers(args.qsplat.as_deref(), args.copc.as_deref())?;
+    let (qsplat, copc) = systems.open_peers()?;
     let reference = match &args.reference {
         Some(p) => Some(Reference::open(p)?),
         None => None,
@@ -226,12 +256,12 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             // QSplat files keep the mesh's own coordinates.
             let view = ViewGeometry::new(&shifted(&camera, offset, DVec3::ZERO), size);
             let mut drawn = Vec::new();
-            let scratch = QsStream::new(model).update_with(&view, args.qsplat_px, |s| {
+            let scratch = QsStream::new(model).update_with(&view, systems.qsplat_px, |s| {
                 drawn.push((s.node, s.diameter_px));
             });
             row.qsplat_scratch = Some(scratch.new_bytes);
             row.qsplat_cut = Some(scratch.cut_nodes);
-            row.qsplat_step = Some(stream.update(&view, args.qsplat_px).new_bytes);
+            row.qsplat_step = Some(stream.update(&view, systems.qsplat_px).new_bytes);
             if let Some(reference_image) = &reference_image {
                 let splatted = render_qsplat(model, &drawn, offset, &camera, size);
                 row.qsplat_fidelity = compare(&splatted.image, reference_image);
@@ -243,7 +273,7 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
         if let (Some(file), Some(stream)) = (&copc, copc_stepping.as_mut()) {
             let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
             let mut fresh = CopcStream::new(file);
-            let scratch = fresh.update(&view, args.copc_px, POTREE_POINT_BUDGET);
+            let scratch = fresh.update(&view, systems.copc_px, POTREE_POINT_BUDGET);
             if let Some(reference_image) = &reference_image {
                 let keys: Vec<_> = fresh.held_chunks().collect();
                 let drawn = render_copc(file, &keys, offset, &camera, size)?;
@@ -255,7 +285,7 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             row.copc_points = Some(scratch.points_visible);
             row.copc_step = Some(
                 stream
-                    .update(&view, args.copc_px, POTREE_POINT_BUDGET)
+                    .update(&view, systems.copc_px, POTREE_POINT_BUDGET)
                     .new_bytes,
             );
         }

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use cas_bench::sweep::{SweepArgs, run_sweep};
+use cas_bench::sweep::{SweepArgs, Systems, run_sweep};
 
 #[test]
 fn lion_far_view_is_measured_for_both_systems() {
@@ -19,13 +19,8 @@ fn lion_far_view_is_measured_for_both_systems() {
     let dir = tempfile::tempdir().unwrap();
     let ours = cas_bench::ours::archive(dir.path(), "lion", &copc).unwrap();
     let rows = run_sweep(&SweepArgs {
-        ours,
-        qsplat: None,
-        copc: Some(copc.clone()),
+        systems: Systems::new(ours, None, Some(copc.clone()), "384x384"),
         distances: "24".into(),
-        size: "384x384".into(),
-        qsplat_px: 4.0,
-        copc_px: 2.0,
         reference: Some(copc),
         images: None,
         csv: None,

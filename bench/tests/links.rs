@@ -8,6 +8,7 @@
 use std::path::Path;
 
 use cas_bench::link::{LinksArgs, run_links};
+use cas_bench::sweep::Systems;
 
 #[test]
 fn bunny_rounds_bytes_and_times_are_consistent() {
@@ -20,23 +21,16 @@ fn bunny_rounds_bytes_and_times_are_consistent() {
     let dir = tempfile::tempdir().unwrap();
     let ours =
         cas_bench::ours::archive(dir.path(), "bunny", &data.join("meshes/bunny.obj")).unwrap();
+    let systems = Systems::new(ours, Some(qs), None, "1024x1024");
     let args = LinksArgs {
-        ours: ours.clone(),
-        qsplat: Some(qs.clone()),
-        copc: None,
+        systems: systems.clone(),
         distances: "4".into(),
-        size: "1024x1024".into(),
     };
     let rows = run_links(&args).unwrap();
     assert_eq!(rows.len(), 2 * 6);
     let sweep = cas_bench::sweep::run_sweep(&cas_bench::sweep::SweepArgs {
-        ours,
-        qsplat: Some(qs),
-        copc: None,
+        systems,
         distances: "4".into(),
-        size: "1024x1024".into(),
-        qsplat_px: 4.0,
-        copc_px: 2.0,
         reference: None,
         images: None,
         csv: None,

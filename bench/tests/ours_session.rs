@@ -9,7 +9,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use cas_bench::ours::OursModel;
-use cas_bench::sweep::{SweepArgs, camera_at, run_sweep, write_csv};
+use cas_bench::sweep::{SweepArgs, Systems, camera_at, run_sweep, write_csv};
 use cas_client::connection::Connection;
 use cas_protocol::msg::{ClientMsg, ServerMsg, View, ViewMode};
 use cas_server::archive::Archive;
@@ -42,13 +42,8 @@ fn sweep_runs_against_the_real_qsplat_file() {
     }
     let dir = std::env::temp_dir().join(format!("cas-bench-sweep-{}", std::process::id()));
     let args = SweepArgs {
-        ours: bunny_archive(&dir),
-        qsplat: Some(qs),
-        copc: None,
+        systems: Systems::new(bunny_archive(&dir), Some(qs), None, "512x512"),
         distances: "2,48".into(),
-        size: "512x512".into(),
-        qsplat_px: 4.0,
-        copc_px: 2.0,
         reference: None,
         images: None,
         csv: None,

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::sweep::{DEFAULT_DISTANCES, SweepArgs, SweepRow, run_sweep, write_csv};
+use crate::sweep::{DEFAULT_DISTANCES, SweepArgs, SweepRow, Systems, run_sweep, write_csv};
 
 /// Models the report knows: name, input under the data folder, the real peer file.
 const MODELS: &[(&str, &str, Peer)] = &[
@@ -188,13 +188,8 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
         };
         for size in &sizes {
             let sweep = SweepArgs {
-                ours: ours.clone(),
-                qsplat: qsplat.clone(),
-                copc: copc.clone(),
+                systems: Systems::new(ours.clone(), qsplat.clone(), copc.clone(), size),
                 distances: distances.into(),
-                size: (*size).into(),
-                qsplat_px: 4.0,
-                copc_px: 2.0,
                 // Meshes are drawn as triangles, scans as discs (`fidelity::cloud`).
                 reference: Some(input.clone()),
                 images: None,
@@ -222,13 +217,8 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
         for spec in paths {
             let size = sizes[0];
             let args_path = crate::path::PathArgs {
-                ours: ours.clone(),
-                qsplat: qsplat.clone(),
-                copc: copc.clone(),
+                systems: Systems::new(ours.clone(), qsplat.clone(), copc.clone(), size),
                 path: (*spec).into(),
-                size: size.into(),
-                qsplat_px: 4.0,
-                copc_px: 2.0,
                 csv: None,
             };
             let rows = crate::path::run_path(&args_path)
