@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::Context;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
@@ -33,6 +34,87 @@ fn tick(v: f64) -> String {
     }
 }
 
+/// Line colours of the comparison plots: ours, then the peer.
+const COLORS: [RGBColor; 3] = [
+    RGBColor(200, 40, 40),
+    RGBColor(40, 80, 200),
+    RGBColor(60, 160, 60),
+];
+
+type Chart<'a, X, Y> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>;
+
+/// A white canvas of the plots' size at `path`.
+fn canvas(path: &Path) -> anyhow::Result<DrawingArea<BitMapBackend<'_>, Shift>> {
+    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
+    root.fill(&WHITE).context("plot background")?;
+    Ok(root)
+}
+
+/// The plots' caption and margins on `root`.
+fn chart_builder<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+) -> ChartBuilder<'a, 'b, BitMapBackend<'b>> {
+    let mut builder = ChartBuilder::on(root);
+    builder
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(42)
+        .y_label_area_size(64);
+    builder
+}
+
+/// One system's line with its legend entry, and a dot at each point when `dots`.
+fn draw_line<X, Y>(
+    chart: &mut Chart<'_, X, Y>,
+    label: &str,
+    color: RGBColor,
+    points: &[(f64, f64)],
+    dots: bool,
+) -> anyhow::Result<()>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().copied(),
+            color.stroke_width(2),
+        ))
+        .context("plot line")?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    if dots {
+        chart
+            .draw_series(points.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .context("plot points")?;
+    }
+    Ok(())
+}
+
+/// The legend at `position`, then the PNG written.
+fn finish<X, Y>(
+    chart: &mut Chart<'_, X, Y>,
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    position: SeriesLabelPosition,
+    path: &Path,
+) -> anyhow::Result<()>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .context("plot legend")?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 /// One line of a plot: its label, colour and (distance, bytes) points.
 struct Series {
     label: String,
@@ -45,7 +127,7 @@ fn series(rows: &[SweepRow], peer: &str) -> Vec<Series> {
     let mut out = vec![
         Series {
             label: "ours (statistical points, packed)".into(),
-            color: RGBColor(200, 40, 40),
+            color: COLORS[0],
             points: rows
                 .iter()
                 .map(|r| (f64::from(r.distance_radii), kb(r.ours_scratch_packed)))
@@ -71,7 +153,7 @@ fn series(rows: &[SweepRow], peer: &str) -> Vec<Series> {
     if !peer_points.is_empty() {
         out.push(Series {
             label: peer.into(),
-            color: RGBColor(40, 80, 200),
+            color: COLORS[1],
             points: peer_points,
         });
     }
@@ -93,13 +175,8 @@ pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> an
     let lines = series(rows, peer);
     let (x_lo, x_hi, y_lo, y_hi) = extent(lines.iter().flat_map(|s| s.points.iter()));
     anyhow::ensure!(x_lo < x_hi && y_lo > 0.0, "nothing to plot for {title}");
-    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-    root.fill(&WHITE).context("plot background")?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(14)
-        .x_label_area_size(42)
-        .y_label_area_size(64)
+    let root = canvas(path)?;
+    let mut chart = chart_builder(&root, title)
         .build_cartesian_2d(
             (x_lo * 0.9..x_hi * 1.1).log_scale(),
             (y_lo * 0.7..y_hi * 1.4).log_scale(),
@@ -119,32 +196,9 @@ pub fn bytes_plot(path: &Path, title: &str, rows: &[SweepRow], peer: &str) -> an
         .draw()
         .context("plot grid")?;
     for s in &lines {
-        let color = s.color;
-        chart
-            .draw_series(LineSeries::new(
-                s.points.iter().copied(),
-                color.stroke_width(2),
-            ))
-            .context("plot line")?
-            .label(s.label.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-        chart
-            .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, color.filled())))
-            .context("plot points")?;
+        draw_line(&mut chart, &s.label, s.color, &s.points, true)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .context("plot legend")?;
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    finish(&mut chart, &root, SeriesLabelPosition::UpperRight, path)
 }
 
 /// Writes `path` (PNG): image PSNR against KB, one line per system (`(label, points)`).
@@ -154,30 +208,13 @@ pub fn psnr_plot(
     lines: &[(&str, Vec<(f64, f64)>)],
 ) -> anyhow::Result<()> {
     fonts();
-    let colors = [
-        RGBColor(200, 40, 40),
-        RGBColor(40, 80, 200),
-        RGBColor(60, 160, 60),
-    ];
-    let all = lines.iter().flat_map(|(_, p)| p.iter());
-    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in all {
-        x_lo = x_lo.min(x);
-        x_hi = x_hi.max(x);
-        y_lo = y_lo.min(y);
-        y_hi = y_hi.max(y);
-    }
+    let (x_lo, x_hi, y_lo, y_hi) = extent(lines.iter().flat_map(|(_, p)| p.iter()));
     anyhow::ensure!(
         x_lo < x_hi && x_lo > 0.0 && y_lo.is_finite() && y_hi.is_finite(),
         "nothing to plot for {title}"
     );
-    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-    root.fill(&WHITE).context("plot background")?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(14)
-        .x_label_area_size(42)
-        .y_label_area_size(64)
+    let root = canvas(path)?;
+    let mut chart = chart_builder(&root, title)
         .build_cartesian_2d(
             (x_lo * 0.8..x_hi * 1.25).log_scale(),
             (y_lo - 1.0)..(y_hi + 1.0),
@@ -195,41 +232,17 @@ pub fn psnr_plot(
         .draw()
         .context("plot grid")?;
     for (i, (label, points)) in lines.iter().enumerate() {
-        let color = colors[i % colors.len()];
         let mut sorted = points.clone();
         sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-        chart
-            .draw_series(LineSeries::new(
-                sorted.iter().copied(),
-                color.stroke_width(2),
-            ))
-            .context("plot line")?
-            .label(label.to_string())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-        chart
-            .draw_series(sorted.iter().map(|&p| Circle::new(p, 3, color.filled())))
-            .context("plot points")?;
+        draw_line(&mut chart, label, COLORS[i % COLORS.len()], &sorted, true)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .context("plot legend")?;
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    finish(&mut chart, &root, SeriesLabelPosition::LowerRight, path)
 }
 
 /// Writes `path` (PNG): cumulative KB against frame along a camera path, one line per system
 /// (`(label, KB per frame)`).
 pub fn path_plot(path: &Path, title: &str, lines: &[(&str, Vec<f64>)]) -> anyhow::Result<()> {
     fonts();
-    let colors = [RGBColor(200, 40, 40), RGBColor(40, 80, 200)];
     let cumulative: Vec<Vec<(f64, f64)>> = lines
         .iter()
         .map(|(_, kb)| {
@@ -245,13 +258,8 @@ pub fn path_plot(path: &Path, title: &str, lines: &[(&str, Vec<f64>)]) -> anyhow
         .collect();
     let (_, x_hi, _, y_hi) = extent(cumulative.iter().flat_map(|c| c.iter()));
     anyhow::ensure!(x_hi > 0.0 && y_hi > 0.0, "nothing to plot for {title}");
-    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-    root.fill(&WHITE).context("plot background")?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(14)
-        .x_label_area_size(42)
-        .y_label_area_size(64)
+    let root = canvas(path)?;
+    let mut chart = chart_builder(&root, title)
         .build_cartesian_2d(0.0..x_hi, 0.0..y_hi * 1.1)
         .context("plot axes")?;
     chart
@@ -266,27 +274,7 @@ pub fn path_plot(path: &Path, title: &str, lines: &[(&str, Vec<f64>)]) -> anyhow
         .draw()
         .context("plot grid")?;
     for (i, ((label, _), points)) in lines.iter().zip(&cumulative).enumerate() {
-        let color = colors[i % colors.len()];
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().copied(),
-                color.stroke_width(2),
-            ))
-            .context("plot line")?
-            .label(label.to_string())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        draw_line(&mut chart, label, COLORS[i % COLORS.len()], points, false)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .context("plot legend")?;
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    finish(&mut chart, &root, SeriesLabelPosition::LowerRight, path)
 }
