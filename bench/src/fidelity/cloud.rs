@@ -8,6 +8,8 @@
 //! scans' normals are estimates, so lighting would measure the normal estimate rather than
 //! what each system streams.
 
+use std::num::NonZero;
+
 use cas_client::render::RenderedImage;
 use cas_protocol::msg::Camera;
 use cas_protocol::view::ViewGeometry;
@@ -36,14 +38,13 @@ impl Discs {
     /// (one per point, or none for grey).
     pub fn new(positions: &[[f32; 3]], normals: &[[f32; 3]], colors: &[Vec3]) -> Discs {
         let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(positions);
-        let k = (DISC_NEIGHBOURS + 1).min(positions.len()).max(1);
+        // The point itself is its own nearest neighbour.
+        let k = NonZero::new((DISC_NEIGHBOURS + 1).min(positions.len()))
+            .unwrap_or(NonZero::<usize>::MIN);
         let mut radii: Vec<f32> = positions
             .par_iter()
             .map(|p| {
-                let hits = tree.nearest_n::<SquaredEuclidean>(
-                    p,
-                    std::num::NonZero::new(k).unwrap_or(std::num::NonZero::<usize>::MIN),
-                );
+                let hits = tree.nearest_n::<SquaredEuclidean>(p, k);
                 hits.last().map_or(0.0, |h| h.distance.sqrt())
             })
             .collect();

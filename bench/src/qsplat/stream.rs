@@ -166,16 +166,15 @@ impl<'a> QsStream<'a> {
         mut draw: impl FnMut(Splat),
     ) -> QsUpdate {
         let mut out = QsUpdate::default();
-        let mut root_round = 0;
-        if !self.started {
+        let header = !self.started;
+        if header {
             self.started = true;
             self.total_bytes += HEADER_BYTES as u64;
             out.new_bytes += HEADER_BYTES as u64;
-            root_round = 1;
         }
-        if self.fetch(0, &mut out) {
-            root_round = 1;
-        }
+        let root_fetched = self.fetch(0, &mut out);
+        // The header and the root group travel in one round.
+        let root_round = usize::from(header || root_fetched);
         out.rounds = root_round;
         let nodes = self.model.nodes();
         let eye = view.eye();

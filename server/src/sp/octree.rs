@@ -81,18 +81,8 @@ pub fn octree_split(
 
 #[cfg(test)]
 mod tests {
+    use super::super::split::tests::recs;
     use super::*;
-
-    fn recs(points: &[[f32; 3]]) -> Vec<PointRec> {
-        points
-            .iter()
-            .enumerate()
-            .map(|(i, &pos)| PointRec {
-                pos,
-                index: i as u32,
-            })
-            .collect()
-    }
 
     #[test]
     fn splits_at_cell_midpoints_and_skips_empty_halves() {

@@ -144,10 +144,11 @@ pub(super) fn partition(recs: &mut [PointRec], left: impl Fn(&PointRec) -> bool)
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
-    fn recs(points: &[[f32; 3]]) -> Vec<PointRec> {
+    /// Build records of `points`, indexed in order (also used by the octree tests).
+    pub(in crate::sp) fn recs(points: &[[f32; 3]]) -> Vec<PointRec> {
         points
             .iter()
             .enumerate()
