@@ -207,6 +207,11 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
         Some(p) => Some(Reference::open(p)?),
         None => None,
     };
+    // One LAZ decoder for every distance's COPC frame (it re-reads the file's EVLRs).
+    let mut copc_decoder = match (&copc, &reference) {
+        (Some(file), Some(_)) => Some(file.decoder()?),
+        _ => None,
+    };
     let (mut stepping, first) = ours.open_stream()?;
     let mut step_plain = startup + first.plain;
     let mut step_packed = startup + first.packed;
@@ -274,9 +279,12 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<Vec<SweepRow>> {
             let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
             let mut fresh = CopcStream::new(file);
             let scratch = fresh.update(&view, systems.copc_px, POTREE_POINT_BUDGET);
-            if let Some(reference_image) = &reference_image {
-                let keys: Vec<_> = fresh.held_chunks().collect();
-                let drawn = render_copc(file, &keys, offset, &camera, size)?;
+            if let (Some(reference_image), Some(decoder)) = (&reference_image, &mut copc_decoder) {
+                // Sorted: the held set's order varies from run to run, and so would the
+                // order of equal-depth splats.
+                let mut keys: Vec<_> = fresh.held_chunks().collect();
+                keys.sort_unstable();
+                let drawn = render_copc(file, decoder, &keys, offset, &camera, size)?;
                 row.copc_fidelity = compare(&drawn.image, reference_image);
                 row.copc_frame_ms = Some(drawn.frame_ms);
                 save(&drawn.image, "copc")?;

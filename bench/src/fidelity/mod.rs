@@ -33,9 +33,14 @@ use crate::qsplat::QsModel;
 
 /// The full-resolution input, in the model-local frame of an archive built from it: a mesh
 /// as its shaded triangles, a point cloud as unlit oriented discs.
-pub struct Reference {
-    cloud: PointCloud,
-    discs: Option<cloud::Discs>,
+pub enum Reference {
+    Mesh(PointCloud),
+    Cloud(cloud::Discs),
+}
+
+/// An 8-bit colour as 0..1 albedo.
+fn albedo(c: &[u8; 3]) -> Vec3 {
+    Vec3::new(f32::from(c[0]), f32::from(c[1]), f32::from(c[2])) / 255.0
 }
 
 impl Reference {
@@ -48,42 +53,44 @@ impl Reference {
             "{} has no points",
             path.display()
         );
-        let discs = cloud.faces.as_ref().is_none_or(|f| f.is_empty()).then(|| {
-            let colors: Vec<Vec3> = cloud.colors.as_ref().map_or_else(Vec::new, |c| {
-                c.iter()
-                    .map(|c| Vec3::new(f32::from(c[0]), f32::from(c[1]), f32::from(c[2])) / 255.0)
-                    .collect()
-            });
-            cloud::Discs::new(&cloud.positions, &cloud.normals, &colors)
-        });
-        Ok(Reference { cloud, discs })
+        if cloud.faces.as_ref().is_some_and(|f| !f.is_empty()) {
+            return Ok(Reference::Mesh(cloud));
+        }
+        let colors: Vec<Vec3> = cloud
+            .colors
+            .as_ref()
+            .map_or_else(Vec::new, |c| c.iter().map(albedo).collect());
+        Ok(Reference::Cloud(cloud::Discs::new(
+            &cloud.positions,
+            &cloud.normals,
+            &colors,
+        )))
     }
 
     /// The settings every system is drawn with against this reference: the viewer's
     /// defaults, unlit for a point cloud.
     pub fn settings(&self) -> RenderSettings {
         let mut s = RenderSettings::default();
-        s.shading.lit = self.discs.is_none();
+        s.shading.lit = matches!(self, Reference::Mesh(_));
         s
     }
 
     pub fn render(&self, camera: &Camera, viewport_px: [u32; 2]) -> RenderedImage {
-        if let Some(discs) = &self.discs {
-            return discs.render(camera, viewport_px);
-        }
-        let colors = self.cloud.colors.as_ref();
-        let albedo = |i: usize| {
+        let cloud = match self {
+            Reference::Cloud(discs) => return discs.render(camera, viewport_px),
+            Reference::Mesh(cloud) => cloud,
+        };
+        let colors = cloud.colors.as_ref();
+        let vertex_albedo = |i: usize| {
             colors
                 .and_then(|c| c.get(i))
-                .map_or(Vec3::splat(NO_COLOR_GREY), |c| {
-                    Vec3::new(f32::from(c[0]), f32::from(c[1]), f32::from(c[2])) / 255.0
-                })
+                .map_or(Vec3::splat(NO_COLOR_GREY), albedo)
         };
         let mesh = mesh::Mesh {
-            positions: &self.cloud.positions,
-            normals: &self.cloud.normals,
-            faces: self.cloud.faces.as_deref().unwrap_or(&[]),
-            albedo: &albedo,
+            positions: &cloud.positions,
+            normals: &cloud.normals,
+            faces: cloud.faces.as_deref().unwrap_or(&[]),
+            albedo: &vertex_albedo,
         };
         mesh::render_mesh(&mesh, camera, viewport_px, &Shading::default())
     }
@@ -159,14 +166,14 @@ pub fn render_qsplat(
 /// adaptive size — the node level's spacing projected at the point's depth, at least 1 px —
 /// in their colours, unlit; `offset` is our local frame's origin in world coordinates.
 /// Approximate: Potree also scales by a user point size (1 here) and blends nothing.
-pub fn render_copc(
+pub fn render_copc<R: std::io::Read + std::io::Seek>(
     file: &crate::copc::CopcFile,
+    decoder: &mut crate::copc::NodeDecoder<'_, R>,
     keys: &[crate::copc::VoxelKey],
     offset: DVec3,
     camera: &Camera,
     viewport_px: [u32; 2],
 ) -> anyhow::Result<Drawn> {
-    let mut decoder = file.decoder()?;
     let mut chunks = Vec::with_capacity(keys.len());
     for &key in keys {
         chunks.push((key, decoder.read(file, key)?));
