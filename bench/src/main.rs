@@ -4,7 +4,9 @@ use std::io::Write;
 
 use clap::{Parser, Subcommand};
 
-use cas_bench::curve::{CurveArgs, psnr_gain_at_equal_bytes, run_curve};
+use cas_bench::curve::{
+    BytesRatio, CurveArgs, bytes_ratio_at_equal_psnr, psnr_gain_at_equal_bytes, run_curve,
+};
 use cas_bench::link::{LinksArgs, run_links};
 use cas_bench::path::{PathArgs, run_path};
 use cas_bench::points::{ExportArgs, PointsArgs, run_export, run_points};
@@ -28,7 +30,7 @@ enum Command {
     /// The bandwidth report: sweeps of every model against its real peer, as CSV, PNG plots
     /// and report.md.
     Report(ReportArgs),
-    /// Bytes against image PSNR at one distance, ours and QSplat each over its threshold.
+    /// Bytes against image PSNR at one distance, ours and a peer (QSplat or COPC) each over its threshold.
     Curve(CurveArgs),
     /// A decoded point set (e.g. Draco's) against its input, as JSON: the measures of
     /// `cas-server eval`.
@@ -84,11 +86,22 @@ fn main() -> anyhow::Result<()> {
             let points = run_curve(&args)?;
             let mut out = std::io::stdout().lock();
             cas_bench::curve::write_csv(&points, &mut out)?;
-            for (bytes, gain) in psnr_gain_at_equal_bytes(&points) {
-                match gain {
-                    Some(g) => writeln!(out, "at QSplat's {bytes} B: ours {g:+.2} dB")?,
-                    None => writeln!(out, "at QSplat's {bytes} B: outside our traced range")?,
-                }
+            let ratios = bytes_ratio_at_equal_psnr(&points);
+            for ((bytes, gain), (_, ratio)) in
+                psnr_gain_at_equal_bytes(&points).into_iter().zip(ratios)
+            {
+                let gain = gain.map_or("outside our traced range".into(), |g| {
+                    format!("ours {g:+.2} dB")
+                });
+                let ratio = match ratio {
+                    BytesRatio::Exact(r) => format!("{r:.2}"),
+                    BytesRatio::AtMost(r) => format!("at most {r:.2}"),
+                    BytesRatio::Unreached => "not reached".into(),
+                };
+                writeln!(
+                    out,
+                    "at the peer's {bytes} B: {gain}; ours' bytes for its PSNR / its bytes: {ratio}"
+                )?;
             }
             if let Some(path) = &args.csv {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);

@@ -34,37 +34,58 @@ fn frame(ms: Option<f64>, points: Option<u64>) -> String {
     }
 }
 
+fn equal_psnr(ratio: crate::curve::BytesRatio) -> String {
+    match ratio {
+        crate::curve::BytesRatio::Exact(r) => format!("{r:.2}"),
+        crate::curve::BytesRatio::AtMost(r) => format!("≤ {r:.2}"),
+        crate::curve::BytesRatio::Unreached => "not reached".into(),
+    }
+}
+
 fn curves_section(md: &mut String, curves: &[CurveRun]) {
     if curves.is_empty() {
         return;
     }
-    let _ = writeln!(md, "## Image PSNR at equal bytes (ours against QSplat)\n");
+    let _ = writeln!(
+        md,
+        "## Bytes against image PSNR (ours against QSplat and COPC)\n"
+    );
     let _ = writeln!(
         md,
         "Each system traced over its own threshold at one distance, converging from scratch: \
          ours by refining for a viewport s times the window (exactly a split threshold of 2/s \
          px, since α¹ scales with the focal length in pixels) and drawing in the window; \
-         QSplat over its projected-diameter threshold. The gain is ours' PSNR (interpolated \
-         in log bytes) minus QSplat's at each QSplat operating point inside our traced \
-         range.\n"
+         QSplat over its projected-diameter threshold; COPC over its spacing threshold (1 M \
+         point budget). *Ours at the same bytes* is ours' PSNR (interpolated in log bytes) \
+         minus the peer's at each peer operating point inside our traced range; *ours' bytes \
+         for the same PSNR* is the bytes at which our curve first reaches the peer's PSNR \
+         (interpolated in log bytes), over the peer's (≤: our cheapest point already beats it).\n"
     );
     for c in curves {
-        let _ = writeln!(md, "### {} at {} radii, {}\n", c.model, c.distance, c.size);
+        let peer = c.peer;
         let _ = writeln!(
             md,
-            "| QSplat threshold px | QSplat KB | QSplat PSNR dB | ours at the same bytes |"
+            "### {} at {} radii, {}, against {peer}\n",
+            c.model, c.distance, c.size
         );
-        let _ = writeln!(md, "|---|---|---|---|");
+        let _ = writeln!(
+            md,
+            "| {peer} threshold px | {peer} KB | {peer} PSNR dB | ours at the same bytes | \
+             ours' bytes for the same PSNR |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|");
         let gains = crate::curve::psnr_gain_at_equal_bytes(&c.points);
-        let qsplat = c.points.iter().filter(|p| p.system == "QSplat");
-        for (p, (_, gain)) in qsplat.zip(gains) {
+        let ratios = crate::curve::bytes_ratio_at_equal_psnr(&c.points);
+        let theirs = c.points.iter().filter(|p| p.system == peer);
+        for ((p, (_, gain)), (_, ratio)) in theirs.zip(gains).zip(ratios) {
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.1} | {} |",
+                "| {} | {} | {:.1} | {} | {} |",
                 p.threshold_px,
                 kb(p.bytes),
                 p.fidelity.psnr_db,
-                gain.map_or("outside our range".into(), |g| format!("{g:+.2} dB"))
+                gain.map_or("outside our range".into(), |g| format!("{g:+.2} dB")),
+                equal_psnr(ratio)
             );
         }
         let _ = writeln!(
@@ -144,8 +165,8 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], paths: &[PathRun], info: &
     let _ = writeln!(
         md,
         "Systems: **ours** — statistical points, split while α¹ = γσ_p¹·F/z > 2 px, the wire \
-         bytes (4-byte TCP frames included) of Welcome, ModelInfo, the initial Update and the \
-         view's Update, packed (protocol 3) and plain; **QSplat** — the real `.qs` file fetched \
+         bytes (4-byte TCP frames included) of the server's stream header, Welcome, ModelInfo, the initial Update and the \
+         view's Update, packed (protocol 4) and plain; **QSplat** — the real `.qs` file fetched \
          group by group while a node's sphere projects above 4 px in diameter, with its \
          frustum and normal-cone culling, record and offset-word bytes only; **COPC** — a \
          Potree-style viewer fetching the header, hierarchy pages and the LAZ chunk of every \

@@ -88,6 +88,7 @@ pub struct ReportArgs {
 /// Bytes against PSNR for one model at one distance.
 pub struct CurveRun {
     pub model: String,
+    pub peer: &'static str,
     pub distance: f32,
     pub size: String,
     pub points: Vec<crate::curve::CurvePoint>,
@@ -138,13 +139,19 @@ fn machine() -> String {
 }
 
 pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
-    let (curve_distances, curve_scales, curve_qsplat_px): (Vec<f32>, &str, &str) = if args.quick {
-        (vec![24.0], "0.25,0.5,1", "16,8,4")
+    let (curve_distances, curve_scales, curve_qsplat_px, curve_copc_px): (
+        Vec<f32>,
+        &str,
+        &str,
+        &str,
+    ) = if args.quick {
+        (vec![24.0], "0.25,0.5,1", "16,8,4", "8,2")
     } else {
         (
             vec![4.0, 12.0, 24.0],
             crate::curve::DEFAULT_SCALES,
             crate::curve::DEFAULT_QSPLAT_PX,
+            crate::curve::DEFAULT_COPC_PX,
         )
     };
     let (names, distances, sizes): (Vec<String>, &str, Vec<&str>) = if args.quick {
@@ -254,51 +261,52 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
                 png,
             });
         }
-        if let Some(qs) = &qsplat {
-            let size = sizes[0];
-            for &distance in &curve_distances {
-                let curve = crate::curve::CurveArgs {
-                    ours: ours.clone(),
-                    qsplat: qs.clone(),
-                    reference: input.clone(),
-                    distance,
-                    size: size.into(),
-                    scales: curve_scales.into(),
-                    qsplat_px: curve_qsplat_px.into(),
-                    csv: None,
-                };
-                let points = crate::curve::run_curve(&curve)
-                    .with_context(|| format!("curve of {name} at d = {distance}"))?;
-                let stem = format!("{name}-curve-d{distance}-{size}");
-                let (csv, png) = (format!("{stem}.csv"), format!("{stem}.png"));
-                let mut file = std::io::BufWriter::new(
-                    std::fs::File::create(args.out.join(&csv)).context("creating the CSV")?,
-                );
-                crate::curve::write_csv(&points, &mut file)?;
-                let line = |system: &str| -> Vec<(f64, f64)> {
-                    points
-                        .iter()
-                        .filter(|p| p.system == system)
-                        .map(|p| (p.bytes as f64 / 1000.0, p.fidelity.psnr_db))
-                        .collect()
-                };
-                plot::psnr_plot(
-                    &args.out.join(&png),
-                    &format!("{name}, {distance} radii, {size}: PSNR against bytes"),
-                    &[
-                        ("ours (statistical points)", line("ours")),
-                        ("QSplat", line("QSplat")),
-                    ],
-                )?;
-                curves.push(CurveRun {
-                    model: name.clone(),
-                    distance,
-                    size: size.into(),
-                    points,
-                    csv,
-                    png,
-                });
-            }
+        let size = sizes[0];
+        for &distance in &curve_distances {
+            let curve = crate::curve::CurveArgs {
+                ours: ours.clone(),
+                qsplat: qsplat.clone(),
+                copc: copc.clone(),
+                reference: input.clone(),
+                distance,
+                size: size.into(),
+                scales: curve_scales.into(),
+                qsplat_px: curve_qsplat_px.into(),
+                copc_px: curve_copc_px.into(),
+                csv: None,
+            };
+            let points = crate::curve::run_curve(&curve)
+                .with_context(|| format!("curve of {name} at d = {distance}"))?;
+            let stem = format!("{name}-curve-d{distance}-{size}");
+            let (csv, png) = (format!("{stem}.csv"), format!("{stem}.png"));
+            let mut file = std::io::BufWriter::new(
+                std::fs::File::create(args.out.join(&csv)).context("creating the CSV")?,
+            );
+            crate::curve::write_csv(&points, &mut file)?;
+            let line = |system: &str| -> Vec<(f64, f64)> {
+                points
+                    .iter()
+                    .filter(|p| p.system == system)
+                    .map(|p| (p.bytes as f64 / 1000.0, p.fidelity.psnr_db))
+                    .collect()
+            };
+            plot::psnr_plot(
+                &args.out.join(&png),
+                &format!("{name}, {distance} radii, {size}: PSNR against bytes"),
+                &[
+                    ("ours (statistical points)", line("ours")),
+                    (peer.name(), line(peer.name())),
+                ],
+            )?;
+            curves.push(CurveRun {
+                model: name.clone(),
+                peer: peer.name(),
+                distance,
+                size: size.into(),
+                points,
+                csv,
+                png,
+            });
         }
     }
     let info = RunInfo {
