@@ -98,7 +98,8 @@ impl OursModel {
         &self.info
     }
 
-    /// Welcome (this model alone in its list) and ModelInfo, framed.
+    /// The server's stream header, then Welcome (this model alone in its list) and ModelInfo,
+    /// framed.
     pub fn startup_bytes(&self) -> anyhow::Result<u64> {
         let welcome = ServerMsg::Welcome {
             version: PROTOCOL_VERSION,
@@ -107,7 +108,8 @@ impl OursModel {
             packed_updates: true,
         };
         let info = ServerMsg::ModelInfo(self.info.clone());
-        Ok(framed(&encode_server(&welcome)?) + framed(&encode_server(&info)?))
+        let header = cas_protocol::stream_header::HEADER_BYTES as u64;
+        Ok(header + framed(&encode_server(&welcome)?) + framed(&encode_server(&info)?))
     }
 
     /// A new session: its mirror and the bytes of its initial Update.

@@ -17,6 +17,7 @@ pub mod prng;
 pub mod quant;
 pub mod sobol;
 pub mod sp;
+pub mod stream_header;
 pub mod varint;
 pub mod view;
 

@@ -1,6 +1,7 @@
 //! Golden encodings of every wire message at this protocol version. bincode encodes by
 //! position, so changing a wire type changes these bytes: when this test fails, the wire
 //! changed — bump `PROTOCOL_VERSION` and replace the bytes below (the failure prints them).
+//! The stream header that precedes every connection's messages is pinned too.
 //! Parts that are deflated (packed Updates, codebook blobs) are pinned by decoding: the pinned
 //! bytes must still decode to the same message, whatever a newer deflate would write.
 
@@ -13,6 +14,7 @@ use cas_protocol::msg::{
     encode_server, encode_update_packed,
 };
 use cas_protocol::quant::{ModelCodec, ModelKind, QuantParams};
+use cas_protocol::stream_header;
 
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
@@ -195,7 +197,7 @@ fn server_cases() -> Vec<(ServerMsg, &'static str)> {
 }
 
 const GOLDEN_CLIENT: [&str; 6] = [
-    "000306676f6c64656e01",
+    "000406676f6c64656e01",
     "010562756e6e79",
     "02fb2c01000000000000003f00000040000000000000000000000000000000000000803f000000000000403f0ad7233c00002041fb0004fb0003010000402001fc00000100",
     "030562756e6e7903020401",
@@ -203,7 +205,7 @@ const GOLDEN_CLIENT: [&str; 6] = [
     "05",
 ];
 const GOLDEN_SERVER: [&str; 7] = [
-    "00000303636173010562756e6e7900fba71afb6b8c01",
+    "00000403636173010562756e6e7900fba71afb6b8c01",
     "00010562756e6e79000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f0c0163646438ce7802089345000000fba71a0ffb6b8c0101",
     "0001036f6c64000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f1900636464983573a6ddd9333e407cc6968181c19e81a1c10e00000001000100",
     "000204fb2c0103020c01031a1f202122232425262728292a2b3e3f404142434445464748494a01021a9b9c9d9e9fa0a1a2a3a4a5a6a7babbbcbdbebfc0c1c2c3c4c5c628fdefcdab896745230101",
@@ -230,7 +232,14 @@ const GOLDEN_PACKED_UPDATE: &str = concat!(
 
 #[test]
 fn protocol_version_matches_the_golden_bytes() {
-    assert_eq!(PROTOCOL_VERSION, 3, "a new version needs new golden bytes");
+    assert_eq!(PROTOCOL_VERSION, 4, "a new version needs new golden bytes");
+}
+
+#[test]
+fn the_stream_header_is_pinned() {
+    // "CASS", then the version as u32 little-endian: what each end sends before any message.
+    assert_eq!(hex(&stream_header::header()), "4341535304000000");
+    assert_eq!(stream_header::check(&unhex("4341535304000000")), Ok(4));
 }
 
 #[test]

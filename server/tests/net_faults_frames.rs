@@ -175,6 +175,9 @@ async fn disconnect_in_the_middle_of_an_update_ends_only_that_session() {
             stream,
             buf: Vec::new(),
         };
+        client
+            .exchange_headers(cas_protocol::stream_header::header())
+            .await;
         let (info, _) = client.open().await;
         let mut view = orbit_view(&info, 1, round, 1.0);
         view.viewport_px = [4096, 4096];

@@ -7,6 +7,7 @@ mod net_common;
 
 use cas_protocol::NodeId;
 use cas_protocol::msg::{ClientMsg, ErrorCode, ServerMsg, ViewMode};
+use cas_protocol::stream_header;
 use cas_server::net::{LoadError, ModelEntry, ServerState};
 use net_common::{
     Client, CutTracker, HealthyPair, Kind, MODEL, TestServer, orbit_view, test_limits,
@@ -37,6 +38,54 @@ async fn wrong_protocol_version_and_missing_hello_are_refused() {
         client.expect_closed().await;
     }
     healthy.finish().await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stream_headers_of_other_versions_and_protocols_are_refused_by_name() {
+    let server = TestServer::start(test_limits()).await;
+    let healthy = HealthyPair::start(&server).await;
+    let ours = cas_protocol::msg::PROTOCOL_VERSION;
+    for kind in BOTH {
+        // Another version: the server answers with its own header, so the client can name
+        // both versions, and closes before any message.
+        let mut client = match kind {
+            Kind::Tcp => Client::tcp_raw(server.tcp).await,
+            Kind::Ws => Client::ws_raw(server.http).await,
+        };
+        client.send_raw(&stream_header::header_for(ours + 1)).await;
+        let theirs = client.recv_header().await.expect("the server's header");
+        assert_eq!(stream_header::check(&theirs), Ok(ours));
+        client.expect_closed().await;
+        // A client from before the header: its first bytes are a framed Hello. It gets one
+        // Error it can decode, naming this server's version.
+        let mut client = match kind {
+            Kind::Tcp => Client::tcp_raw(server.tcp).await,
+            Kind::Ws => Client::ws_raw(server.http).await,
+        };
+        client
+            .send(&ClientMsg::Hello {
+                version: 3,
+                client_name: "old".into(),
+                packed_updates: true,
+            })
+            .await;
+        match client.recv().await {
+            Some(ServerMsg::Error { code, message }) => {
+                assert_eq!(code, ErrorCode::BadVersion);
+                assert!(message.contains(&format!("version {ours}")), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+        client.expect_closed().await;
+    }
+    // An HTTP request on the raw TCP port is not this protocol either.
+    let mut client = Client::tcp_raw(server.tcp).await;
+    client.send_raw(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n").await;
+    client.expect_error(ErrorCode::BadVersion).await;
+    client.expect_closed().await;
+    healthy.finish().await;
+    assert!(server.state.metrics.errors(ErrorCode::BadVersion) >= 5);
     server.shutdown().await;
 }
 

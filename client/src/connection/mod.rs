@@ -1,7 +1,9 @@
 //! Native client transport (TCP and WebSocket) to the streaming server, used by the headless
 //! probe, the desktop app and tests. Both speak the same payloads (`cas_protocol::msg`): TCP with
 //! the u32 length prefix of `cas_protocol::frame`, WebSocket one binary message per payload.
-//! Every byte read from or written to the socket is counted, framing and handshake included,
+//! Each connection opens with the stream headers (`cas_protocol::stream_header`), so a server
+//! of another version is named before any message is decoded. Every byte read from or
+//! written to the socket is counted, framing and handshake included,
 //! so bandwidth figures are what the link really carried. On wasm32, `web.rs` (the page's
 //! WebSocket) is compiled as this module instead (see the crate root).
 
@@ -11,12 +13,26 @@ mod endpoint;
 #[cfg(test)]
 mod tests;
 
+/// A blocking fake server's half of the stream headers (the viewer's tests): reads and checks
+/// the client's header and answers with this build's.
+#[cfg(test)]
+pub(crate) fn fake_server_headers(stream: &mut std::net::TcpStream) {
+    use std::io::{Read, Write};
+    let mut header = [0u8; HEADER_BYTES];
+    stream.read_exact(&mut header).expect("client header");
+    assert_eq!(stream_header::check(&header), Ok(PROTOCOL_VERSION));
+    stream
+        .write_all(&stream_header::header())
+        .expect("server header");
+}
+
 use std::sync::Arc;
 
 use cas_protocol::frame::{self, FrameError};
 use cas_protocol::msg::{
-    ClientMsg, DecodeError, EncodeError, ServerMsg, decode_server, encode_client,
+    ClientMsg, DecodeError, EncodeError, PROTOCOL_VERSION, ServerMsg, decode_server, encode_client,
 };
+use cas_protocol::stream_header::{self, HEADER_BYTES, HeaderError};
 use futures_util::{SinkExt, StreamExt};
 use thiserror::Error;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -49,6 +65,13 @@ pub enum ConnError {
     TextMessage,
     #[error("connection closed by the server")]
     Closed,
+    #[error("server's stream header: {0}")]
+    Header(#[from] HeaderError),
+    #[error(
+        "the server closed before sending its stream header (a server older than protocol \
+         version {PROTOCOL_VERSION}, or not a streaming server)"
+    )]
+    NoHeader,
 }
 
 impl From<tokio_tungstenite::tungstenite::Error> for ConnError {
@@ -121,11 +144,50 @@ impl Connection {
                 Inner::Ws(Box::new(ws))
             }
         };
-        Ok(Self {
+        let mut connection = Self {
             inner,
             endpoint,
             counters,
-        })
+        };
+        connection.exchange_headers().await?;
+        Ok(connection)
+    }
+
+    /// Sends this build's stream header and checks the server's, before any message.
+    async fn exchange_headers(&mut self) -> Result<(), ConnError> {
+        let ours = stream_header::header();
+        let theirs = match &mut self.inner {
+            Inner::Tcp { stream, buf } => {
+                stream.write_all(&ours).await?;
+                while buf.len() < HEADER_BYTES {
+                    buf.reserve(1024);
+                    if stream.read_buf(buf).await? == 0 {
+                        return Err(ConnError::NoHeader);
+                    }
+                }
+                // A message right behind the header stays buffered for `recv`.
+                buf.drain(..HEADER_BYTES).collect::<Vec<u8>>()
+            }
+            Inner::Ws(ws) => {
+                ws.send(Message::Binary(ours.to_vec().into())).await?;
+                loop {
+                    match ws.next().await {
+                        None => return Err(ConnError::NoHeader),
+                        Some(message) => match message.map_err(ConnError::from) {
+                            Ok(Message::Binary(bytes)) => break bytes.to_vec(),
+                            Ok(Message::Text(_)) => return Err(ConnError::TextMessage),
+                            Ok(Message::Close(_)) | Err(ConnError::Closed) => {
+                                return Err(ConnError::NoHeader);
+                            }
+                            Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_)) => {}
+                            Err(e) => return Err(e),
+                        },
+                    }
+                }
+            }
+        };
+        stream_header::check(&theirs)?;
+        Ok(())
     }
 
     pub fn endpoint(&self) -> &Endpoint {

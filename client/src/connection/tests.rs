@@ -17,6 +17,14 @@ fn framed(msg: &ServerMsg) -> Vec<u8> {
     out
 }
 
+/// The fake server's half of the stream headers: checks the client's, answers with `reply`.
+async fn tcp_headers(socket: &mut tokio::net::TcpStream, reply: [u8; HEADER_BYTES]) {
+    let mut header = [0u8; HEADER_BYTES];
+    socket.read_exact(&mut header).await.expect("header");
+    assert_eq!(header, stream_header::header());
+    socket.write_all(&reply).await.expect("write header");
+}
+
 fn welcome() -> ServerMsg {
     ServerMsg::Welcome {
         version: 1,
@@ -73,6 +81,7 @@ async fn tcp_round_trip_counts_every_byte_and_reassembles_split_frames() {
     let reply_len = reply.len();
     let server = tokio::spawn(async move {
         let (mut socket, _) = listener.accept().await.expect("accept");
+        tcp_headers(&mut socket, stream_header::header()).await;
         let mut prefix = [0u8; 4];
         socket.read_exact(&mut prefix).await.expect("prefix");
         let mut payload = vec![0u8; u32::from_le_bytes(prefix) as usize];
@@ -102,8 +111,8 @@ async fn tcp_round_trip_counts_every_byte_and_reassembles_split_frames() {
     );
     let (got, hello_wire) = server.await.expect("server");
     assert_eq!(got, hello);
-    assert_eq!(conn.bytes_out(), hello_wire as u64);
-    assert_eq!(conn.bytes_in(), reply_len as u64);
+    assert_eq!(conn.bytes_out(), (HEADER_BYTES + hello_wire) as u64);
+    assert_eq!(conn.bytes_in(), (HEADER_BYTES + reply_len) as u64);
     assert!(matches!(conn.recv().await, Err(ConnError::Closed)));
 }
 
@@ -113,6 +122,7 @@ async fn tcp_oversize_prefix_from_the_server_is_a_frame_error() {
     let addr = listener.local_addr().expect("addr");
     let server = tokio::spawn(async move {
         let (mut socket, _) = listener.accept().await.expect("accept");
+        tcp_headers(&mut socket, stream_header::header()).await;
         socket
             .write_all(&u32::MAX.to_le_bytes())
             .await
@@ -138,6 +148,13 @@ async fn websocket_round_trip_counts_handshake_and_framing() {
         let mut ws = tokio_tungstenite::accept_async(socket)
             .await
             .expect("handshake");
+        let Some(Ok(Message::Binary(header))) = ws.next().await else {
+            panic!("no header")
+        };
+        assert_eq!(&header[..], &stream_header::header()[..]);
+        ws.send(Message::Binary(stream_header::header().to_vec().into()))
+            .await
+            .expect("send header");
         let Some(Ok(Message::Binary(bytes))) = ws.next().await else {
             panic!("no message")
         };
@@ -167,4 +184,70 @@ async fn websocket_round_trip_counts_handshake_and_framing() {
     // At least the payload plus a 2-byte frame header arrived after the handshake.
     assert!(conn.bytes_in() >= after_handshake + reply_len as u64 + 2);
     assert!(matches!(conn.recv().await, Err(ConnError::TextMessage)));
+}
+
+#[tokio::test]
+async fn a_server_of_another_version_is_named_before_any_message() {
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let server = tokio::spawn(async move {
+        let (mut socket, _) = listener.accept().await.expect("accept");
+        let newer = stream_header::header_for(PROTOCOL_VERSION + 1);
+        tcp_headers(&mut socket, newer).await;
+        socket
+    });
+    let err = Connection::connect(&format!("tcp://{addr}"))
+        .await
+        .expect_err("another version");
+    assert!(
+        matches!(
+            err,
+            ConnError::Header(HeaderError::VersionMismatch { ours, theirs })
+                if ours == PROTOCOL_VERSION && theirs == PROTOCOL_VERSION + 1
+        ),
+        "{err}"
+    );
+    let text = err.to_string();
+    assert!(
+        text.contains(&format!("version {}", PROTOCOL_VERSION + 1)),
+        "{text}"
+    );
+    drop(server.await);
+}
+
+#[tokio::test]
+async fn a_server_without_the_header_is_refused_clearly() {
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    // A server from before the header answers the client's header with a framed message.
+    let server = tokio::spawn(async move {
+        let (mut socket, _) = listener.accept().await.expect("accept");
+        let mut header = [0u8; HEADER_BYTES];
+        socket.read_exact(&mut header).await.expect("header");
+        socket.write_all(&framed(&welcome())).await.expect("write");
+        socket
+    });
+    let err = Connection::connect(&format!("tcp://{addr}"))
+        .await
+        .expect_err("no header");
+    assert!(
+        matches!(err, ConnError::Header(HeaderError::NotThisProtocol { .. })),
+        "{err}"
+    );
+    drop(server.await);
+    // One that closes at once.
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let server = tokio::spawn(async move {
+        let (socket, _) = listener.accept().await.expect("accept");
+        drop(socket);
+    });
+    let err = Connection::connect(&format!("tcp://{addr}"))
+        .await
+        .expect_err("closed");
+    assert!(
+        matches!(err, ConnError::NoHeader | ConnError::Io(_)),
+        "{err}"
+    );
+    drop(server.await);
 }

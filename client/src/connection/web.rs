@@ -1,5 +1,5 @@
 //! Browser client transport: the page's own `WebSocket` (web-sys), one binary message per
-//! protocol payload, exactly as the server's `/ws` speaks it. The browser runs it on its event
+//! protocol payload after the stream headers, exactly as the server's `/ws` speaks it. The browser runs it on its event
 //! loop, so nothing here blocks or polls: the socket's callbacks decode each message into an
 //! inbox the viewer drains once a frame, and call a waker so the viewer repaints (and drains)
 //! as soon as something arrives. Bytes are counted as payload plus the WebSocket frame header
@@ -13,6 +13,7 @@ use std::rc::Rc;
 use cas_protocol::msg::{
     ClientMsg, DecodeError, EncodeError, ServerMsg, decode_server, encode_client,
 };
+use cas_protocol::stream_header::{self, HeaderError};
 use js_sys::{ArrayBuffer, Uint8Array};
 use thiserror::Error;
 use wasm_bindgen::JsCast;
@@ -36,6 +37,8 @@ pub enum ConnError {
     NotOpen,
     #[error("connection closed by the server")]
     Closed,
+    #[error("server's stream header: {0}")]
+    Header(#[from] HeaderError),
 }
 
 /// Where the socket is in its life.
@@ -54,6 +57,10 @@ pub enum LinkState {
 #[derive(Default)]
 struct Inbox {
     state: LinkState,
+    /// The server's stream header arrived and matched; messages follow it.
+    header_seen: bool,
+    /// Wire bytes of this end's header, sent from the open callback.
+    header_bytes_out: u64,
     messages: VecDeque<Result<ServerMsg, ConnError>>,
     bytes_in: u64,
     messages_in: u64,
@@ -112,26 +119,56 @@ impl WebConnection {
         socket.set_binary_type(BinaryType::Arraybuffer);
         let inbox = Rc::new(RefCell::new(Inbox::default()));
 
-        let (i, w) = (Rc::clone(&inbox), Rc::clone(&waker));
+        // The header goes out before the state says Open, so it precedes every message.
+        let (i, w, s) = (Rc::clone(&inbox), Rc::clone(&waker), socket.clone());
         let on_open = Closure::<dyn FnMut(Event)>::new(move |_: Event| {
-            i.borrow_mut().state = LinkState::Open;
+            let header = stream_header::header();
+            let mut inbox = i.borrow_mut();
+            match s.send_with_u8_array(&header) {
+                Ok(()) => {
+                    inbox.header_bytes_out =
+                        header.len() as u64 + ws_frame_header_bytes(header.len(), true);
+                    inbox.state = LinkState::Open;
+                }
+                Err(e) => inbox
+                    .messages
+                    .push_back(Err(ConnError::WebSocket(js_text(&e)))),
+            }
+            drop(inbox);
             w();
         });
-        let (i, w) = (Rc::clone(&inbox), Rc::clone(&waker));
+        let (i, w, s) = (Rc::clone(&inbox), Rc::clone(&waker), socket.clone());
         let on_message = Closure::<dyn FnMut(MessageEvent)>::new(move |event: MessageEvent| {
             let data = event.data();
+            let mut inbox = i.borrow_mut();
             let msg = match data.dyn_into::<ArrayBuffer>() {
                 Ok(buffer) => {
                     let bytes = Uint8Array::new(&buffer).to_vec();
-                    let mut inbox = i.borrow_mut();
                     inbox.bytes_in +=
                         bytes.len() as u64 + ws_frame_header_bytes(bytes.len(), false);
-                    inbox.messages_in += 1;
-                    decode_server(&bytes).map_err(ConnError::from)
+                    if inbox.header_seen {
+                        inbox.messages_in += 1;
+                        Some(decode_server(&bytes).map_err(ConnError::from))
+                    } else {
+                        match stream_header::check(&bytes) {
+                            Ok(_) => {
+                                inbox.header_seen = true;
+                                None
+                            }
+                            // Nothing after a header this build cannot read is decodable.
+                            Err(e) => {
+                                let _ = s.close();
+                                Some(Err(ConnError::Header(e)))
+                            }
+                        }
+                    }
                 }
-                Err(_) => Err(ConnError::TextMessage),
+                Err(_) => Some(Err(ConnError::TextMessage)),
             };
-            i.borrow_mut().messages.push_back(msg);
+            if let Some(msg) = msg {
+                inbox.messages.push_back(msg);
+            }
+            drop(inbox);
             w();
         });
         let (i, w) = (Rc::clone(&inbox), Rc::clone(&waker));
@@ -197,7 +234,7 @@ impl WebConnection {
 
     /// Bytes sent: payloads plus (masked) frame headers.
     pub fn bytes_out(&self) -> u64 {
-        self.bytes_out
+        self.bytes_out + self.inbox.borrow().header_bytes_out
     }
 
     pub fn messages_in(&self) -> u64 {

@@ -20,5 +20,6 @@ pub use digest::{cut_digest, cut_digest_term, splitmix64};
 pub use packed::{PackError, RecordLayout, canonical_order};
 pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
 
-/// Version both ends put in Hello/Welcome; a mismatch is answered with [`ErrorCode::BadVersion`].
-pub const PROTOCOL_VERSION: u32 = 3;
+/// Version both ends put in their stream header (`crate::stream_header`) and in
+/// Hello/Welcome; a mismatch in Hello is answered with [`ErrorCode::BadVersion`].
+pub const PROTOCOL_VERSION: u32 = 4;

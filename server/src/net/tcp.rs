@@ -1,6 +1,7 @@
 //! Raw TCP transport: length-prefixed frames (`cas_protocol::frame`) read into a growable
 //! buffer and parsed with `check`/`parse`, so an oversize prefix is refused after 4 bytes and a
-//! frame left half-sent is dropped after `Limits::frame_timeout` (slowloris).
+//! frame left half-sent is dropped after `Limits::frame_timeout` (slowloris). The stream
+//! header comes first, unframed.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -9,6 +10,7 @@ use std::time::Duration;
 use bytes::{Buf, BytesMut};
 use cas_protocol::frame::{self, FrameError, InvalidFrame};
 use cas_protocol::msg::{ClientMsg, ServerMsg, decode_client, encode_server};
+use cas_protocol::stream_header::HEADER_BYTES;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
@@ -106,6 +108,31 @@ impl Connection {
 }
 
 impl Transport for Connection {
+    async fn recv_header(&mut self) -> Result<Option<(Vec<u8>, usize)>, RecvError> {
+        while self.buffer.len() < HEADER_BYTES {
+            self.buffer.reserve(READ_CHUNK_BYTES);
+            if self.stream.read_buf(&mut self.buffer).await? == 0 {
+                return if self.buffer.is_empty() {
+                    Ok(None)
+                } else {
+                    Err(RecvError::TruncatedFrame)
+                };
+            }
+        }
+        // Whatever follows (a Hello sent in the same write) stays buffered for `recv`.
+        Ok(Some((
+            self.buffer.split_to(HEADER_BYTES).to_vec(),
+            HEADER_BYTES,
+        )))
+    }
+
+    async fn send_header(&mut self, header: [u8; HEADER_BYTES]) -> Result<usize, SendError> {
+        timeout(self.write_timeout, self.stream.write_all(&header))
+            .await
+            .map_err(|_| SendError::Timeout)??;
+        Ok(header.len())
+    }
+
     async fn recv(&mut self) -> Result<Option<(ClientMsg, usize)>, RecvError> {
         self.read_frame().await
     }

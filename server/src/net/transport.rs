@@ -3,6 +3,7 @@
 //! Errors are classified here so the session can answer each with the right code.
 
 use cas_protocol::msg::{ClientMsg, DecodeError, EncodeError, ServerMsg, encode_server};
+use cas_protocol::stream_header::HEADER_BYTES;
 use thiserror::Error;
 
 /// Why no message could be read. Each ends the session.
@@ -41,6 +42,20 @@ pub enum SendError {
 
 /// A bidirectional message channel to one client.
 pub(crate) trait Transport: Send {
+    /// The peer's stream header (`cas_protocol::stream_header`), before any message: on TCP
+    /// the first [`HEADER_BYTES`] of the stream, on WebSocket the first binary message, as
+    /// it came (checking it is the caller's), with its wire bytes; `Ok(None)` if the peer
+    /// closed first.
+    fn recv_header(
+        &mut self,
+    ) -> impl Future<Output = Result<Option<(Vec<u8>, usize)>, RecvError>> + Send;
+
+    /// Writes this end's stream header; returns the bytes put on the wire.
+    fn send_header(
+        &mut self,
+        header: [u8; HEADER_BYTES],
+    ) -> impl Future<Output = Result<usize, SendError>> + Send;
+
     /// The next message and the bytes it took on the wire; `Ok(None)` on a clean close.
     /// Must be cancel-safe: the session polls it inside `select!`.
     fn recv(

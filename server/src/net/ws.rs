@@ -1,10 +1,12 @@
-//! WebSocket transport: one binary message per protocol payload, no length prefix. The
+//! WebSocket transport: one binary message per protocol payload (the stream header first), no
+//! length prefix. The
 //! message size limit is enforced by the WebSocket layer (configured at upgrade) and again here.
 
 use std::time::Duration;
 
 use axum::extract::ws::{Message, WebSocket};
 use cas_protocol::msg::{ClientMsg, decode_client};
+use cas_protocol::stream_header::HEADER_BYTES;
 use tokio::time::timeout;
 
 use super::transport::{RecvError, SendError, Transport};
@@ -34,8 +36,9 @@ fn server_frame_header_bytes(len: usize) -> usize {
     }
 }
 
-impl Transport for WsTransport {
-    async fn recv(&mut self) -> Result<Option<(ClientMsg, usize)>, RecvError> {
+impl WsTransport {
+    /// The next binary message as it came, with its wire bytes; `Ok(None)` on close.
+    async fn recv_binary(&mut self) -> Result<Option<(Vec<u8>, usize)>, RecvError> {
         loop {
             let Some(message) = self.socket.recv().await else {
                 return Ok(None);
@@ -53,13 +56,30 @@ impl Transport for WsTransport {
                     }
                     // Client frames are masked: 4 mask bytes on top of the header.
                     let wire = bytes.len() + server_frame_header_bytes(bytes.len()) + 4;
-                    return Ok(Some((decode_client(&bytes)?, wire)));
+                    return Ok(Some((bytes.into(), wire)));
                 }
                 Message::Text(_) => return Err(RecvError::TextMessage),
                 Message::Close(_) => return Ok(None),
                 // The WebSocket layer answers pings itself.
                 Message::Ping(_) | Message::Pong(_) => {}
             }
+        }
+    }
+}
+
+impl Transport for WsTransport {
+    async fn recv_header(&mut self) -> Result<Option<(Vec<u8>, usize)>, RecvError> {
+        self.recv_binary().await
+    }
+
+    async fn send_header(&mut self, header: [u8; HEADER_BYTES]) -> Result<usize, SendError> {
+        self.send_payload(header.to_vec()).await
+    }
+
+    async fn recv(&mut self) -> Result<Option<(ClientMsg, usize)>, RecvError> {
+        match self.recv_binary().await? {
+            Some((bytes, wire)) => Ok(Some((decode_client(&bytes)?, wire))),
+            None => Ok(None),
         }
     }
 

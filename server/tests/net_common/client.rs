@@ -8,6 +8,7 @@ use cas_protocol::msg::{
     ClientMsg, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, ServerMsg, Update,
     decode_server, encode_client,
 };
+use cas_protocol::stream_header;
 use futures_util::{SinkExt, StreamExt};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -36,7 +37,22 @@ impl Client {
         }
     }
 
+    /// A TCP client past the stream headers.
     pub async fn tcp(addr: SocketAddr) -> Self {
+        let mut client = Self::tcp_raw(addr).await;
+        client.exchange_headers(stream_header::header()).await;
+        client
+    }
+
+    /// A WebSocket client past the stream headers.
+    pub async fn ws(addr: SocketAddr) -> Self {
+        let mut client = Self::ws_raw(addr).await;
+        client.exchange_headers(stream_header::header()).await;
+        client
+    }
+
+    /// A connected TCP client that has sent nothing yet.
+    pub async fn tcp_raw(addr: SocketAddr) -> Self {
         let stream = timeout(STEP, TcpStream::connect(addr))
             .await
             .expect("connect")
@@ -47,13 +63,48 @@ impl Client {
         }
     }
 
-    pub async fn ws(addr: SocketAddr) -> Self {
+    /// A connected WebSocket client that has sent nothing yet.
+    pub async fn ws_raw(addr: SocketAddr) -> Self {
         let url = format!("ws://{addr}/ws");
         let (socket, _) = timeout(STEP, tokio_tungstenite::connect_async(url))
             .await
             .expect("ws connect in time")
             .expect("ws connect");
         Client::Ws(Box::new(socket))
+    }
+
+    /// Sends `ours` as the stream header and returns the server's, which must be this
+    /// build's.
+    pub async fn exchange_headers(&mut self, ours: [u8; stream_header::HEADER_BYTES]) {
+        self.send_raw(&ours).await;
+        let theirs = self.recv_header().await.expect("server header");
+        assert_eq!(theirs, stream_header::header());
+    }
+
+    /// The server's stream header; `None` if it closed (or sent a message) instead.
+    pub async fn recv_header(&mut self) -> Option<Vec<u8>> {
+        timeout(STEP, async {
+            match self {
+                Client::Tcp { stream, buf } => {
+                    while buf.len() < stream_header::HEADER_BYTES {
+                        match stream.read_buf(buf).await {
+                            Ok(0) | Err(_) => return None,
+                            Ok(_) => {}
+                        }
+                    }
+                    Some(buf.drain(..stream_header::HEADER_BYTES).collect())
+                }
+                Client::Ws(ws) => loop {
+                    match ws.next().await {
+                        Some(Ok(Message::Binary(bytes))) => return Some(bytes.to_vec()),
+                        Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return None,
+                        Some(Ok(_)) => {}
+                    }
+                },
+            }
+        })
+        .await
+        .expect("server answered in time")
     }
 
     pub async fn send(&mut self, msg: &ClientMsg) {

@@ -145,7 +145,8 @@ fn fake_server(script: impl FnOnce(&mut Peer) + Send + 'static) -> (String, Join
     let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = listener.local_addr().expect("addr");
     let thread = std::thread::spawn(move || {
-        let (stream, _) = listener.accept().expect("accept");
+        let (mut stream, _) = listener.accept().expect("accept");
+        crate::connection::fake_server_headers(&mut stream);
         script(&mut Peer {
             stream,
             buf: Vec::new(),

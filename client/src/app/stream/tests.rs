@@ -86,6 +86,7 @@ fn fake_server(kind: ModelKind, bad_ops: Vec<DeltaOp>) -> String {
     let addr = listener.local_addr().expect("addr");
     std::thread::spawn(move || {
         let (mut s, _) = listener.accept().expect("accept");
+        crate::connection::fake_server_headers(&mut s);
         let mut buf = Vec::new();
         assert!(matches!(recv(&mut s, &mut buf), ClientMsg::Hello { .. }));
         send(
