@@ -3,6 +3,7 @@
 //! `load` runs many probes at once against a local server.
 
 mod load;
+mod local;
 mod pause_meter;
 mod probe;
 mod render_cmd;

@@ -1,6 +1,7 @@
 //! The viewer window under Xvfb: `cas-desktop view` opens, connects to an in-process server
-//! over WebSocket (`ws://…/ws`; the blocking render tests cover raw TCP), streams the bunny, and both its own screenshot and an X screenshot of the root window show
-//! the model (not a blank view). Needs Xvfb, ImageMagick's `import` and the built
+//! over WebSocket (`ws://…/ws`; the blocking render tests cover raw TCP) or builds and serves
+//! a local file itself, streams the bunny, and both its own screenshot and an X screenshot of
+//! the root window show the model (not a blank view). Needs Xvfb, ImageMagick's `import` and the built
 //! `cas-desktop` binary next to this test's target directory (`cargo build -p cas-desktop`);
 //! without them it says so and returns.
 
@@ -62,16 +63,48 @@ fn viewer_window_shows_a_differential_model() {
     viewer_shows(&server, "bunny-dp", 1);
 }
 
+/// `cas-desktop view FILE` on a mesh: the window opens at once, the file is built into a
+/// fresh cache folder and served in process, and the view shows the model.
+#[test]
+fn viewer_window_opens_a_local_mesh() {
+    let Some(source) = data_or_shared("bunny.obj", "meshes/bunny.obj") else {
+        return;
+    };
+    let cache = tempfile::tempdir().expect("tempdir");
+    let args = [source.as_os_str().to_owned()];
+    let cached = viewer_window_shows(&args, &[("XDG_CACHE_HOME", cache.path())], 2, 40);
+    if cached {
+        let built = std::fs::read_dir(cache.path().join("cas-viewer"))
+            .expect("cache folder")
+            .count();
+        assert_eq!(built, 1, "one cached archive");
+    }
+}
+
 /// Runs the viewer under its own Xvfb display on `model` and checks both screenshots.
 fn viewer_shows(server: &RenderServer, model: &str, display_offset: u32) {
+    let args = ["--server", &server.ws_url(), "--model", model].map(std::ffi::OsString::from);
+    viewer_window_shows(&args, &[], display_offset, 15);
+}
+
+/// Runs `cas-desktop view ARGS` under its own Xvfb display for `exit_after_s`, grabs the
+/// root window 5 s before the end, and checks both screenshots; `false` if it was skipped.
+fn viewer_window_shows(
+    args: &[std::ffi::OsString],
+    envs: &[(&str, &std::path::Path)],
+    display_offset: u32,
+    exit_after_s: u64,
+) -> bool {
     let Some(bin) = desktop_binary() else {
-        return skip("the cas-desktop binary is not built");
+        skip("the cas-desktop binary is not built");
+        return false;
     };
     if !have("Xvfb") || !have("import") {
-        return skip("Xvfb or ImageMagick import is missing");
+        skip("Xvfb or ImageMagick import is missing");
+        return false;
     }
     let dir = tempfile::tempdir().expect("tempdir");
-    let display = format!(":{}", 90 + 2 * (std::process::id() % 9) + display_offset);
+    let display = format!(":{}", 90 + 3 * (std::process::id() % 9) + display_offset);
     let mut xvfb = Command::new("Xvfb")
         .args([
             display.as_str(),
@@ -87,24 +120,20 @@ fn viewer_shows(server: &RenderServer, model: &str, display_offset: u32) {
         .expect("start Xvfb");
     std::thread::sleep(Duration::from_secs(2));
     let own = dir.path().join("own.png");
-    let mut viewer = Command::new(&bin)
-        .args([
-            "view",
-            "--server",
-            &server.ws_url(),
-            "--model",
-            model,
-            "--exit-after-s",
-            "15",
-            "--screenshot",
-        ])
+    let mut viewer = Command::new(&bin);
+    viewer
+        .arg("view")
+        .args(args)
+        .args(["--exit-after-s", &exit_after_s.to_string(), "--screenshot"])
         .arg(&own)
         .env("DISPLAY", &display)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start viewer");
-    std::thread::sleep(Duration::from_secs(10));
+        .stderr(Stdio::null());
+    for (key, value) in envs {
+        viewer.env(key, value);
+    }
+    let mut viewer = viewer.spawn().expect("start viewer");
+    std::thread::sleep(Duration::from_secs(exit_after_s - 5));
     let root = dir.path().join("root.png");
     let grabbed = Command::new("import")
         .args(["-display", &display, "-window", "root"])
@@ -126,4 +155,5 @@ fn viewer_shows(server: &RenderServer, model: &str, display_offset: u32) {
         "viewer's own screenshot is blank ({own_px} px)"
     );
     assert!(root_px > 20_000, "X screenshot is blank ({root_px} px)");
+    true
 }

@@ -5,6 +5,7 @@
 //! store, errors shown while the last cut stays on screen) is the window-free [`Controller`].
 
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::Instant;
 
 use cas_protocol::msg::ViewMode;
@@ -34,6 +35,17 @@ pub struct ViewerOptions {
     pub exit_after_s: Option<f64>,
     /// Save the view as PNG just before closing.
     pub screenshot_on_exit: Option<PathBuf>,
+    /// A server being made ready by the front end (a local file built and served in
+    /// process): the viewer shows its status and connects once it is ready.
+    pub pending: Option<Arc<PendingServer>>,
+}
+
+/// A server that is not ready yet: `status` says what it is doing (the viewer's status line
+/// shows it), `ready` yields the address and model to open, or why there will be none.
+#[derive(Debug)]
+pub struct PendingServer {
+    pub status: Arc<Mutex<String>>,
+    pub ready: mpsc::Receiver<Result<(String, String), String>>,
 }
 
 struct GpuView {
@@ -146,6 +158,33 @@ impl Viewer {
 
     pub fn fit(&mut self) {
         self.fit_with(self.orbit.up);
+    }
+
+    /// Connects once a pending server is ready; until then shows what it is doing.
+    fn poll_pending(&mut self) {
+        let Some(pending) = self.options.pending.clone() else {
+            return;
+        };
+        match pending.ready.try_recv() {
+            Ok(Ok((address, model))) => {
+                self.options.pending = None;
+                self.ctl.address = address;
+                self.ctl.connect_and_open(&model);
+            }
+            Ok(Err(e)) => {
+                self.options.pending = None;
+                self.ctl.error = Some(e);
+            }
+            Err(mpsc::TryRecvError::Empty) => {
+                if let Ok(status) = pending.status.lock() {
+                    self.ctl.status.clone_from(&status);
+                }
+            }
+            Err(mpsc::TryRecvError::Disconnected) => {
+                self.options.pending = None;
+                self.ctl.error = Some("the local server stopped before it was ready".into());
+            }
+        }
     }
 
     /// Fits the camera to the open model's bounding box, `up` as given.
@@ -336,6 +375,7 @@ impl Viewer {
 
 impl eframe::App for Viewer {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.poll_pending();
         let now = Instant::now();
         let dt = now.duration_since(self.last_frame).as_secs_f64() * 1e3;
         self.stats.frame_ms = if self.stats.frame_ms == 0.0 {
