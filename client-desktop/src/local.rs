@@ -8,6 +8,7 @@
 
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::sync::{Arc, Mutex, mpsc};
 
 use anyhow::Context;
@@ -17,7 +18,7 @@ use cas_server::cli::progress::{Bars, PhaseProgress};
 use cas_server::net::{Limits, Listeners, ModelEntry, ServerState};
 
 /// Starts making `path` servable; the viewer polls the result.
-pub fn open(path: &Path, runtime: tokio::runtime::Handle) -> anyhow::Result<Arc<PendingServer>> {
+pub fn open(path: &Path, runtime: tokio::runtime::Handle) -> anyhow::Result<Rc<PendingServer>> {
     anyhow::ensure!(path.is_file(), "{} is not a file", path.display());
     if !is_archive(path) {
         // An unknown format is said before the window opens.
@@ -34,7 +35,7 @@ pub fn open(path: &Path, runtime: tokio::runtime::Handle) -> anyhow::Result<Arc<
             let _ = tx.send(result);
         })
         .context("starting the local build thread")?;
-    Ok(Arc::new(PendingServer { status, ready }))
+    Ok(Rc::new(PendingServer { status, ready }))
 }
 
 /// Builds (or finds) the archive, serves it on a loopback port; returns (address, model).
@@ -71,7 +72,8 @@ fn serve(
 }
 
 fn is_archive(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("cas"))
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("cas"))
 }
 
 fn set(status: &Mutex<String>, text: String) {
@@ -149,11 +151,7 @@ impl PhaseProgress for StatusProgress {
     fn update(&self, done: u64, total: u64) {
         self.bars.update(done, total);
         let phase = self.phase.lock().map(|p| p.clone()).unwrap_or_default();
-        let percent = if total == 0 {
-            0
-        } else {
-            done.saturating_mul(100) / total
-        };
+        let percent = done.saturating_mul(100).checked_div(total).unwrap_or(0);
         set(
             &self.status,
             format!("building {}: {phase} {percent} %", self.file),

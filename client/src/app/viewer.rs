@@ -5,6 +5,7 @@
 //! store, errors shown while the last cut stays on screen) is the window-free [`Controller`].
 
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Instant;
 
@@ -37,7 +38,7 @@ pub struct ViewerOptions {
     pub screenshot_on_exit: Option<PathBuf>,
     /// A server being made ready by the front end (a local file built and served in
     /// process): the viewer shows its status and connects once it is ready.
-    pub pending: Option<Arc<PendingServer>>,
+    pub pending: Option<Rc<PendingServer>>,
 }
 
 /// A server that is not ready yet: `status` says what it is doing (the viewer's status line
