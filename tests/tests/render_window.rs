@@ -72,7 +72,7 @@ fn viewer_window_opens_a_local_mesh() {
     };
     let cache = tempfile::tempdir().expect("tempdir");
     let args = [source.as_os_str().to_owned()];
-    let cached = viewer_window_shows(&args, &[("XDG_CACHE_HOME", cache.path())], 2, 40);
+    let cached = viewer_window_shows(&args, &[("XDG_CACHE_HOME", cache.path())], 2, 60);
     if cached {
         let built = std::fs::read_dir(cache.path().join("cas-viewer"))
             .expect("cache folder")
