@@ -2,23 +2,23 @@
 # Builds the browser client into client-web/dist/: cas-web for wasm32 with the size-tuned
 # `wasm-release` profile, the JS glue from wasm-bindgen (`--target web`, no bundler), wasm-opt
 # -Oz when asked for, and index.html. Prints the wasm size raw and gzipped.
-# Needs: the wasm32-unknown-unknown target and wasm-bindgen-cli of the same version as the
-# wasm-bindgen crate in Cargo.lock (scripts/ci-browser.sh installs both).
+# Installs what it needs when missing, the same way for CI, scripts/demo.sh and a developer:
+# the wasm32-unknown-unknown target and wasm-bindgen-cli of exactly the wasm-bindgen version
+# in Cargo.lock.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 profile="${CAS_WEB_PROFILE:-wasm-release}"
 out="client-web/dist"
 
+rustup target list --installed 2>/dev/null | grep -qx wasm32-unknown-unknown ||
+  rustup target add wasm32-unknown-unknown
 want="$(awk '/^name = "wasm-bindgen"$/ { getline; gsub(/version = |"/, ""); print; exit }' Cargo.lock)"
 have="$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" || true
-if [ -z "$have" ]; then
-  echo "wasm-bindgen not found: cargo install wasm-bindgen-cli --version $want" >&2
-  exit 1
-fi
 if [ "$have" != "$want" ]; then
-  echo "wasm-bindgen $have installed, Cargo.lock has $want: cargo install wasm-bindgen-cli --version $want" >&2
-  exit 1
+  # The JS glue must come from the same version as the crate, or the page fails to load.
+  echo "installing wasm-bindgen-cli $want (found: ${have:-none})"
+  cargo install wasm-bindgen-cli --version "$want"
 fi
 
 # SIMD128 (every current browser has it) turns egui's glyph rasteriser (vello_cpu over

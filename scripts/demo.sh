@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# One command for a fresh Debian machine: installs what is missing, builds the release binaries,
-# turns the bundled Stanford Bunny (data/bunny.obj) into an archive and serves it. Open the
-# printed address in a browser, or run the desktop viewer against the TCP address.
+# One command for a fresh Debian machine: installs what is missing (Rust, the wasm32 target,
+# wasm-bindgen-cli), builds the browser client and the release binaries, turns the bundled
+# Stanford Bunny (data/bunny.obj) into an archive and serves it with the browser client. Open
+# the printed address in a browser, or run the desktop viewer against the TCP address.
 #   bash scripts/demo.sh            # serve bunny on 127.0.0.1:7878 (TCP) and :8080 (HTTP/WebSocket)
 #   MODEL=path/to/scan.laz bash scripts/demo.sh
 set -euo pipefail
@@ -20,9 +21,9 @@ name=${name%.copc}
 mkdir -p out
 archive="out/${name}.cas"
 
-if [ -f client-web/build.sh ] && [ ! -f client-web/dist/index.html ]; then
-  bash client-web/build.sh || echo "web client not built (see client-web/build.sh); serving the placeholder page"
-fi
+# The browser client, rebuilt when its sources changed (cargo decides), so the page always
+# speaks the server's protocol version.
+bash client-web/build.sh
 cargo build --release --locked -p cas-server -p cas-desktop
 bin="${CARGO_TARGET_DIR:-target}/release"
 if [ ! -f "$archive" ] || [ "$model_in" -nt "$archive" ]; then
@@ -39,10 +40,9 @@ case "$model_in" in
     archives+=("$dp_archive")
     ;;
 esac
-static_args=()
-[ -f client-web/dist/index.html ] && static_args=(--static client-web/dist)
 echo
 echo "Serving ${archives[*]} — browser: http://127.0.0.1:8080/?model=${name}   TCP: tcp://127.0.0.1:7878"
+echo "Desktop viewer: $bin/cas-desktop view --server tcp://127.0.0.1:7878 --model ${name}"
 echo "Headless probe: $bin/cas-desktop probe --server tcp://127.0.0.1:7878 --model ${name} --path orbit:3,36 --size 1024x1024"
 [ ${#archives[@]} -gt 1 ] && echo "Differential points: http://127.0.0.1:8080/?model=${name}-dp"
-exec "$bin/cas-server" serve "${archives[@]}" --tcp 127.0.0.1:7878 --http 127.0.0.1:8080 "${static_args[@]}"
+exec "$bin/cas-server" serve "${archives[@]}" --tcp 127.0.0.1:7878 --http 127.0.0.1:8080 --static client-web/dist
