@@ -22,7 +22,9 @@ use tokio::sync::{Barrier, watch};
 use crate::pause_meter::{PauseMeter, PauseReport};
 use crate::scrape::{self, Histogram};
 use crate::stalls::{self, Sample, StallReport};
-use crate::stream::{Stream, StreamArgs};
+use cas_client::remote::RemoteSession;
+
+use crate::stream::StreamArgs;
 
 pub const MAX_CLIENTS: usize = 1000;
 pub const MAX_SECONDS: f64 = 600.0;
@@ -125,8 +127,8 @@ fn rss_mib(pid: u32) -> Option<f64> {
 
 /// Opens a session and flies its first frame (the full refinement from the initial cut), so
 /// the timed phase measures steady-state updates only.
-async fn warm_up(args: &StreamArgs, index: usize) -> anyhow::Result<(Stream, u32, f64)> {
-    let mut stream = Stream::open(&args.server, &args.model, "cas-desktop load").await?;
+async fn warm_up(args: &StreamArgs, index: usize) -> anyhow::Result<(RemoteSession, u32, f64)> {
+    let mut stream = RemoteSession::open(&args.server, &args.model, "cas-desktop load").await?;
     // Spread the sessions over the path, as real users would be.
     let frame = (index as u32).wrapping_mul(7) % args.path.frames;
     let camera = args.path.camera(frame, &stream.frame);

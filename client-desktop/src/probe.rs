@@ -1,7 +1,8 @@
 //! `cas-desktop probe`: a headless client that flies a camera path against a server, applies
 //! every Update to its own cut and checks it against the server's digest (a mismatch is an
 //! error and a non-zero exit), and prints one JSON line per frame plus a summary line — the
-//! bytes-per-frame measurement of the thesis' bandwidth claim (Fig 6.5b).
+//! bytes-per-frame measurement of the thesis' bandwidth claim (Fig 6.5b). A lost link is
+//! resumed with back-off; the summary counts resumes and any node payload sent again.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -12,7 +13,9 @@ use anyhow::Context;
 use clap::Args;
 use serde::Serialize;
 
-use crate::stream::{Stream, StreamArgs};
+use cas_client::remote::{RemoteSession, Retry};
+
+use crate::stream::StreamArgs;
 
 /// Fly a camera path against a server and report bytes, cut size and latency per frame.
 #[derive(Args, Debug, Clone)]
@@ -37,6 +40,7 @@ struct FrameLine {
     merges: usize,
     converged: bool,
     apply_ms: f64,
+    resumes: u32,
 }
 
 #[derive(Serialize)]
@@ -59,11 +63,16 @@ struct SummaryLine {
     mean_update_ms: f64,
     max_update_ms: f64,
     frames_not_converged: u32,
+    /// Reconnections continued with Resume after a lost link.
+    resumes: u32,
+    /// Node payload received again for nodes already held (0 unless a Resume was refused).
+    resent_payload_bytes: u64,
 }
 
 pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
     let a = &args.stream;
-    let mut stream = Stream::open(&a.server, &a.model, "cas-desktop probe").await?;
+    let mut stream = RemoteSession::open(&a.server, &a.model, "cas-desktop probe").await?;
+    let retry = Retry::default();
     let pace = (a.fps > 0.0).then(|| Duration::from_secs_f64(1.0 / a.fps));
     let mut next_at = Instant::now();
     let mut frame_bytes = 0u64;
@@ -92,7 +101,9 @@ pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
             next_at += pace;
         }
         let camera = a.path.camera(frame, &stream.frame);
-        let stats = stream.step(camera, a.size, a.mode, a.budget).await?;
+        let stats = stream
+            .step_resuming(camera, a.size, a.mode, a.budget, &retry)
+            .await?;
         let points = stream.session.points_to_generate(&camera, a.size);
         let line = FrameLine {
             frame,
@@ -106,6 +117,7 @@ pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
             merges: stats.merges,
             converged: stats.converged,
             apply_ms: round3(stats.apply_ms),
+            resumes: stats.resumes,
         };
         println!("{}", serde_json::to_string(&line)?);
         if let Some(w) = &mut csv {
@@ -143,6 +155,8 @@ pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
         mean_update_ms: round3(update_ms_sum / f64::from(frames)),
         max_update_ms: round3(max_update_ms),
         frames_not_converged: not_converged,
+        resumes: stream.resumes,
+        resent_payload_bytes: stream.resent_payload_bytes,
     };
     println!("{}", serde_json::to_string(&summary)?);
     if let Some(mut w) = csv {

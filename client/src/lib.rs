@@ -13,6 +13,8 @@ pub mod egui_target;
 #[cfg(target_arch = "wasm32")]
 #[path = "connection/web.rs"]
 pub mod connection;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod remote;
 pub mod render;
 pub mod session;
 pub mod ui;

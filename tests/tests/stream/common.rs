@@ -71,7 +71,7 @@ fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn input_path(model: &Model) -> Option<PathBuf> {
+pub fn input_path(model: &Model) -> Option<PathBuf> {
     let local = model.local.map(|f| repo_root().join("data").join(f));
     let shared = repo_root().join("../shared/data").join(model.shared);
     local.into_iter().chain([shared]).find(|p| p.exists())
