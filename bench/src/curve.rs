@@ -216,6 +216,16 @@ pub enum BytesRatio {
     Unreached,
 }
 
+impl std::fmt::Display for BytesRatio {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BytesRatio::Exact(r) => write!(f, "{r:.2}"),
+            BytesRatio::AtMost(r) => write!(f, "≤ {r:.2}"),
+            BytesRatio::Unreached => f.write_str("not reached"),
+        }
+    }
+}
+
 /// At each peer operating point (in order): how many of our bytes buy the same PSNR, as a
 /// fraction of the peer's (the "at equal image PSNR" comparison). Ours is walked in byte
 /// order and the first crossing counts, since more bytes can cost PSNR where a finer cut

@@ -4,9 +4,7 @@ use std::io::Write;
 
 use clap::{Parser, Subcommand};
 
-use cas_bench::curve::{
-    BytesRatio, CurveArgs, bytes_ratio_at_equal_psnr, psnr_gain_at_equal_bytes, run_curve,
-};
+use cas_bench::curve::{CurveArgs, bytes_ratio_at_equal_psnr, psnr_gain_at_equal_bytes, run_curve};
 use cas_bench::link::{LinksArgs, run_links};
 use cas_bench::path::{PathArgs, run_path};
 use cas_bench::points::{ExportArgs, PointsArgs, run_export, run_points};
@@ -93,11 +91,6 @@ fn main() -> anyhow::Result<()> {
                 let gain = gain.map_or("outside our traced range".into(), |g| {
                     format!("ours {g:+.2} dB")
                 });
-                let ratio = match ratio {
-                    BytesRatio::Exact(r) => format!("{r:.2}"),
-                    BytesRatio::AtMost(r) => format!("at most {r:.2}"),
-                    BytesRatio::Unreached => "not reached".into(),
-                };
                 writeln!(
                     out,
                     "at the peer's {bytes} B: {gain}; ours' bytes for its PSNR / its bytes: {ratio}"

@@ -34,14 +34,6 @@ fn frame(ms: Option<f64>, points: Option<u64>) -> String {
     }
 }
 
-fn equal_psnr(ratio: crate::curve::BytesRatio) -> String {
-    match ratio {
-        crate::curve::BytesRatio::Exact(r) => format!("{r:.2}"),
-        crate::curve::BytesRatio::AtMost(r) => format!("≤ {r:.2}"),
-        crate::curve::BytesRatio::Unreached => "not reached".into(),
-    }
-}
-
 fn curves_section(md: &mut String, curves: &[CurveRun]) {
     if curves.is_empty() {
         return;
@@ -85,7 +77,7 @@ fn curves_section(md: &mut String, curves: &[CurveRun]) {
                 kb(p.bytes),
                 p.fidelity.psnr_db,
                 gain.map_or("outside our range".into(), |g| format!("{g:+.2} dB")),
-                equal_psnr(ratio)
+                ratio
             );
         }
         let _ = writeln!(
