@@ -4,6 +4,7 @@
 //! session logic over a small [`transport`] seam; limits, metrics and graceful shutdown live
 //! beside them. Models are loaded once and shared by every session through `Arc`s.
 
+mod handshake;
 mod http;
 mod limits;
 mod metrics;

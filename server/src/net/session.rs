@@ -1,6 +1,6 @@
-//! Per-connection session logic, the same over TCP and WebSocket: the stream headers, admission
-//! against the client limit, Hello → Welcome, OpenModel/Resume → ModelInfo + Update, rate-limited View →
-//! `CutMirror::apply_view` → Update, Ping → Pong, Bye. Every bad input ends in an Error message
+//! Per-connection session logic, the same over TCP and WebSocket: the stream headers
+//! (`handshake.rs`), admission against the client limit, Hello → Welcome, OpenModel/Resume →
+//! ModelInfo + Update, rate-limited View → `CutMirror::apply_view` → Update, Ping → Pong, Bye. Every bad input ends in an Error message
 //! and/or a close of this session only; nothing here can panic on what a client sends.
 
 use std::net::SocketAddr;
@@ -10,9 +10,8 @@ use cas_protocol::msg::{
     ClientMsg, ErrorCode, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View, encode_server,
     encode_update_packed,
 };
-use cas_protocol::stream_header::{self, HeaderError};
 use tokio::sync::watch;
-use tokio::time::{Instant, sleep_until, timeout, timeout_at};
+use tokio::time::{Instant, sleep_until, timeout_at};
 
 use super::limits::TokenBucket;
 use super::transport::{RecvError, SendError, Transport};
@@ -53,7 +52,7 @@ pub(crate) async fn serve_connection<T: Transport>(
     peer: SocketAddr,
     transport_name: &'static str,
 ) {
-    if !exchange_headers(&mut transport, &state, peer, transport_name).await {
+    if !super::handshake::exchange_headers(&mut transport, &state, peer, transport_name).await {
         transport.close().await;
         return;
     }
@@ -87,64 +86,7 @@ pub(crate) async fn serve_connection<T: Transport>(
     tracing::debug!(%peer, transport_name, "session ended");
 }
 
-/// Reads the client's stream header and answers with this server's; `false` ends the
-/// connection. A client of another version gets the header anyway, so it can name both
-/// versions; a peer that sent no header at all (a client from before the header, or another
-/// protocol) gets one framed Error in the message encoding every version shares.
-async fn exchange_headers<T: Transport>(
-    transport: &mut T,
-    state: &ServerState,
-    peer: SocketAddr,
-    transport_name: &'static str,
-) -> bool {
-    let received = match timeout(state.limits.idle_timeout, transport.recv_header()).await {
-        Err(_) => {
-            tracing::debug!(%peer, transport_name, "no stream header within the idle timeout");
-            return false;
-        }
-        Ok(Ok(None)) => return false,
-        Ok(Err(e)) => {
-            tracing::debug!(%peer, transport_name, "reading the stream header: {e}");
-            return false;
-        }
-        Ok(Ok(Some(received))) => received,
-    };
-    let (bytes, wire_bytes) = received;
-    state.metrics.add_received(wire_bytes);
-    let verdict = stream_header::check(&bytes);
-    if let Err(HeaderError::NotThisProtocol { .. }) = verdict {
-        tracing::info!(%peer, transport_name, "refused: no stream header");
-        state.metrics.error(ErrorCode::BadVersion);
-        let text = format!(
-            "this server speaks protocol version {PROTOCOL_VERSION} and expects its stream \
-             header first; the client is older or speaks another protocol"
-        );
-        if let Ok(sent) = transport
-            .send(&error_msg(ErrorCode::BadVersion, text))
-            .await
-        {
-            state.metrics.add_sent(sent);
-        }
-        return false;
-    }
-    match transport.send_header(stream_header::header()).await {
-        Ok(sent) => state.metrics.add_sent(sent),
-        Err(e) => {
-            tracing::debug!(%peer, transport_name, "sending the stream header: {e}");
-            return false;
-        }
-    }
-    match verdict {
-        Ok(_) => true,
-        Err(e) => {
-            tracing::info!(%peer, transport_name, "refused: {e}");
-            state.metrics.error(ErrorCode::BadVersion);
-            false
-        }
-    }
-}
-
-fn error_msg(code: ErrorCode, message: impl Into<String>) -> ServerMsg {
+pub(super) fn error_msg(code: ErrorCode, message: impl Into<String>) -> ServerMsg {
     ServerMsg::Error {
         code,
         message: message.into(),
