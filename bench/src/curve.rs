@@ -90,10 +90,43 @@ fn numbers(text: &str) -> anyhow::Result<Vec<f32>> {
         .collect()
 }
 
+/// The files a curve reads, opened once so that several distances can share them (a scan's
+/// reference builds its discs from a nearest-neighbour search of every point).
+pub struct CurveInputs {
+    pub ours: OursModel,
+    pub reference: Reference,
+    pub qsplat: Option<QsModel>,
+    pub copc: Option<CopcFile>,
+}
+
+impl CurveInputs {
+    pub fn open(args: &CurveArgs) -> anyhow::Result<Self> {
+        let qsplat = match &args.qsplat {
+            Some(p) => Some(QsModel::open(p).with_context(|| format!("reading {}", p.display()))?),
+            None => None,
+        };
+        let copc = match &args.copc {
+            Some(p) => Some(CopcFile::open(p).with_context(|| format!("reading {}", p.display()))?),
+            None => None,
+        };
+        Ok(Self {
+            ours: OursModel::open(&args.ours)?,
+            reference: Reference::open(&args.reference)?,
+            qsplat,
+            copc,
+        })
+    }
+}
+
 pub fn run_curve(args: &CurveArgs) -> anyhow::Result<Vec<CurvePoint>> {
+    trace_curve(args, &CurveInputs::open(args)?)
+}
+
+/// The curve at `args.distance` over `args`' thresholds, from inputs already open (the file
+/// paths in `args` are not read again).
+pub fn trace_curve(args: &CurveArgs, inputs: &CurveInputs) -> anyhow::Result<Vec<CurvePoint>> {
     let size = parse_size(&args.size)?;
-    let ours = OursModel::open(&args.ours)?;
-    let reference = Reference::open(&args.reference)?;
+    let (ours, reference) = (&inputs.ours, &inputs.reference);
     let offset = DVec3::from(ours.info().codec.quant.offset);
     let camera = camera_at(ours.info(), args.distance);
     let reference_image = reference.render(&camera, size);
@@ -112,15 +145,14 @@ pub fn run_curve(args: &CurveArgs) -> anyhow::Result<Vec<CurvePoint>> {
             fidelity,
         });
     }
-    if let Some(path) = &args.qsplat {
-        let qsplat = QsModel::open(path).with_context(|| format!("reading {}", path.display()))?;
+    if let Some(qsplat) = &inputs.qsplat {
         let view = ViewGeometry::new(&shifted(&camera, offset, DVec3::ZERO), size);
         for t in numbers(&args.qsplat_px)? {
             let mut drawn = Vec::new();
-            let update = QsStream::new(&qsplat).update_with(&view, t, |s| {
+            let update = QsStream::new(qsplat).update_with(&view, t, |s| {
                 drawn.push((s.node, s.diameter_px));
             });
-            let image = render_qsplat(&qsplat, &drawn, offset, &camera, size).image;
+            let image = render_qsplat(qsplat, &drawn, offset, &camera, size).image;
             let fidelity = compare(&image, &reference_image).context("image sizes")?;
             points.push(CurvePoint {
                 system: "QSplat",
@@ -130,17 +162,16 @@ pub fn run_curve(args: &CurveArgs) -> anyhow::Result<Vec<CurvePoint>> {
             });
         }
     }
-    if let Some(path) = &args.copc {
-        let file = CopcFile::open(path).with_context(|| format!("reading {}", path.display()))?;
+    if let Some(file) = &inputs.copc {
         let mut decoder = file.decoder()?;
         let view = ViewGeometry::new(&shifted(&camera, offset, file.local_offset()), size);
         for t in numbers(&args.copc_px)? {
-            let mut stream = CopcStream::new(&file);
+            let mut stream = CopcStream::new(file);
             let update = stream.update(&view, t, POTREE_POINT_BUDGET);
             // Sorted, so that equal-depth squares overlap the same way every run.
             let mut keys: Vec<_> = stream.held_chunks().collect();
             keys.sort_unstable();
-            let image = render_copc(&file, &mut decoder, &keys, offset, &camera, size)?.image;
+            let image = render_copc(file, &mut decoder, &keys, offset, &camera, size)?.image;
             let fidelity = compare(&image, &reference_image).context("image sizes")?;
             points.push(CurvePoint {
                 system: "COPC",

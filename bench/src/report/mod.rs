@@ -262,20 +262,23 @@ pub fn run_report(args: &ReportArgs) -> anyhow::Result<PathBuf> {
             });
         }
         let size = sizes[0];
+        let mut curve = crate::curve::CurveArgs {
+            ours: ours.clone(),
+            qsplat: qsplat.clone(),
+            copc: copc.clone(),
+            reference: input.clone(),
+            distance: 0.0,
+            size: size.into(),
+            scales: curve_scales.into(),
+            qsplat_px: curve_qsplat_px.into(),
+            copc_px: curve_copc_px.into(),
+            csv: None,
+        };
+        let curve_inputs = crate::curve::CurveInputs::open(&curve)
+            .with_context(|| format!("opening the curve inputs of {name}"))?;
         for &distance in &curve_distances {
-            let curve = crate::curve::CurveArgs {
-                ours: ours.clone(),
-                qsplat: qsplat.clone(),
-                copc: copc.clone(),
-                reference: input.clone(),
-                distance,
-                size: size.into(),
-                scales: curve_scales.into(),
-                qsplat_px: curve_qsplat_px.into(),
-                copc_px: curve_copc_px.into(),
-                csv: None,
-            };
-            let points = crate::curve::run_curve(&curve)
+            curve.distance = distance;
+            let points = crate::curve::trace_curve(&curve, &curve_inputs)
                 .with_context(|| format!("curve of {name} at d = {distance}"))?;
             let stem = format!("{name}-curve-d{distance}-{size}");
             let (csv, png) = (format!("{stem}.csv"), format!("{stem}.png"));
