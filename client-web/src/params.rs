@@ -1,8 +1,8 @@
 //! The page's URL parameters: `?model=NAME`, `?server=ws://HOST:PORT/ws` (for static hosting
 //! away from the server; default: `/ws` on the page's own origin), `?mode=view|demand`,
 //! `?path=orbit:DIST,FRAMES` (a scripted camera, as the desktop's headless runs take),
-//! `?budget_kib=N` (byte budget per Update), `?cpu=1` (force the CPU generation path) and
-//! `?msaa=1|4` (samples per pixel of the GPU view; 4 where supported by default) and
+//! `?budget_kib=N` (byte budget per Update), `?cpu=1` / `?gpu=1` (force the CPU or the GPU
+//! generation path; by default a software WebGPU adapter gets the CPU one), `?msaa=1|4` (samples per pixel of the GPU view; 4 where supported by default) and
 //! `?up=y|z` (the model's up axis for the mouse camera; guessed from its box by default).
 //! Pure string handling, so it is tested natively.
 
@@ -18,6 +18,8 @@ pub enum ParamError {
     BadMode(String),
     #[error("msaa={0:?}: expected 1 or 4")]
     BadMsaa(String),
+    #[error("cpu=1 and gpu=1 together: ask for one generation path")]
+    BothPaths,
     #[error("up={0:?}: expected y or z")]
     BadUp(String),
     #[error("{name}={value:?}: expected a whole number")]
@@ -35,6 +37,17 @@ pub enum PageMode {
     Demand,
 }
 
+/// Which path generates the points.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PathChoice {
+    /// GPU generation on a hardware WebGPU adapter; CPU generation and the software
+    /// rasteriser on WebGL2 and on a software (CPU) WebGPU adapter, where they are faster.
+    #[default]
+    Auto,
+    Cpu,
+    Gpu,
+}
+
 /// Everything the URL asks for.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PageParams {
@@ -43,7 +56,7 @@ pub struct PageParams {
     pub mode: PageMode,
     pub path: Option<CameraPath>,
     pub budget_kib: Option<u32>,
-    pub force_cpu: bool,
+    pub generation: PathChoice,
     pub msaa: Option<u32>,
     /// `true` for z-up (LIDAR), `false` for y-up; `None`: guessed.
     pub z_up: Option<bool>,
@@ -119,7 +132,17 @@ impl PageParams {
                     })?;
                     p.budget_kib = Some(kib.max(1));
                 }
-                "cpu" => p.force_cpu = truthy(&value),
+                "cpu" | "gpu" if truthy(&value) => {
+                    let asked = if name == "cpu" {
+                        PathChoice::Cpu
+                    } else {
+                        PathChoice::Gpu
+                    };
+                    if p.generation != PathChoice::Auto && p.generation != asked {
+                        return Err(ParamError::BothPaths);
+                    }
+                    p.generation = asked;
+                }
                 "up" => {
                     p.z_up = match value.as_str() {
                         "y" => Some(false),
@@ -182,7 +205,7 @@ mod tests {
             }
         );
         assert_eq!(p.budget_bytes(), Some(64 * 1024));
-        assert!(p.force_cpu);
+        assert_eq!(p.generation, PathChoice::Cpu);
         assert_eq!(p.msaa, Some(1));
         assert_eq!(p.z_up, Some(true));
     }
@@ -221,6 +244,11 @@ mod tests {
         assert_eq!(
             PageParams::parse("msaa=2"),
             Err(ParamError::BadMsaa("2".into()))
+        );
+        assert_eq!(PageParams::parse("cpu=1&gpu=1"), Err(ParamError::BothPaths));
+        assert_eq!(
+            PageParams::parse("gpu=1&cpu=0").map(|p| p.generation),
+            Ok(PathChoice::Gpu)
         );
         assert!(matches!(
             PageParams::parse("path=spiral:1,2"),

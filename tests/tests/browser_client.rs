@@ -1,5 +1,6 @@
 //! The web client in a real headless Chromium against a live server on loopback: WebGPU with
-//! the guide's flags, WebGL2 (CPU generation) without them, a message on a browser with
+//! the guide's flags (SwiftShader, a software adapter: GPU generation asked for by `gpu=1`,
+//! the page's default there is the CPU path), WebGL2 (CPU generation) without them, a message on a browser with
 //! neither, a scripted orbit compared frame by frame with a native client following the same
 //! cameras, the screenshot's coverage against the desktop renderer's image of the same view
 //! and its holes against the input mesh,
@@ -143,7 +144,7 @@ fn webgpu_page_streams_renders_and_covers_what_the_desktop_does() {
     let shot = browser_support::shot_path("bunny-webgpu.png");
     let summary = browser_support::run_driver(
         &env,
-        &server.page_url("?model=bunny"),
+        &server.page_url("?model=bunny&gpu=1"),
         "webgpu",
         "load",
         Some(&shot),
@@ -197,7 +198,8 @@ fn scripted_orbit_matches_a_native_client_frame_by_frame() {
         None,
         |_, _| {},
     );
-    let last = check_clean_run(&summary, "WebGPU", "gpu");
+    // SwiftShader is a software adapter: by default the page generates on the CPU there.
+    let last = check_clean_run(&summary, "WebGPU", "cpu");
     let path = CameraPath::parse(spec).expect("path");
     assert_eq!(
         summary.steps.len() as u32,

@@ -67,7 +67,7 @@ pub struct WebApp {
 
 impl WebApp {
     pub fn new(cc: &eframe::CreationContext<'_>, params: PageParams, url: String) -> Self {
-        let painter = ViewPainter::new(cc, params.force_cpu, params.msaa);
+        let painter = ViewPainter::new(cc, params.generation, params.msaa);
         let mut settings = RenderSettings::default();
         if !painter.is_gpu() {
             settings.generation = cas_client::render::Generation::Cpu;

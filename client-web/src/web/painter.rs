@@ -15,6 +15,7 @@ use cas_protocol::msg::Camera;
 use egui::TextureId;
 
 use super::dp_painter::DpGpu;
+use crate::params::PathChoice;
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 
@@ -95,7 +96,7 @@ fn runs_gpu_generation(adapter: &wgpu::Adapter, device: &wgpu::Device) -> Result
 }
 
 impl ViewPainter {
-    pub fn new(cc: &eframe::CreationContext<'_>, force_cpu: bool, msaa: Option<u32>) -> Self {
+    pub fn new(cc: &eframe::CreationContext<'_>, choice: PathChoice, msaa: Option<u32>) -> Self {
         let cpu = |backend, adapter, why: String| ViewPainter {
             kind: Kind::Cpu(CpuView {
                 software: SoftwareRenderer::new(),
@@ -122,8 +123,21 @@ impl ViewPainter {
         } else {
             info.name.clone()
         };
-        if force_cpu {
-            return cpu(backend, adapter, "asked for (?cpu=1)".into());
+        match choice {
+            PathChoice::Cpu => return cpu(backend, adapter, "asked for (?cpu=1)".into()),
+            // A software adapter (Dawn on SwiftShader) runs the compute pass and the
+            // multisampled quads tens of times slower than the CPU path does the same frame.
+            PathChoice::Auto if info.device_type == wgpu::DeviceType::Cpu => {
+                return cpu(
+                    backend,
+                    adapter,
+                    format!(
+                        "{}: software adapter, the CPU path is faster (?gpu=1 forces the GPU one)",
+                        backend.label()
+                    ),
+                );
+            }
+            PathChoice::Auto | PathChoice::Gpu => {}
         }
         if let Err(why) = runs_gpu_generation(&rs.adapter, &rs.device) {
             return cpu(backend, adapter, format!("{}: {why}", backend.label()));
