@@ -7,7 +7,6 @@
 
 pub mod params;
 pub mod report;
-pub mod stream;
 
 #[cfg(target_arch = "wasm32")]
 mod web;

@@ -9,6 +9,7 @@ pub mod camera_path;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod connection;
 pub mod egui_target;
+pub mod live;
 // In the browser the one transport is the page's WebSocket; the native module needs tokio.
 #[cfg(target_arch = "wasm32")]
 #[path = "connection/web.rs"]
@@ -18,3 +19,6 @@ pub mod remote;
 pub mod render;
 pub mod session;
 pub mod ui;
+
+#[cfg(test)]
+mod test_fixtures;

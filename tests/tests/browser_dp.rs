@@ -77,11 +77,17 @@ fn webgpu_and_webgl2_pages_draw_differential_points() {
     };
     let _one = browser_support::one_browser();
     let server = WebServer::start(&archive, &env.dist);
-    for (gpu, backend, generation) in [("webgpu", "WebGPU", "gpu"), ("webgl", "WebGL2", "cpu")] {
+    // SwiftShader's WebGPU is a software adapter, where the page draws on the CPU unless
+    // asked (`gpu=1`).
+    let runs = [
+        ("webgpu", "&gpu=1", "WebGPU", "gpu"),
+        ("webgl", "", "WebGL2", "cpu"),
+    ];
+    for (gpu, query, backend, generation) in runs {
         let shot = browser_support::shot_path(&format!("bunny-dp-{gpu}.png"));
         let summary = browser_support::run_driver(
             &env,
-            &server.page_url("?model=bunny-dp"),
+            &server.page_url(&format!("?model=bunny-dp{query}")),
             gpu,
             "load",
             Some(&shot),

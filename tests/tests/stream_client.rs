@@ -8,7 +8,7 @@ mod render_common;
 
 use std::time::{Duration, Instant};
 
-use cas_client::app::controller::{Controller, ViewRequest};
+use cas_client::app::controller::{Controller, ViewRequest, ViewerStream};
 use cas_client::app::stream::StreamClient;
 use cas_client::render::NodeStore;
 use cas_client::render::orbit::UpAxis;
@@ -68,7 +68,7 @@ fn controller_streams_over_websocket_into_a_node_store() {
     // Until some View has been answered by a refining Update.
     while ctl
         .client()
-        .and_then(StreamClient::session)
+        .and_then(ViewerStream::session)
         .is_none_or(|s| s.cut_len() <= 1)
     {
         assert!(
@@ -80,7 +80,7 @@ fn controller_streams_over_websocket_into_a_node_store() {
         assert_eq!(ctl.error, None);
         let camera = ctl
             .client()
-            .and_then(StreamClient::info)
+            .and_then(ViewerStream::info)
             .map(|info| fitted_camera(info, UpAxis::Y));
         let view = camera.map(|camera| ViewRequest {
             camera,
@@ -96,6 +96,6 @@ fn controller_streams_over_websocket_into_a_node_store() {
     let client = ctl.client().expect("connected");
     let session = client.session().expect("session");
     assert_eq!(store.len(), session.cut_len());
-    assert!(client.link().bytes_in() > 0);
+    assert!(client.bytes_in() > 0);
     assert!(ctl.status.starts_with("bunny:"), "{}", ctl.status);
 }

@@ -5,6 +5,8 @@
 //! without the restart.
 //! Restarted with another build of the model under the same name, the Resume is answered with
 //! a different ModelInfo: the client opens afresh and counts what came again.
+//! The desktop viewer's controller (the browser's stream machine over the viewer's link)
+//! survives the same restart.
 
 #![allow(clippy::unwrap_used)]
 
@@ -15,8 +17,11 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use cas_client::camera_path::CameraPath;
+use cas_client::app::controller::{Controller, ViewRequest};
+use cas_client::camera_path::{CameraPath, ModelFrame};
+use cas_client::live::Status;
 use cas_client::remote::{RemoteSession, Retry};
+use cas_client::render::NodeStore;
 use cas_protocol::msg::{Camera, ViewMode};
 use cas_server::archive::Archive;
 use cas_server::cut::ServedModel;
@@ -220,4 +225,104 @@ async fn a_rebuilt_model_is_opened_afresh_and_what_came_again_is_counted() {
     client.close().await;
     fresh.close().await;
     server.stop().await;
+}
+
+/// Pumps the viewer's controller (waiting on its link) until `done`.
+fn pump_until(
+    ctl: &mut Controller,
+    store: &mut NodeStore,
+    view: &dyn Fn(&Controller) -> Option<ViewRequest>,
+    what: &str,
+    done: impl Fn(&Controller) -> bool,
+) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !done(ctl) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "waiting for {what}: {} / {:?}",
+            ctl.status,
+            ctl.error
+        );
+        let v = view(ctl);
+        ctl.pump(Some(Duration::from_millis(50)), Some(store), v);
+    }
+}
+
+fn settled(ctl: &Controller) -> bool {
+    ctl.client()
+        .is_some_and(|s| s.status() == &Status::Streaming && s.settled())
+}
+
+/// The desktop viewer's controller drives the browser's stream machine over its own link:
+/// a server stopped under it shows "reconnecting" with the cut still in the store, and once
+/// the server is back the session resumes with nothing sent again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_viewer_reconnects_and_resumes_without_resending_held_nodes() {
+    let Some(model) = served(&BUNNY) else {
+        return;
+    };
+    let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
+    for ws in [false, true] {
+        let server = Server::start(&model, any, any).await;
+        let url = server.url(ws);
+        let view = |ctl: &Controller| {
+            let info = ctl.client()?.info()?;
+            let camera = CameraPath::parse("orbit:3,12")
+                .unwrap()
+                .camera(0, &ModelFrame::of(info));
+            Some(ViewRequest {
+                camera,
+                viewport_px: VIEWPORT,
+                mode: ViewMode::ViewDependent,
+                budget_bytes: None,
+            })
+        };
+        let (ctl, store, held, payload) = tokio::task::spawn_blocking(move || {
+            let mut ctl = Controller::new(url);
+            let mut store = NodeStore::new();
+            ctl.connect_and_open("bunny");
+            pump_until(&mut ctl, &mut store, &view, "a converged cut", settled);
+            let s = ctl.client().unwrap();
+            let (held, payload) = (s.session().unwrap().cut_len(), s.totals.payload_bytes);
+            (ctl, store, held, payload)
+        })
+        .await
+        .unwrap();
+        assert!(held > 1, "never refined");
+        assert_eq!(store.len(), held);
+        let (tcp, http) = server.stop().await;
+        let (ctl, store) = tokio::task::spawn_blocking(move || {
+            let (mut ctl, mut store) = (ctl, store);
+            pump_until(&mut ctl, &mut store, &view, "reconnecting", |c| {
+                c.status.contains("reconnecting")
+            });
+            (ctl, store)
+        })
+        .await
+        .unwrap();
+        println!("while reconnecting: {} / {:?}", ctl.status, ctl.error);
+        assert!(
+            ctl.error.as_ref().is_some_and(|e| !e.is_empty()),
+            "the reason is shown"
+        );
+        assert_eq!(store.len(), held, "the cut stays on screen");
+        let server = Server::start(&served(&BUNNY).unwrap(), tcp, http).await;
+        let (ctl, store) = tokio::task::spawn_blocking(move || {
+            let (mut ctl, mut store) = (ctl, store);
+            pump_until(&mut ctl, &mut store, &view, "a resumed, settled cut", |c| {
+                settled(c) && c.client().is_some_and(|s| s.totals.resumes == 1)
+            });
+            (ctl, store)
+        })
+        .await
+        .unwrap();
+        let s = ctl.client().unwrap();
+        assert_eq!(s.totals.payload_bytes, payload, "ws={ws}: nodes sent again");
+        assert_eq!(s.session().unwrap().cut_len(), held, "ws={ws}");
+        assert_eq!(store.len(), held);
+        assert_eq!(ctl.error, None);
+        assert!(ctl.status.contains("resumed 1×"), "{}", ctl.status);
+        drop(ctl);
+        server.stop().await;
+    }
 }

@@ -25,10 +25,7 @@ use super::painter::ViewPainter;
 use super::panels;
 use crate::params::{PageMode, PageParams};
 use crate::report::{PageReport, VIEW_BACKGROUND_RGB};
-use crate::stream::Status;
-
-/// Views a second at most while the camera moves.
-const VIEWS_PER_SECOND: f64 = 20.0;
+use cas_client::live::Status;
 
 pub struct WebApp {
     pub params: PageParams,
@@ -47,7 +44,6 @@ pub struct WebApp {
     pub path_frame: u32,
     last_sent: Option<(Camera, [u32; 2])>,
     viewport_px: [u32; 2],
-    last_view_ms: f64,
     cut_revision: u64,
     pub first_image_ms: Option<f64>,
     pub converged_ms: Option<f64>,
@@ -91,7 +87,6 @@ impl WebApp {
             path_frame: 0,
             last_sent: None,
             viewport_px: [1, 1],
-            last_view_ms: f64::NEG_INFINITY,
             cut_revision: 0,
             first_image_ms: None,
             converged_ms: None,
@@ -221,12 +216,7 @@ impl WebApp {
         }
         let camera = self.camera();
         let changed = self.last_sent != Some((camera, viewport_px));
-        let due = now_ms - self.last_view_ms >= 1e3 / VIEWS_PER_SECOND;
-        let (settled, in_flight) = {
-            let s = self.net.stream();
-            (s.settled(), s.views_in_flight())
-        };
-        if (changed || !settled) && in_flight == 0 && due {
+        if self.net.stream().view_due(changed, now_ms) {
             let [w, h] = viewport_px;
             let mode = if self.streaming.on_demand {
                 // Without a dragged window: the centre half of the view.
@@ -241,10 +231,9 @@ impl WebApp {
             let sent = self
                 .net
                 .stream_mut()
-                .send_view(&camera, viewport_px, mode, budget);
+                .send_view(now_ms, &camera, viewport_px, mode, budget);
             if sent.is_some() {
                 self.last_sent = Some((camera, viewport_px));
-                self.last_view_ms = now_ms;
             }
         }
     }

@@ -8,7 +8,6 @@ mod dp_painter;
 mod net;
 mod painter;
 mod panels;
-mod transport;
 
 use std::cell::RefCell;
 

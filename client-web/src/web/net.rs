@@ -1,5 +1,5 @@
 //! The stream, pumped as soon as the socket has news: every WebSocket event ticks the
-//! [`WebStream`] right away (so the handshake, Resume and Updates never wait for a frame to be
+//! [`LiveStream`] right away (so the handshake, Resume and Updates never wait for a frame to be
 //! drawn) and then asks egui for a frame; each frame ticks it too, for timed work (retries).
 //! The browser runs socket events between tasks, never inside a frame, so the stream's
 //! `RefCell` is never contended; a tick that finds it borrowed is skipped, not a panic.
@@ -10,17 +10,17 @@ use std::rc::Rc;
 use cas_client::connection::WebConnection;
 
 use super::dom;
-use crate::stream::WebStream;
+use cas_client::live::LiveStream;
 
 pub struct Net {
-    stream: RefCell<WebStream<WebConnection>>,
+    stream: RefCell<LiveStream<WebConnection>>,
     ctx: egui::Context,
 }
 
 impl Net {
     pub fn new(url: &str, model: Option<String>, ctx: egui::Context) -> Rc<Self> {
         Rc::new(Net {
-            stream: RefCell::new(WebStream::new(url, model, "cas-web")),
+            stream: RefCell::new(LiveStream::new(url, model, "cas-web")),
             ctx,
         })
     }
@@ -42,12 +42,12 @@ impl Net {
         }
     }
 
-    pub fn stream(&self) -> Ref<'_, WebStream<WebConnection>> {
+    pub fn stream(&self) -> Ref<'_, LiveStream<WebConnection>> {
         self.stream.borrow()
     }
 
     /// For one statement at a time: a second borrow while this one lives would panic.
-    pub fn stream_mut(&self) -> RefMut<'_, WebStream<WebConnection>> {
+    pub fn stream_mut(&self) -> RefMut<'_, LiveStream<WebConnection>> {
         self.stream.borrow_mut()
     }
 }

@@ -9,7 +9,7 @@ use cas_client::ui::stats::{self, Drawn, StatsView};
 use egui::{Color32, RichText};
 
 use super::app::WebApp;
-use crate::stream::Status;
+use cas_client::live::Status;
 
 pub fn top_bar(app: &mut WebApp, ui: &mut egui::Ui) {
     egui::Panel::top("connection").show(ui, |ui| {

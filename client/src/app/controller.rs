@@ -1,34 +1,40 @@
 //! The viewer's connection controller, kept apart from egui and the GPU so it can be driven
 //! (and tested) without a window: the connect dialog's state (idle → connecting… → connected,
-//! with cancel), the model list from Welcome, opening a model, the rate-limited Views, and
-//! mirroring Updates into a node store. Nothing here blocks unless the caller asks to wait.
-//! Every failure — a bad address, a refused connect, a failed handshake, a server Error, bad
-//! server data — becomes the visible `error` text and drops the stream; the last cut stays in
-//! the store and a new connect starts from scratch, so the app stays usable.
+//! with cancel), the model list from Welcome, opening a model, the Views, and mirroring the cut
+//! into a node store. The stream itself is the browser's [`LiveStream`] over the viewer's
+//! [`Link`]: a lost link is reconnected with back-off and resumed (the cut on screen stays and
+//! is not sent again), and the status line says so. A bad address, a refused first connect, a
+//! server Error that ends the session or a codec this viewer cannot decode becomes the visible
+//! `error` text and ends the stream; the last cut stays in the store, so the app stays usable.
+//! Nothing here blocks unless the caller asks to wait.
 
 use std::time::{Duration, Instant};
 
 use cas_protocol::msg::{Camera, ModelSummary, ViewMode};
 
-use super::stream::{Connecting, Handshake, StreamClient, StreamError, sync_store};
+use super::link::Link;
+use super::stream::sync_store;
+use crate::connection::Endpoint;
+use crate::live::{LinkTransport, LiveStream, Status};
 use crate::render::NodeStore;
 
-/// At most this many Views a second while the camera moves.
-pub const VIEWS_PER_SECOND: f64 = 10.0;
+pub use crate::live::VIEWS_PER_SECOND;
 
 /// The name the viewer gives the server in Hello.
 pub const CLIENT_NAME: &str = "cas-desktop";
+
+/// The stream the viewer drives.
+pub type ViewerStream = LiveStream<LinkTransport>;
 
 /// Where the connection stands.
 #[derive(Default)]
 pub enum Conn {
     #[default]
     Idle,
-    Connecting {
-        handshake: Connecting,
+    Live {
+        stream: Box<ViewerStream>,
         since: Instant,
     },
-    Connected(Box<StreamClient>),
 }
 
 /// The camera report the viewer would send now.
@@ -62,10 +68,8 @@ pub struct Controller {
     pub status: String,
     /// Set when the camera, mode or budget changed; the next due View carries it.
     pub camera_dirty: bool,
-    /// Open this model as soon as the handshake completes (the `--model` start-up option).
-    open_after_connect: Option<String>,
-    models_opened: u32,
-    last_view: Option<Instant>,
+    /// Time zero of the stream's millisecond clock.
+    epoch: Instant,
     bytes_window: Vec<(Instant, u64)>,
     pub bytes_per_s: f64,
 }
@@ -80,54 +84,80 @@ impl Controller {
             error: None,
             status: "not connected".into(),
             camera_dirty: false,
-            open_after_connect: None,
-            models_opened: 0,
-            last_view: None,
+            epoch: Instant::now(),
             bytes_window: Vec::new(),
             bytes_per_s: 0.0,
         }
     }
 
-    pub fn client(&self) -> Option<&StreamClient> {
+    pub fn client(&self) -> Option<&ViewerStream> {
         match &self.conn {
-            Conn::Connected(c) => Some(c),
-            _ => None,
+            Conn::Live { stream, .. } => Some(stream),
+            Conn::Idle => None,
         }
     }
 
+    /// Connecting or greeting: the server has not answered Hello yet.
     pub fn is_connecting(&self) -> bool {
-        matches!(self.conn, Conn::Connecting { .. })
+        self.client()
+            .is_some_and(|s| matches!(s.status(), Status::Connecting | Status::Handshake))
+    }
+
+    /// Greeted: the model list is the server's.
+    pub fn is_connected(&self) -> bool {
+        self.client().is_some_and(|s| {
+            !matches!(
+                s.status(),
+                Status::Connecting | Status::Handshake | Status::Failed(_)
+            )
+        })
+    }
+
+    fn now_ms(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64() * 1e3
     }
 
     /// Starts connecting to `address` (dropping any current connection) and returns at once.
     pub fn connect(&mut self) {
-        self.conn = Conn::Idle;
-        self.models_opened = 0;
-        self.bytes_window.clear();
-        match StreamClient::start(&self.address, CLIENT_NAME) {
-            Ok(handshake) => {
-                self.status = format!("connecting to {}…", handshake.link().endpoint.url);
-                self.conn = Conn::Connecting {
-                    handshake,
-                    since: Instant::now(),
-                };
-            }
-            Err(e) => self.fail_connect(e),
-        }
+        self.start(None);
     }
 
     /// [`Controller::connect`], then opens `model` once the server has answered.
     pub fn connect_and_open(&mut self, model: &str) {
-        self.open_after_connect = Some(model.to_owned());
         self.model = model.to_owned();
-        self.connect();
+        self.start(Some(model));
+    }
+
+    fn start(&mut self, model: Option<&str>) {
+        self.conn = Conn::Idle;
+        self.bytes_window.clear();
+        let address = self.address.trim().to_owned();
+        // A malformed address is refused here, once, instead of being retried.
+        if let Err(e) = Endpoint::parse(&address) {
+            self.error = Some(format!("connect: {e}"));
+            self.status = "not connected".into();
+            return;
+        }
+        let stream = LiveStream::new(&address, model.map(str::to_owned), CLIENT_NAME);
+        let stream = if model.is_some() {
+            stream
+        } else {
+            stream.wait_for_open()
+        };
+        self.status = format!("connecting to {address}…");
+        self.error = None;
+        self.conn = Conn::Live {
+            stream: Box::new(stream.first_connect_fatal()),
+            since: Instant::now(),
+        };
+        // Opens the link and queues Hello now, not at the next frame.
+        self.pump(None, None, None);
     }
 
     /// Abandons a connect in progress.
     pub fn cancel(&mut self) {
         if self.is_connecting() {
             self.conn = Conn::Idle;
-            self.open_after_connect = None;
             self.status = "connect cancelled".into();
         }
     }
@@ -135,33 +165,23 @@ impl Controller {
     /// Asks for `name`; it appears (camera refitted) in a later [`Controller::pump`].
     pub fn open(&mut self, name: &str) {
         self.model = name.to_owned();
-        let Conn::Connected(client) = &mut self.conn else {
+        let connected = self.is_connected();
+        let Conn::Live { stream, .. } = &mut self.conn else {
             self.error = Some("not connected: connect first, then pick a model".into());
             return;
         };
-        match client.request_open(name) {
-            Ok(()) => self.status = format!("opening {name}…"),
-            Err(e) => self.fail(e),
+        if !connected {
+            self.error = Some("not connected yet: wait for the server's model list".into());
+            return;
         }
+        stream.request_open(name);
+        self.status = format!("opening {name}…");
     }
 
-    fn fail_connect(&mut self, e: StreamError) {
-        self.error = Some(format!("connect: {e}"));
-        self.status = "not connected".into();
-        self.conn = Conn::Idle;
-        self.open_after_connect = None;
-    }
-
-    /// Shows the error and drops the stream; the store keeps the last cut.
-    fn fail(&mut self, e: StreamError) {
-        self.error = Some(e.to_string());
-        self.status = "disconnected after an error; the last cut stays on screen".into();
-        self.conn = Conn::Idle;
-    }
-
-    /// Advances the connection: completes a handshake, applies waiting Updates (mirrored into
-    /// `store`), and sends `view` when the camera moved and a View is due. With `wait`, waits
-    /// up to that long for the next message first (headless use; the UI passes `None`).
+    /// Advances the connection: (re)connects, greets, applies waiting Updates (mirrored into
+    /// `store`), and sends `view` when the camera moved or the last answer left work, and a
+    /// View is due. With `wait`, waits up to that long for the next message first (headless
+    /// use; the UI passes `None`).
     pub fn pump(
         &mut self,
         wait: Option<Duration>,
@@ -169,76 +189,50 @@ impl Controller {
         view: Option<ViewRequest>,
     ) -> Pumped {
         let mut out = Pumped::default();
-        match std::mem::take(&mut self.conn) {
-            Conn::Idle => {}
-            Conn::Connecting { handshake, since } => match handshake.poll(wait) {
-                Ok(Handshake::Waiting(handshake)) => {
-                    self.conn = Conn::Connecting { handshake, since }
-                }
-                Ok(Handshake::Done(client)) => self.connected(client),
-                Err(e) => self.fail_connect(e),
-            },
-            Conn::Connected(client) => {
-                self.conn = Conn::Connected(client);
-                out = self.stream(wait, store, view);
-            }
-        }
-        out
-    }
-
-    fn connected(&mut self, client: Box<StreamClient>) {
-        self.status = format!(
-            "connected to {} ({} models)",
-            client.server_name,
-            client.models.len()
-        );
-        self.models = client.models.clone();
-        if !self.models.iter().any(|m| m.name == self.model)
-            && let Some(m) = self.models.first()
-        {
-            self.model = m.name.clone();
-        }
-        self.error = None;
-        self.conn = Conn::Connected(client);
-        if let Some(name) = self.open_after_connect.take() {
-            self.open(&name);
-        }
-    }
-
-    fn stream(
-        &mut self,
-        wait: Option<Duration>,
-        store: Option<&mut NodeStore>,
-        view: Option<ViewRequest>,
-    ) -> Pumped {
-        let mut out = Pumped::default();
-        let Conn::Connected(client) = &mut self.conn else {
+        let now_ms = self.now_ms();
+        let Conn::Live { stream, .. } = &mut self.conn else {
             return out;
         };
-        let applied = match client.poll(wait) {
-            Ok(n) => n,
-            Err(e) => {
-                self.fail(e);
-                return out;
-            }
+        if let Some(w) = wait {
+            stream.wait(w, now_ms);
+        }
+        let now_ms = self.epoch.elapsed().as_secs_f64() * 1e3;
+        let mut connect = |url: &str| {
+            Link::open(url)
+                .map(LinkTransport::new)
+                .map_err(|e| e.to_string())
         };
-        if client.models_opened() != self.models_opened {
-            self.models_opened = client.models_opened();
-            out.model_opened = true;
-            self.camera_dirty = true;
-            if let Some(info) = client.info() {
-                self.status = format!(
-                    "{}: {} nodes, {} input points",
-                    info.name, info.nodes, info.input_points
-                );
+        stream.tick(now_ms, &mut connect);
+        if let Status::Failed(why) = stream.status().clone() {
+            self.error = Some(why);
+            self.status = "not connected; the last cut stays on screen".into();
+            self.conn = Conn::Idle;
+            return out;
+        }
+        if stream.models != self.models {
+            self.models.clone_from(&stream.models);
+            if !self.models.iter().any(|m| m.name == self.model)
+                && let Some(m) = self.models.first()
+            {
+                self.model = m.name.clone();
             }
         }
-        out.cut_changed = out.model_opened || applied > 0;
-        if let (Some(store), Some(session)) = (store, client.session()) {
+        if stream.take_opened().is_some() {
+            out.model_opened = true;
+            self.camera_dirty = true;
+        }
+        out.cut_changed = stream.take_cut_changed() || out.model_opened;
+        self.status = status_line(stream);
+        // A live stream shows why it is reconnecting; once streaming again, nothing.
+        self.error = match stream.status() {
+            Status::Streaming | Status::Connected => None,
+            _ => stream.last_error.clone(),
+        };
+        if let (Some(store), Some(session)) = (store, stream.session()) {
             if out.model_opened {
                 store.clear();
             }
-            if out.model_opened || applied > 0 {
+            if out.cut_changed {
                 let r = sync_store(store, session);
                 if let Some((id, why)) = r.failed.first() {
                     self.error = Some(format!(
@@ -249,34 +243,21 @@ impl Controller {
             }
         }
         if let Some(v) = view
-            && let Err(e) = self.send_view_if_due(v)
+            && stream.view_due(self.camera_dirty, now_ms)
+            && stream
+                .send_view(now_ms, &v.camera, v.viewport_px, v.mode, v.budget_bytes)
+                .is_some()
         {
-            self.fail(e);
-            return out;
+            self.camera_dirty = false;
         }
-        self.measure_bytes();
+        let total = stream.bytes_in();
+        self.measure_bytes(total);
         out
     }
 
-    fn send_view_if_due(&mut self, v: ViewRequest) -> Result<(), StreamError> {
-        let Conn::Connected(client) = &mut self.conn else {
-            return Ok(());
-        };
-        let due = self
-            .last_view
-            .is_none_or(|t| t.elapsed().as_secs_f64() >= 1.0 / VIEWS_PER_SECOND);
-        if client.session().is_some() && self.camera_dirty && due && client.views_in_flight() < 2 {
-            client.send_view(&v.camera, v.viewport_px, v.mode, v.budget_bytes)?;
-            self.camera_dirty = false;
-            self.last_view = Some(Instant::now());
-        }
-        Ok(())
-    }
-
     /// Bytes per second received over the last two seconds.
-    fn measure_bytes(&mut self) {
-        let Some(client) = self.client() else { return };
-        let (now, total) = (Instant::now(), client.link().bytes_in());
+    fn measure_bytes(&mut self, total: u64) {
+        let now = Instant::now();
         let w = &mut self.bytes_window;
         w.push((now, total));
         w.retain(|(t, _)| now.duration_since(*t) < Duration::from_secs(2));
@@ -288,6 +269,35 @@ impl Controller {
                 0.0
             };
         }
+    }
+}
+
+/// The status line for where the stream is.
+fn status_line(stream: &ViewerStream) -> String {
+    let resumed = match stream.totals.resumes {
+        0 => String::new(),
+        n => format!(" · resumed {n}× after a lost connection"),
+    };
+    match stream.status() {
+        Status::Connecting | Status::Handshake => format!("connecting to {}…", stream.url()),
+        Status::Connected => format!(
+            "connected to {} ({} models)",
+            stream.server_name,
+            stream.models.len()
+        ),
+        Status::Opening => format!("opening {}…", stream.wanted_model().unwrap_or("a model")),
+        Status::Resuming => "resuming the session…".into(),
+        Status::Streaming => match stream.info() {
+            Some(info) => format!(
+                "{}: {} nodes, {} input points{resumed}",
+                info.name, info.nodes, info.input_points
+            ),
+            None => format!("streaming{resumed}"),
+        },
+        Status::Reconnecting { attempt } => format!(
+            "connection lost: reconnecting (attempt {attempt}); the last cut stays on screen"
+        ),
+        Status::Failed(why) => format!("failed: {why}"),
     }
 }
 

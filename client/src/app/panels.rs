@@ -37,7 +37,7 @@ pub fn connect_bar(ctl: &mut Controller, ui: &mut egui::Ui) -> BarActions {
                 .desired_width(260.0),
         );
         let entered = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-        if let Conn::Connecting { since, .. } = &ctl.conn {
+        if let (true, Conn::Live { since, .. }) = (ctl.is_connecting(), &ctl.conn) {
             ui.spinner();
             ui.label(format!("{:.0} s", since.elapsed().as_secs_f64()));
             if ui.button("cancel").clicked() {
@@ -46,7 +46,7 @@ pub fn connect_bar(ctl: &mut Controller, ui: &mut egui::Ui) -> BarActions {
         } else if ui.button("connect").clicked() || entered {
             ctl.connect();
         }
-        let connected = ctl.client().is_some();
+        let connected = ctl.is_connected();
         let mut open = None;
         ui.add_enabled_ui(connected, |ui| {
             egui::ComboBox::from_id_salt("model")
@@ -131,11 +131,11 @@ fn stats_view(v: &Viewer, differential: bool) -> StatsView {
     };
     if let Some(c) = v.ctl.client() {
         view.cut_len = c.session().map_or(0, |s| s.cut_len());
-        view.bytes_total = c.link().bytes_in();
-        view.updates = c.stats.updates;
-        view.splits = c.stats.splits;
-        view.merges = c.stats.merges;
-        view.latency_ms = Some(c.stats.last_latency_s * 1e3);
+        view.bytes_total = c.bytes_in();
+        view.updates = c.totals.updates;
+        view.splits = c.totals.splits;
+        view.merges = c.totals.merges;
+        view.latency_ms = c.last_latency_ms;
     }
     view
 }

@@ -13,9 +13,10 @@ use cas_protocol::msg::ViewMode;
 use egui::{Color32, Rect, Sense, TextureId};
 use glam::Vec3;
 
+use super::controller::ViewerStream;
 use super::controller::{Controller, ViewRequest};
 use super::panels;
-use super::stream::{StreamClient, sync_dps, sync_store};
+use super::stream::{sync_dps, sync_store};
 use crate::egui_target::EguiTarget;
 use crate::render::dp::{DpFrameStats, DpRenderSettings, DpRenderer};
 use crate::render::orbit::{OrbitCamera, UpAxis};
@@ -190,7 +191,7 @@ impl Viewer {
 
     /// Fits the camera to the open model's bounding box, `up` as given.
     fn fit_with(&mut self, up: UpAxis) {
-        if let Some(info) = self.ctl.client().and_then(StreamClient::info) {
+        if let Some(info) = self.ctl.client().and_then(ViewerStream::info) {
             let q = &info.codec.quant;
             let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
             self.orbit = OrbitCamera::fit(lo, hi, up);
@@ -203,7 +204,7 @@ impl Viewer {
         let guess = self
             .ctl
             .client()
-            .and_then(StreamClient::info)
+            .and_then(ViewerStream::info)
             .map(UpAxis::for_model);
         if let Some(up) = guess {
             self.fit_with(up);
@@ -225,7 +226,7 @@ impl Viewer {
         if pumped.cut_changed
             && let (Some(g), Some(session)) = (
                 self.gpu.as_mut(),
-                self.ctl.client().and_then(StreamClient::session),
+                self.ctl.client().and_then(ViewerStream::session),
             )
             && let Err(e) = sync_dps(g.dp.dps(), session)
         {
@@ -251,7 +252,7 @@ impl Viewer {
                 g.renderer = renderer;
                 g.dp = dp;
                 self.msaa_note = format!("MSAA {}x", self.msaa_wanted);
-                if let Some(session) = self.ctl.client().and_then(StreamClient::session) {
+                if let Some(session) = self.ctl.client().and_then(ViewerStream::session) {
                     sync_store(g.renderer.nodes(), session);
                     if let Err(e) = sync_dps(g.dp.dps(), session) {
                         self.ctl.error = Some(format!("differential points: {e}"));
@@ -269,7 +270,7 @@ impl Viewer {
     pub fn is_differential(&self) -> bool {
         self.ctl
             .client()
-            .and_then(StreamClient::session)
+            .and_then(ViewerStream::session)
             .is_some_and(|s| s.is_differential())
     }
 

@@ -1,52 +1,17 @@
-use cas_protocol::codebook::Codebooks;
+use cas_protocol::NodeId;
 use cas_protocol::msg::{Camera, ClientMsg, DeltaOp, ModelInfo, Update, cut_digest};
-use cas_protocol::quant::{ModelKind, QuantParams};
-use cas_protocol::sp::SpEncoder;
-use cas_protocol::{ModelCodec, NodeId, SpNode};
-use glam::{Vec2, Vec3};
+use cas_protocol::quant::ModelKind;
 
 use super::*;
+use crate::test_fixtures::{plane_info, plane_record};
 
 fn info() -> ModelInfo {
-    ModelInfo {
-        up: None,
-        name: "test".into(),
-        codec: ModelCodec {
-            dp: None,
-            kind: ModelKind::Statistical,
-            quant: QuantParams {
-                offset: [0.0; 3],
-                bbox_min: [-1.0; 3],
-                bbox_max: [1.0; 3],
-            },
-            codebooks: Codebooks {
-                sigma_p: vec![[0.1, 0.05, 0.01]],
-                sigma_n: vec![[0.05, 0.02]],
-                sigma_c: Vec::new(),
-            },
-            has_color: false,
-        },
-        nodes: 15,
-        max_depth: 3,
-        input_points: 64,
-    }
+    plane_info("test", ModelKind::Statistical, 15, 3, 64)
 }
 
 /// A record of a node at `x` on the z = 0 plane, facing +z.
 fn record(x: f32) -> Vec<u8> {
-    let codec = info().codec;
-    let node = SpNode {
-        mu_p: Vec3::new(x, 0.0, 0.0),
-        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_p: Vec3::new(0.1, 0.05, 0.01),
-        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_n: Vec2::new(0.05, 0.02),
-        color: None,
-    };
-    let encoder = SpEncoder::new(&codec);
-    let mut out = Vec::new();
-    encoder.encode(&node, encoder.classify(&node), &mut out);
-    out
+    plane_record(x)
 }
 
 fn pair() -> Vec<u8> {

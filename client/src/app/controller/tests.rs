@@ -10,60 +10,26 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use cas_protocol::codebook::Codebooks;
+use cas_protocol::NodeId;
 use cas_protocol::frame;
 use cas_protocol::msg::{
     ClientMsg, DeltaOp, ErrorCode, ModelInfo, ServerMsg, Update, cut_digest, decode_client,
     encode_server,
 };
-use cas_protocol::quant::{ModelKind, QuantParams};
-use cas_protocol::sp::SpEncoder;
-use cas_protocol::{ModelCodec, NodeId, SpNode};
-use glam::{Vec2, Vec3};
+use cas_protocol::quant::ModelKind;
 
 use super::*;
 use crate::app::panels::connect_bar;
+use crate::test_fixtures::{plane_camera, plane_info, plane_record};
 
 const GUARD: Duration = Duration::from_secs(10);
 
 fn info(kind: ModelKind) -> ModelInfo {
-    ModelInfo {
-        up: None,
-        name: "fake".into(),
-        codec: ModelCodec {
-            kind,
-            quant: QuantParams {
-                offset: [0.0; 3],
-                bbox_min: [-1.0; 3],
-                bbox_max: [1.0; 3],
-            },
-            codebooks: Codebooks {
-                sigma_p: vec![[0.1, 0.05, 0.01]],
-                sigma_n: vec![[0.05, 0.02]],
-                sigma_c: Vec::new(),
-            },
-            has_color: false,
-            dp: None,
-        },
-        nodes: 7,
-        max_depth: 2,
-        input_points: 10,
-    }
+    plane_info("fake", kind, 7, 2, 10)
 }
 
 fn record(x: f32) -> Vec<u8> {
-    let node = SpNode {
-        mu_p: Vec3::new(x, 0.0, 0.0),
-        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_p: Vec3::new(0.1, 0.05, 0.01),
-        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_n: Vec2::new(0.05, 0.02),
-        color: None,
-    };
-    let encoder = SpEncoder::new(&info(ModelKind::Statistical).codec);
-    let mut out = Vec::new();
-    encoder.encode(&node, encoder.classify(&node), &mut out);
-    out
+    plane_record(x)
 }
 
 /// One accepted client of a fake server.
@@ -166,14 +132,7 @@ fn good_server() -> (String, JoinHandle<()>) {
 
 fn view() -> ViewRequest {
     ViewRequest {
-        camera: Camera {
-            eye: [0.0, 0.0, 3.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
-            fov_y_rad: 0.8,
-            near: 0.01,
-            far: 10.0,
-        },
+        camera: plane_camera(),
         viewport_px: [64, 64],
         mode: ViewMode::ViewDependent,
         budget_bytes: None,
@@ -224,8 +183,8 @@ fn connect_good(ctl: &mut Controller, store: &mut NodeStore) -> JoinHandle<()> {
     ctl.address = url;
     ctl.connect_and_open("fake");
     pump_until(ctl, store, |c| {
-        c.client().and_then(StreamClient::session).is_some()
-            && c.client().is_some_and(|c| c.stats.updates > 0)
+        c.client().and_then(ViewerStream::session).is_some()
+            && c.client().is_some_and(|c| c.totals.updates > 0)
     });
     assert_eq!(ctl.error, None);
     assert!(store.slot_of(NodeId::ROOT).is_some());
@@ -253,7 +212,7 @@ fn bad_address_and_refused_connect_are_shown_then_a_good_server_works() {
     pump_until(&mut ctl, &mut store, |c| !c.is_connecting());
     let e = ctl.error.clone().expect("refused error");
     assert!(
-        e.starts_with(&format!("connect: connecting to 127.0.0.1:{port}")),
+        e.starts_with(&format!("connecting to 127.0.0.1:{port}")),
         "{e}"
     );
     assert!(shows(&mut ctl, "connecting to"));
@@ -313,7 +272,8 @@ fn an_unknown_node_keeps_the_last_cut_on_screen_and_reconnect_works() {
     assert!(e.starts_with("bad update"), "{e}");
     assert!(shows(&mut ctl, "bad update"));
     assert!(shows(&mut ctl, "the last cut stays on screen"));
-    assert!(matches!(ctl.conn, Conn::Idle));
+    // The stream reconnects by itself (to a server that is gone now) to resume the cut.
+    assert!(ctl.status.contains("reconnecting"), "{}", ctl.status);
     assert_eq!(store.len(), 1);
     assert!(store.slot_of(NodeId::ROOT).is_some());
     server.join().expect("server");
@@ -360,7 +320,7 @@ fn a_garbage_frame_is_shown_as_undecodable() {
     ctl.connect_and_open("fake");
     pump_until(&mut ctl, &mut store, |c| c.error.is_some());
     assert!(shows(&mut ctl, "undecodable"), "{:?}", ctl.error);
-    assert!(matches!(ctl.conn, Conn::Idle));
+    assert!(ctl.status.contains("reconnecting"), "{}", ctl.status);
     server.join().expect("server");
 }
 

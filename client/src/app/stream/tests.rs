@@ -6,57 +6,23 @@ use std::io::{Read, Write};
 use std::net::TcpListener;
 use std::time::Duration;
 
-use cas_protocol::codebook::Codebooks;
+use cas_protocol::NodeId;
 use cas_protocol::frame;
 use cas_protocol::msg::{
     ClientMsg, DeltaOp, ModelInfo, ServerMsg, Update, cut_digest, decode_client, encode_server,
 };
-use cas_protocol::quant::{ModelKind, QuantParams};
-use cas_protocol::sp::SpEncoder;
-use cas_protocol::{ModelCodec, NodeId, SpNode};
-use glam::{Vec2, Vec3};
+use cas_protocol::quant::ModelKind;
 
 use super::*;
 use crate::session::SessionError;
+use crate::test_fixtures::{plane_camera, plane_info, plane_record};
 
 fn info(kind: ModelKind) -> ModelInfo {
-    ModelInfo {
-        up: None,
-        name: "fake".into(),
-        codec: ModelCodec {
-            dp: None,
-            kind,
-            quant: QuantParams {
-                offset: [0.0; 3],
-                bbox_min: [-1.0; 3],
-                bbox_max: [1.0; 3],
-            },
-            codebooks: Codebooks {
-                sigma_p: vec![[0.1, 0.05, 0.01]],
-                sigma_n: vec![[0.05, 0.02]],
-                sigma_c: Vec::new(),
-            },
-            has_color: false,
-        },
-        nodes: 7,
-        max_depth: 2,
-        input_points: 10,
-    }
+    plane_info("fake", kind, 7, 2, 10)
 }
 
 fn record(x: f32) -> Vec<u8> {
-    let node = SpNode {
-        mu_p: Vec3::new(x, 0.0, 0.0),
-        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_p: Vec3::new(0.1, 0.05, 0.01),
-        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_n: Vec2::new(0.05, 0.02),
-        color: None,
-    };
-    let encoder = SpEncoder::new(&info(ModelKind::Statistical).codec);
-    let mut out = Vec::new();
-    encoder.encode(&node, encoder.classify(&node), &mut out);
-    out
+    plane_record(x)
 }
 
 fn send(stream: &mut std::net::TcpStream, msg: &ServerMsg) {
@@ -132,14 +98,7 @@ fn fake_server(kind: ModelKind, bad_ops: Vec<DeltaOp>) -> String {
 }
 
 fn camera() -> cas_protocol::msg::Camera {
-    cas_protocol::msg::Camera {
-        eye: [0.0, 0.0, 3.0],
-        target: [0.0; 3],
-        up: [0.0, 1.0, 0.0],
-        fov_y_rad: 0.8,
-        near: 0.01,
-        far: 10.0,
-    }
+    plane_camera()
 }
 
 #[test]

@@ -2,14 +2,12 @@ use std::cell::RefCell;
 use std::collections::VecDeque;
 use std::rc::Rc;
 
-use cas_protocol::codebook::Codebooks;
+use cas_protocol::NodeId;
 use cas_protocol::msg::{DeltaOp, ModelInfo, Update, cut_digest};
-use cas_protocol::quant::{ModelKind, QuantParams};
-use cas_protocol::sp::SpEncoder;
-use cas_protocol::{ModelCodec, NodeId, SpNode};
-use glam::{Vec2, Vec3};
+use cas_protocol::quant::ModelKind;
 
 use super::*;
+use crate::test_fixtures::{plane_camera, plane_info, plane_record};
 
 /// One end of a scripted link: the test plays the server.
 struct Wire {
@@ -65,44 +63,11 @@ impl Transport for Fake {
 }
 
 fn info() -> ModelInfo {
-    ModelInfo {
-        up: None,
-        name: "plane".into(),
-        codec: ModelCodec {
-            dp: None,
-            kind: ModelKind::Statistical,
-            quant: QuantParams {
-                offset: [0.0; 3],
-                bbox_min: [-1.0; 3],
-                bbox_max: [1.0; 3],
-            },
-            codebooks: Codebooks {
-                sigma_p: vec![[0.1, 0.05, 0.01]],
-                sigma_n: vec![[0.05, 0.02]],
-                sigma_c: Vec::new(),
-            },
-            has_color: false,
-        },
-        nodes: 7,
-        max_depth: 2,
-        input_points: 16,
-    }
+    plane_info("plane", ModelKind::Statistical, 7, 2, 16)
 }
 
 fn record(x: f32) -> Vec<u8> {
-    let codec = info().codec;
-    let node = SpNode {
-        mu_p: Vec3::new(x, 0.0, 0.0),
-        frame_p: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_p: Vec3::new(0.1, 0.05, 0.01),
-        frame_n: [Vec3::X, Vec3::Y, Vec3::Z],
-        sigma_n: Vec2::new(0.05, 0.02),
-        color: None,
-    };
-    let encoder = SpEncoder::new(&codec);
-    let mut out = Vec::new();
-    encoder.encode(&node, encoder.classify(&node), &mut out);
-    out
+    plane_record(x)
 }
 
 fn update(seq: u64, view_seq: u32, ops: Vec<DeltaOp>, cut: &[u64], converged: bool) -> ServerMsg {
@@ -117,14 +82,7 @@ fn update(seq: u64, view_seq: u32, ops: Vec<DeltaOp>, cut: &[u64], converged: bo
 }
 
 fn camera() -> Camera {
-    Camera {
-        eye: [0.0, 0.0, 3.0],
-        target: [0.0; 3],
-        up: [0.0, 1.0, 0.0],
-        fov_y_rad: 0.8,
-        near: 0.01,
-        far: 10.0,
-    }
+    plane_camera()
 }
 
 fn welcome() -> ServerMsg {
@@ -142,8 +100,8 @@ fn welcome() -> ServerMsg {
 }
 
 /// A stream that has opened "plane" and split its root: cut {2, 3}.
-fn streaming(links: &mut Vec<Fake>) -> WebStream<Fake> {
-    let mut s = WebStream::new("ws://test/ws", None, "test");
+fn streaming(links: &mut Vec<Fake>) -> LiveStream<Fake> {
+    let mut s = LiveStream::new("ws://test/ws", None, "test");
     let link = Fake::new();
     links.push(link.clone());
     let l = link.clone();
@@ -197,7 +155,7 @@ fn handshake_open_and_views_until_settled() {
     assert_eq!(s.session().map(ClientSession::cut_len), Some(2));
     assert!(!s.settled(), "no View answered yet");
     let seq = s
-        .send_view(&camera(), [64, 64], ViewMode::ViewDependent, None)
+        .send_view(0.0, &camera(), [64, 64], ViewMode::ViewDependent, None)
         .expect("sent");
     assert!(matches!(link.sent()[..], [ClientMsg::View(View { seq: q, .. })] if q == seq));
     let merge = DeltaOp::Merge { node: NodeId(1) };
@@ -206,7 +164,7 @@ fn handshake_open_and_views_until_settled() {
     assert!(!s.settled(), "an answer with ops may not be the last");
     assert!(s.take_cut_changed());
     let seq = s
-        .send_view(&camera(), [64, 64], ViewMode::ViewDependent, None)
+        .send_view(0.0, &camera(), [64, 64], ViewMode::ViewDependent, None)
         .expect("sent");
     link.push(update(3, seq, Vec::new(), &[1], true));
     s.tick(5.0, &mut |_| Err("unused".into()));
@@ -220,7 +178,7 @@ fn handshake_open_and_views_until_settled() {
 fn a_lost_link_reconnects_and_resumes_the_held_cut() {
     let mut links = Vec::new();
     let mut s = streaming(&mut links);
-    s.send_view(&camera(), [64, 64], ViewMode::ViewDependent, None);
+    s.send_view(0.0, &camera(), [64, 64], ViewMode::ViewDependent, None);
     links[0].set(LinkPhase::Closed("1006".into()));
     s.tick(10.0, &mut |_| panic!("no reconnect before the retry delay"));
     assert_eq!(s.status(), &Status::Reconnecting { attempt: 1 });
@@ -296,7 +254,7 @@ fn a_refused_resume_opens_the_model_again() {
 
 #[test]
 fn an_unknown_model_fails_for_good() {
-    let mut s: WebStream<Fake> = WebStream::new("ws://test/ws", Some("nope".into()), "test");
+    let mut s: LiveStream<Fake> = LiveStream::new("ws://test/ws", Some("nope".into()), "test");
     let link = Fake::new();
     link.set(LinkPhase::Open);
     let l = link.clone();
@@ -335,7 +293,7 @@ fn a_bad_update_drops_the_link_and_keeps_the_cut() {
 
 #[test]
 fn a_server_that_is_not_up_yet_is_retried() {
-    let mut s: WebStream<Fake> = WebStream::new("ws://test/ws", None, "test");
+    let mut s: LiveStream<Fake> = LiveStream::new("ws://test/ws", None, "test");
     s.tick(0.0, &mut |_| Err("refused".into()));
     assert_eq!(s.status(), &Status::Connecting);
     s.tick(1.0, &mut |_| panic!("too early"));
@@ -349,4 +307,72 @@ fn a_server_that_is_not_up_yet_is_retried() {
         "never connected: not 'reconnecting'"
     );
     assert_eq!(s.wake_at_ms(), Some(3.0 * RETRY_FIRST_MS));
+}
+
+#[test]
+fn a_front_end_that_picks_the_model_opens_it_when_asked() {
+    let mut s = LiveStream::new("tcp://test", None, "test").wait_for_open();
+    let link = Fake::new();
+    link.set(LinkPhase::Open);
+    let l = link.clone();
+    let mut connect = move |_: &str| Ok(l.clone());
+    s.tick(0.0, &mut connect);
+    assert!(matches!(link.sent()[..], [ClientMsg::Hello { .. }]));
+    link.push(welcome());
+    s.tick(1.0, &mut connect);
+    assert_eq!(s.status(), &Status::Connected);
+    assert!(link.sent().is_empty(), "no model is opened unasked");
+    assert!(!s.view_due(true, 1e6), "no View before a model is open");
+    s.request_open("plane");
+    assert_eq!(
+        link.sent(),
+        vec![ClientMsg::OpenModel {
+            name: "plane".into()
+        }]
+    );
+    assert_eq!(s.status(), &Status::Opening);
+    assert_eq!(s.wanted_model(), Some("plane"));
+}
+
+#[test]
+fn a_first_connect_that_fails_is_fatal_only_when_asked() {
+    for fatal in [false, true] {
+        let s = LiveStream::<Fake>::new("tcp://test", None, "test");
+        let mut s = if fatal { s.first_connect_fatal() } else { s };
+        s.tick(0.0, &mut |_| Err("refused".into()));
+        if fatal {
+            assert_eq!(s.status(), &Status::Failed("refused".into()));
+            assert_eq!(s.wake_at_ms(), None);
+        } else {
+            assert_eq!(s.status(), &Status::Connecting);
+            assert_eq!(s.wake_at_ms(), Some(RETRY_FIRST_MS));
+        }
+        assert_eq!(s.last_error.as_deref(), Some("refused"));
+    }
+}
+
+#[test]
+fn views_are_rate_limited_and_wait_for_the_answer() {
+    let mut links = Vec::new();
+    let mut s = streaming(&mut links);
+    let link = links[0].clone();
+    assert!(s.view_due(false, 0.0), "nothing asked yet: not settled");
+    let seq = s
+        .send_view(0.0, &camera(), [64, 64], ViewMode::ViewDependent, None)
+        .expect("sent");
+    assert!(!s.view_due(true, 1e3), "one View in flight at a time");
+    link.push(update(2, seq, Vec::new(), &[2, 3], true));
+    s.tick(5.0, &mut |_| Err("unused".into()));
+    assert_eq!(s.last_latency_ms, Some(5.0));
+    assert!(s.settled());
+    assert!(
+        !s.view_due(false, 1e3),
+        "settled and the camera did not move"
+    );
+    let min_gap_ms = 1e3 / VIEWS_PER_SECOND;
+    assert!(
+        !s.view_due(true, min_gap_ms - 1.0),
+        "too soon after the last"
+    );
+    assert!(s.view_due(true, min_gap_ms));
 }

@@ -1,9 +1,9 @@
 //! The page's WebSocket as the stream's [`Transport`].
 
-use cas_client::connection::{LinkState, WebConnection};
+use crate::connection::{LinkState, WebConnection};
 use cas_protocol::msg::{ClientMsg, ServerMsg};
 
-use crate::stream::{LinkPhase, Transport};
+use super::{LinkPhase, Transport};
 
 impl Transport for WebConnection {
     fn phase(&self) -> LinkPhase {

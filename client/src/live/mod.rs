@@ -1,12 +1,22 @@
-//! The page's streaming client as a state machine driven once a frame, never waiting: it
+//! The streaming client of the interactive front ends (the browser page and the desktop
+//! viewer) as a state machine driven once a frame, never waiting: it
 //! connects, greets (Hello → Welcome), opens the model (OpenModel → ModelInfo + first Update),
 //! reports the camera as Views and applies every Update to the [`ClientSession`]. When the
 //! link drops it shows "reconnecting", retries with a growing delay and, once the server is
 //! back, sends the session's Resume — its cut by id — so no node it holds is sent again. The
 //! socket is behind [`Transport`] so the same logic runs against a scripted server in native
-//! tests; time comes in as milliseconds.
+//! tests; time comes in as milliseconds. The browser drives it over the page's WebSocket, the
+//! desktop viewer over its [`Link`](crate::app::link::Link) (TCP or WebSocket).
 
-use cas_client::session::ClientSession;
+#[cfg(not(target_arch = "wasm32"))]
+mod link_transport;
+#[cfg(target_arch = "wasm32")]
+mod web_transport;
+
+#[cfg(not(target_arch = "wasm32"))]
+pub use link_transport::LinkTransport;
+
+use crate::session::{ClientSession, SessionError};
 use cas_protocol::msg::{
     Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, ServerMsg, Update, View, ViewMode,
 };
@@ -27,17 +37,27 @@ pub trait Transport {
     fn try_recv(&mut self) -> Option<Result<ServerMsg, String>>;
     fn bytes_in(&self) -> u64;
     fn bytes_out(&self) -> u64;
+    /// Waits up to `timeout` for something to receive (headless drivers); a link that
+    /// cannot wait (the browser's) returns at once.
+    fn wait(&mut self, _timeout: std::time::Duration) {}
 }
+
+/// At most this many Views a second, for every front end.
+pub const VIEWS_PER_SECOND: f64 = 10.0;
 
 /// Where the stream is, as the page shows it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Status {
     Connecting,
     Handshake,
+    /// Greeted, no model asked for yet (a front end that lets the user pick).
+    Connected,
     Opening,
     Resuming,
     Streaming,
-    Reconnecting { attempt: u32 },
+    Reconnecting {
+        attempt: u32,
+    },
     Failed(String),
 }
 
@@ -46,6 +66,7 @@ impl Status {
         match self {
             Status::Connecting => "connecting".into(),
             Status::Handshake => "handshake".into(),
+            Status::Connected => "connected".into(),
             Status::Opening => "opening model".into(),
             Status::Resuming => "resuming".into(),
             Status::Streaming => "streaming".into(),
@@ -81,10 +102,17 @@ pub const RETRY_FIRST_MS: f64 = 250.0;
 pub const RETRY_MAX_MS: f64 = 2000.0;
 
 /// See the module docs.
-pub struct WebStream<T: Transport> {
+pub struct LiveStream<T: Transport> {
     url: String,
     wanted_model: Option<String>,
+    /// Open a model as soon as the server has greeted (`wanted_model`, or the first
+    /// statistical one); otherwise wait for [`LiveStream::request_open`].
+    open_on_welcome: bool,
+    /// Give up (`Failed`) when the first connection fails before any Welcome, instead of
+    /// retrying: a front end where the user typed the address wants to hear it is wrong.
+    first_connect_fatal: bool,
     client_name: String,
+    last_view_ms: f64,
     transport: Option<T>,
     hello_sent: bool,
     status: Status,
@@ -94,7 +122,10 @@ pub struct WebStream<T: Transport> {
     pub models: Vec<ModelSummary>,
     pub server_name: String,
     next_view_seq: u32,
-    in_flight: Vec<u32>,
+    /// Views sent and not answered yet: sequence number and when it was sent.
+    in_flight: Vec<(u32, f64)>,
+    /// View to answering Update, of the last View answered.
+    pub last_latency_ms: Option<f64>,
     last_sent_seq: Option<u32>,
     last_answer: Option<Answer>,
     closed_bytes_in: u64,
@@ -107,12 +138,15 @@ pub struct WebStream<T: Transport> {
     pub first_update_ms: Option<f64>,
 }
 
-impl<T: Transport> WebStream<T> {
+impl<T: Transport> LiveStream<T> {
     pub fn new(url: &str, model: Option<String>, client_name: &str) -> Self {
-        WebStream {
+        LiveStream {
             url: url.to_owned(),
             wanted_model: model,
+            open_on_welcome: true,
+            first_connect_fatal: false,
             client_name: client_name.to_owned(),
+            last_view_ms: f64::NEG_INFINITY,
             transport: None,
             hello_sent: false,
             status: Status::Connecting,
@@ -123,6 +157,7 @@ impl<T: Transport> WebStream<T> {
             server_name: String::new(),
             next_view_seq: 1,
             in_flight: Vec::new(),
+            last_latency_ms: None,
             last_sent_seq: None,
             last_answer: None,
             closed_bytes_in: 0,
@@ -135,8 +170,65 @@ impl<T: Transport> WebStream<T> {
         }
     }
 
+    /// Waits for [`LiveStream::request_open`] after the Welcome instead of opening a model.
+    pub fn wait_for_open(mut self) -> Self {
+        self.open_on_welcome = false;
+        self
+    }
+
+    /// Ends in `Failed` when the first connection fails before the server greeted.
+    pub fn first_connect_fatal(mut self) -> Self {
+        self.first_connect_fatal = true;
+        self
+    }
+
     pub fn url(&self) -> &str {
         &self.url
+    }
+
+    /// The open model's info.
+    pub fn info(&self) -> Option<&ModelInfo> {
+        self.session.as_ref().map(ClientSession::info)
+    }
+
+    /// The model opened (or asked for) last.
+    pub fn wanted_model(&self) -> Option<&str> {
+        self.wanted_model.as_deref()
+    }
+
+    /// Opens `name` once greeted (at once if the server already has). A model reopened fresh
+    /// comes back through [`LiveStream::take_opened`].
+    pub fn request_open(&mut self, name: &str) {
+        self.wanted_model = Some(name.to_owned());
+        self.open_on_welcome = true;
+        if matches!(
+            self.status,
+            Status::Connected | Status::Opening | Status::Streaming
+        ) {
+            self.open_fresh();
+        }
+    }
+
+    /// Waits up to `timeout` for the link (or until the next retry is due); for headless
+    /// drivers, which then [`LiveStream::tick`].
+    pub fn wait(&mut self, timeout: std::time::Duration, now_ms: f64) {
+        match self.transport.as_mut() {
+            Some(t) => t.wait(timeout),
+            None if !matches!(self.status, Status::Failed(_)) => {
+                let until_retry = ((self.retry_at_ms - now_ms) / 1e3).max(0.0);
+                std::thread::sleep(timeout.min(std::time::Duration::from_secs_f64(until_retry)));
+            }
+            None => {}
+        }
+    }
+
+    /// Whether a View should go out now: streaming, the camera changed or the last answer
+    /// left work to do, nothing in flight, and the View rate allows it.
+    pub fn view_due(&self, camera_changed: bool, now_ms: f64) -> bool {
+        self.status == Status::Streaming
+            && (camera_changed || !self.settled())
+            && self.in_flight.is_empty()
+            && now_ms - self.last_view_ms >= 1e3 / VIEWS_PER_SECOND
     }
 
     pub fn status(&self) -> &Status {
@@ -197,6 +289,7 @@ impl<T: Transport> WebStream<T> {
     /// Reports the camera; only while streaming. Returns the View's sequence number.
     pub fn send_view(
         &mut self,
+        now_ms: f64,
         camera: &Camera,
         viewport_px: [u32; 2],
         mode: ViewMode,
@@ -219,8 +312,9 @@ impl<T: Transport> WebStream<T> {
             return None;
         }
         self.next_view_seq = seq.wrapping_add(1);
+        self.last_view_ms = now_ms;
         self.send(&ClientMsg::View(view));
-        self.in_flight.push(seq);
+        self.in_flight.push((seq, now_ms));
         self.last_sent_seq = Some(seq);
         Some(seq)
     }
@@ -256,6 +350,9 @@ impl<T: Transport> WebStream<T> {
             Some(LinkPhase::Closed(why)) => {
                 // Whatever arrived before the close is still worth applying.
                 self.drain(now_ms);
+                if matches!(self.status, Status::Failed(_)) {
+                    return;
+                }
                 return self.lost(now_ms, why);
             }
             _ => {}
@@ -265,6 +362,10 @@ impl<T: Transport> WebStream<T> {
 
     fn drain(&mut self, now_ms: f64) {
         while let Some(t) = self.transport.as_mut() {
+            // What follows a fatal message (the close after an Error, say) changes nothing.
+            if matches!(self.status, Status::Failed(_)) {
+                break;
+            }
             let Some(msg) = t.try_recv() else { break };
             match msg {
                 Ok(msg) => self.handle(msg, now_ms),
@@ -293,6 +394,11 @@ impl<T: Transport> WebStream<T> {
         let delay = (RETRY_FIRST_MS * 2f64.powi(self.attempt.min(8) as i32 - 1)).min(RETRY_MAX_MS);
         self.retry_at_ms = now_ms + delay;
         let ever_connected = self.totals.updates > 0 || !self.models.is_empty();
+        if !ever_connected && self.first_connect_fatal {
+            self.last_error = Some(why.clone());
+            self.status = Status::Failed(why);
+            return;
+        }
         self.status = if ever_connected {
             Status::Reconnecting {
                 attempt: self.attempt,
@@ -327,6 +433,11 @@ impl<T: Transport> WebStream<T> {
             },
         };
         self.session = None;
+        // Views of the model before are answered (if at all) before its ModelInfo, and
+        // dropped: they must not count as in flight for the new one.
+        self.in_flight.clear();
+        self.last_sent_seq = None;
+        self.last_answer = None;
         self.status = Status::Opening;
         self.send(&ClientMsg::OpenModel { name });
     }
@@ -345,7 +456,8 @@ impl<T: Transport> WebStream<T> {
                         self.status = Status::Resuming;
                         self.send(&resume);
                     }
-                    None => self.open_fresh(),
+                    None if self.open_on_welcome => self.open_fresh(),
+                    None => self.status = Status::Connected,
                 }
             }
             ServerMsg::ModelInfo(info) => {
@@ -397,7 +509,13 @@ impl<T: Transport> WebStream<T> {
                 self.status = Status::Streaming;
                 self.attempt = 0;
                 // The server may coalesce Views: an Update answers its View and all before it.
-                if let Some(pos) = self.in_flight.iter().position(|s| *s == update.view_seq) {
+                if let Some(pos) = self
+                    .in_flight
+                    .iter()
+                    .position(|(s, _)| *s == update.view_seq)
+                {
+                    let (_, sent_ms) = self.in_flight[pos];
+                    self.last_latency_ms = Some(now_ms - sent_ms);
                     self.in_flight.drain(..=pos);
                     self.last_answer = Some(Answer {
                         view_seq: update.view_seq,
@@ -406,6 +524,8 @@ impl<T: Transport> WebStream<T> {
                     });
                 }
             }
+            // A codec this client cannot decode would fail the same way after every Resume.
+            Err(e @ SessionError::UnusableCodec { .. }) => self.fail(e.to_string()),
             // The ops before the bad one were applied and the cut is still a valid cut:
             // reconnect and Resume with it (the server re-validates it).
             Err(e) => {
