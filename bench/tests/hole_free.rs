@@ -18,9 +18,9 @@ use std::path::{Path, PathBuf};
 use cas_bench::fidelity::{Reference, compare};
 use cas_bench::ours::OursModel;
 use cas_bench::sweep::camera_at;
-use cas_client::app::stream::sync_store;
 use cas_client::render::headless::HeadlessGpu;
 use cas_client::render::settings::Generation;
+use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderSettings, RenderedImage};
 
 /// The bound: reference-covered pixels left at background.

@@ -8,9 +8,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use cas_client::app::stream::{StreamClient, sync_store};
+use cas_client::app::stream::StreamClient;
 use cas_client::render::headless::{Backend, HeadlessRenderer};
 use cas_client::render::orbit::{OrbitCamera, UpAxis};
+use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderMode, RenderSettings, Sampling};
 use cas_client::session::ClientSession;
 use cas_protocol::msg::Camera;
@@ -180,8 +181,8 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         splits: client.stats.splits,
         merges: client.stats.merges,
         payload_bytes: client.stats.payload_bytes,
-        bytes_received: client.link().bytes_in(),
-        bytes_sent: client.link().bytes_out(),
+        bytes_received: client.bytes_in(),
+        bytes_sent: client.bytes_out(),
         converge_s,
         cut_len: session.cut_len(),
         nodes_drawn: drawn.nodes_drawn,

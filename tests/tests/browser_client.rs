@@ -14,9 +14,10 @@ use std::time::Duration;
 use browser_support::{
     BrowserEnv, DriverSummary, WebServer, browser_env, bunny_archive, covered_fraction, load_shot,
 };
-use cas_client::app::stream::{StreamClient, sync_store};
+use cas_client::app::stream::StreamClient;
 use cas_client::camera_path::{CameraPath, ModelFrame};
 use cas_client::render::headless::{Backend, HeadlessRenderer};
+use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderSettings, RenderedImage};
 use cas_web::report::PageReport;
 

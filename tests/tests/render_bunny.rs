@@ -5,9 +5,9 @@
 
 mod render_common;
 
-use cas_client::app::stream::sync_store;
 use cas_client::render::orbit::UpAxis;
 use cas_client::render::software::SoftwareRenderer;
+use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderSettings, RenderedImage};
 use cas_protocol::msg::Camera;
 use render_common::*;

@@ -37,7 +37,7 @@ fn stream_client_converges_to_the_same_cut_over_tcp_and_websocket() {
             .converge(&camera, SIZE, None, GUARD)
             .expect("converge");
         let session = client.session().expect("session");
-        let (bytes_in, bytes_out) = (client.link().bytes_in(), client.link().bytes_out());
+        let (bytes_in, bytes_out) = (client.bytes_in(), client.bytes_out());
         println!(
             "{url}: cut {} nodes, {} payload B, {bytes_in} B in, {bytes_out} B out",
             session.cut_len(),

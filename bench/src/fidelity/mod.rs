@@ -15,10 +15,10 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Context;
-use cas_client::app::stream::sync_store;
 use cas_client::render::settings::Shading;
 use cas_client::render::shading::shade;
 use cas_client::render::software::{Splat, splat_points};
+use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderSettings, RenderedImage, SoftwareRenderer};
 use cas_client::session::ClientSession;
 use cas_protocol::generate::NO_COLOR_GREY;

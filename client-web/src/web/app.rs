@@ -14,7 +14,6 @@ use cas_client::render::orbit::{OrbitCamera, UpAxis};
 use cas_client::ui::input;
 use cas_client::ui::settings::StreamingSettings;
 use cas_protocol::msg::{Camera, ViewMode};
-use cas_protocol::{NodeId, SpNode};
 use egui::{Color32, Rect, Sense};
 use glam::Vec3;
 
@@ -26,6 +25,7 @@ use super::panels;
 use crate::params::{PageMode, PageParams};
 use crate::report::{PageReport, VIEW_BACKGROUND_RGB};
 use cas_client::live::Status;
+use cas_client::render::sync::sync_store;
 
 pub struct WebApp {
     pub params: PageParams,
@@ -146,24 +146,13 @@ impl WebApp {
             self.cut_revision += 1;
             return;
         }
-        let store = self.painter.store();
-        let stale: Vec<NodeId> = store
-            .iter()
-            .map(|(_, s)| s.id)
-            .filter(|id| !session.is_in_cut(*id))
-            .collect();
-        for id in stale {
-            store.remove(id);
-        }
-        let fresh: Vec<(NodeId, SpNode)> = session
-            .cut()
-            .filter(|(id, _)| store.slot_of(*id).is_none())
-            .filter_map(|(id, record)| session.decoder().decode(record).ok().map(|n| (id, n)))
-            .collect();
-        for (id, node) in fresh {
-            if store.insert(id, &node).is_err() {
-                self.store_errors += 1;
-            }
+        let synced = sync_store(self.painter.store(), session);
+        if let Some((id, why)) = synced.failed.first() {
+            self.store_errors += synced.failed.len();
+            dom::console_warn(&format!(
+                "{} nodes not drawn (first {id:?}: {why})",
+                synced.failed.len()
+            ));
         }
         self.cut_revision += 1;
     }

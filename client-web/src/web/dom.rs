@@ -55,6 +55,10 @@ pub fn show_message(text: &str) {
     web_sys::console::warn_1(&text.into());
 }
 
+pub fn console_warn(line: &str) {
+    web_sys::console::warn_1(&line.into());
+}
+
 pub fn console_log(line: &str) {
     web_sys::console::log_1(&line.into());
 }

@@ -13,10 +13,10 @@ use std::time::{Duration, Instant};
 use cas_protocol::msg::{Camera, ModelSummary, ViewMode};
 
 use super::link::Link;
-use super::stream::sync_store;
 use crate::connection::Endpoint;
 use crate::live::{LinkTransport, LiveStream, Status};
 use crate::render::NodeStore;
+use crate::render::sync::sync_store;
 
 pub use crate::live::VIEWS_PER_SECOND;
 

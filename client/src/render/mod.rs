@@ -17,6 +17,7 @@ pub mod orbit;
 pub mod settings;
 pub mod shading;
 pub mod software;
+pub mod sync;
 pub mod target;
 pub mod uniforms;
 

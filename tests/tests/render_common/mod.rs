@@ -10,10 +10,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use cas_client::app::stream::{StreamClient, sync_store};
+use cas_client::app::stream::StreamClient;
 use cas_client::render::headless::HeadlessGpu;
 use cas_client::render::orbit::{OrbitCamera, UpAxis};
 use cas_client::render::software::{Splat, splat_points};
+use cas_client::render::sync::sync_store;
 use cas_client::render::{FrameStats, RenderSettings, RenderedImage};
 use cas_protocol::msg::{Camera, ModelInfo};
 use cas_server::cli::build::{BuildOptions, build_archive};

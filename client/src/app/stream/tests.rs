@@ -14,7 +14,9 @@ use cas_protocol::msg::{
 use cas_protocol::quant::ModelKind;
 
 use super::*;
-use crate::session::SessionError;
+use crate::app::link::LinkError;
+use crate::render::NodeStore;
+use crate::render::sync::sync_store;
 use crate::test_fixtures::{plane_camera, plane_info, plane_record};
 
 fn info(kind: ModelKind) -> ModelInfo {
@@ -102,7 +104,7 @@ fn camera() -> cas_protocol::msg::Camera {
 }
 
 #[test]
-fn unknown_node_is_a_typed_error_and_the_store_keeps_the_last_cut() {
+fn a_bad_update_keeps_the_last_cut_and_the_client_reconnects_to_resume() {
     let children = [record(-0.5), record(0.5)].concat();
     let url = fake_server(
         ModelKind::Statistical,
@@ -116,24 +118,17 @@ fn unknown_node_is_a_typed_error_and_the_store_keeps_the_last_cut() {
     let mut store = NodeStore::new();
     let synced = sync_store(&mut store, client.session().expect("session"));
     assert_eq!((synced.inserted, store.len()), (1, 1));
-    client
-        .send_view(&camera(), [64, 64], ViewMode::ViewDependent, None)
-        .expect("view");
-    let err = loop {
-        match client.poll(Some(Duration::from_secs(5))) {
-            Ok(_) => continue,
-            Err(e) => break e,
+    // The split of an unknown node is refused; the stream drops the link to resume its cut,
+    // and the fake server (gone by then) never answers again.
+    let err = client
+        .converge(&camera(), [64, 64], None, Duration::from_secs(2))
+        .expect_err("no server to converge with");
+    match &err {
+        StreamError::Timeout { status, .. } => {
+            assert!(status.starts_with("reconnecting"), "{err}")
         }
-    };
-    assert!(
-        matches!(
-            err,
-            StreamError::Session(
-                SessionError::SplitNotInCut { .. } | SessionError::UnknownNode { .. }
-            )
-        ),
-        "{err}"
-    );
+        other => panic!("{other}"),
+    }
     // The session refused the op before changing anything: the drawn cut is still the root.
     let synced = sync_store(&mut store, client.session().expect("session"));
     assert_eq!((synced.inserted, synced.removed, store.len()), (0, 0, 1));
@@ -145,12 +140,15 @@ fn a_differential_model_without_dp_parameters_is_a_clear_error() {
     let url = fake_server(ModelKind::Differential, Vec::new());
     let mut client = StreamClient::connect(&url, "test").expect("connect");
     let err = client.open("fake").map(|_| ()).expect_err("must refuse");
-    assert!(
-        matches!(
-            err,
-            StreamError::Session(SessionError::UnusableCodec { .. })
-        ),
-        "{err}"
-    );
+    assert!(matches!(err, StreamError::Failed(_)), "{err}");
     assert!(err.to_string().contains("no DP codec parameters"), "{err}");
+}
+
+#[test]
+fn a_malformed_address_fails_before_connecting() {
+    let err = StreamClient::connect("http://nowhere", "test").map(|_| ());
+    assert!(
+        matches!(err, Err(StreamError::Link(LinkError::BadUrl(_)))),
+        "{err:?}"
+    );
 }
