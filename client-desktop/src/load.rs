@@ -22,6 +22,7 @@ use tokio::sync::{Barrier, watch};
 use crate::pause_meter::{PauseMeter, PauseReport};
 use crate::scrape::{self, Histogram};
 use crate::stalls::{self, Sample, StallReport};
+use cas_client::camera_path::ModelFrame;
 use cas_client::remote::RemoteSession;
 
 use crate::stream::StreamArgs;
@@ -125,13 +126,17 @@ fn rss_mib(pid: u32) -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+fn model_frame(stream: &RemoteSession) -> anyhow::Result<&ModelFrame> {
+    stream.frame().context("the session has no model open")
+}
+
 /// Opens a session and flies its first frame (the full refinement from the initial cut), so
 /// the timed phase measures steady-state updates only.
 async fn warm_up(args: &StreamArgs, index: usize) -> anyhow::Result<(RemoteSession, u32, f64)> {
     let mut stream = RemoteSession::open(&args.server, &args.model, "cas-desktop load").await?;
     // Spread the sessions over the path, as real users would be.
     let frame = (index as u32).wrapping_mul(7) % args.path.frames;
-    let camera = args.path.camera(frame, &stream.frame);
+    let camera = args.path.camera(frame, model_frame(&stream)?);
     let first = stream
         .step(camera, args.size, args.mode, args.budget)
         .await?;
@@ -166,7 +171,7 @@ async fn one_client(
     while next_at < deadline && Instant::now() < deadline {
         tokio::time::sleep_until(next_at.into()).await;
         next_at += pace;
-        let camera = args.path.camera(frame, &stream.frame);
+        let camera = args.path.camera(frame, model_frame(&stream)?);
         let sent_s = started.elapsed().as_secs_f64();
         let stats = stream
             .step(camera, args.size, args.mode, args.budget)

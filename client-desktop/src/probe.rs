@@ -69,6 +69,10 @@ struct SummaryLine {
     resent_payload_bytes: u64,
 }
 
+fn session_of(stream: &RemoteSession) -> anyhow::Result<&cas_client::session::ClientSession> {
+    stream.session().context("the session has no model open")
+}
+
 pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
     let a = &args.stream;
     let mut stream = RemoteSession::open(&a.server, &a.model, "cas-desktop probe").await?;
@@ -77,7 +81,7 @@ pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
     let mut next_at = Instant::now();
     let mut frame_bytes = 0u64;
     let mut max_bytes = 0u64;
-    let mut max_cut = stream.session.cut_len();
+    let mut max_cut = session_of(&stream)?.cut_len();
     let mut points_sum = 0u64;
     let mut update_ms_sum = 0.0;
     let mut max_update_ms = 0.0f64;
@@ -100,11 +104,13 @@ pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
             tokio::time::sleep_until(next_at.into()).await;
             next_at += pace;
         }
-        let camera = a.path.camera(frame, &stream.frame);
+        let camera = a
+            .path
+            .camera(frame, stream.frame().context("no model open")?);
         let stats = stream
             .step_resuming(camera, a.size, a.mode, a.budget, &retry)
             .await?;
-        let points = stream.session.points_to_generate(&camera, a.size);
+        let points = session_of(&stream)?.points_to_generate(&camera, a.size);
         let line = FrameLine {
             frame,
             bytes_in: stats.bytes_in,
@@ -149,7 +155,7 @@ pub async fn run(args: ProbeArgs) -> anyhow::Result<()> {
         mean_bytes_per_frame: round3(frame_bytes as f64 / f64::from(frames)),
         max_bytes_per_frame: max_bytes,
         total_bytes_out: stream.bytes_out(),
-        final_cut: stream.session.cut_len(),
+        final_cut: session_of(&stream)?.cut_len(),
         max_cut,
         mean_points_to_generate: round3(points_sum as f64 / f64::from(frames)),
         mean_update_ms: round3(update_ms_sum / f64::from(frames)),

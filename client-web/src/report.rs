@@ -44,6 +44,8 @@ pub struct PageReport {
     pub payload_bytes: u64,
     pub connections: u32,
     pub resumes: u32,
+    /// Node payload received again for nodes held when the link was lost (0 after a Resume).
+    pub resent_payload_bytes: u64,
     pub converged: bool,
     pub path_frame: u32,
     pub path_frames: u32,

@@ -315,6 +315,7 @@ fn killed_server_shows_reconnecting_and_resumes_without_resending_nodes() {
         Some("streaming")
     );
     assert_eq!(resumed.resumes, 1, "{resumed:#?}");
+    assert_eq!(resumed.resent_payload_bytes, 0, "{resumed:#?}");
     assert!(resumed.connections >= 2);
     assert_eq!(
         resumed.nodes_in_cut, first.nodes_in_cut,

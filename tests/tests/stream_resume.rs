@@ -106,7 +106,7 @@ async fn converge(client: &mut RemoteSession, camera: Camera) -> u64 {
             .await
             .unwrap();
         if stats.converged && stats.ops == 0 {
-            return client.session.digest();
+            return client.session().unwrap().digest();
         }
     }
     panic!("no convergence in 50 views");
@@ -151,14 +151,14 @@ async fn a_restarted_server_is_resumed_without_resending_held_nodes() {
         let mut client = RemoteSession::open(&url, "bunny", "resume-test")
             .await
             .unwrap();
-        let cameras: Vec<Camera> = path.cameras(&client.frame).collect();
+        let cameras: Vec<Camera> = path.cameras(client.frame().unwrap()).collect();
         for &camera in &cameras[..4] {
             client
                 .step_resuming(camera, VIEWPORT, ViewMode::ViewDependent, None, &RETRY)
                 .await
                 .unwrap();
         }
-        let held = client.session.cut_len();
+        let held = client.session().unwrap().cut_len();
         let (tcp, http) = server.stop().await;
         // Started again on the same ports a little later; the client retries meanwhile.
         let restart = tokio::spawn(async move {
@@ -191,7 +191,10 @@ async fn a_restarted_server_is_resumed_without_resending_held_nodes() {
                 .unwrap();
         }
         assert_eq!(converge(&mut fresh, last).await, resumed_digest, "ws={ws}");
-        assert_eq!(fresh.session.cut_len(), client.session.cut_len());
+        assert_eq!(
+            fresh.session().unwrap().cut_len(),
+            client.session().unwrap().cut_len()
+        );
         client.close().await;
         fresh.close().await;
         server.stop().await;
@@ -211,13 +214,13 @@ async fn a_rebuilt_model_is_opened_afresh_and_what_came_again_is_counted() {
         .unwrap();
     let camera = CameraPath::parse("orbit:3,12")
         .unwrap()
-        .camera(0, &client.frame);
+        .camera(0, client.frame().unwrap());
     converge(&mut client, camera).await;
     let (tcp, http) = server.stop().await;
     let server = Server::start(&rebuilt, tcp, http).await;
     let digest = converge(&mut client, camera).await;
     assert_eq!(client.resumes, 1);
-    assert_eq!(client.model_info(), &rebuilt.info());
+    assert_eq!(client.model_info(), Some(&rebuilt.info()));
     // The root at least travels again (a different tree reuses the same ids).
     assert!(client.resent_payload_bytes > 0);
     let mut fresh = RemoteSession::open(&url, "bunny", "fresh").await.unwrap();

@@ -264,6 +264,7 @@ impl WebApp {
         r.payload_bytes = s.totals.payload_bytes;
         r.connections = s.totals.connections;
         r.resumes = s.totals.resumes;
+        r.resent_payload_bytes = s.totals.resent_payload_bytes;
         r.converged = converged;
         r.path_frame = self.path_frame;
         r.path_frames = path_frames;

@@ -9,12 +9,21 @@
 //! desktop viewer over its [`Link`](crate::app::link::Link) (TCP or WebSocket).
 
 #[cfg(not(target_arch = "wasm32"))]
+mod async_transport;
+#[cfg(not(target_arch = "wasm32"))]
 mod link_transport;
 #[cfg(target_arch = "wasm32")]
 mod web_transport;
 
 #[cfg(not(target_arch = "wasm32"))]
+pub use async_transport::AsyncTransport;
+#[cfg(not(target_arch = "wasm32"))]
 pub use link_transport::LinkTransport;
+
+use std::collections::HashSet;
+
+use cas_protocol::NodeId;
+use cas_protocol::msg::DeltaOp;
 
 use crate::session::{ClientSession, SessionError};
 use cas_protocol::msg::{
@@ -85,16 +94,22 @@ pub struct StreamTotals {
     /// Node record bytes received.
     pub payload_bytes: u64,
     pub connections: u32,
-    /// Sessions continued with Resume after a lost link.
+    /// Lost links after which the stream streamed again: resumed, or (a refused Resume, a
+    /// model rebuilt under its name) opened afresh.
     pub resumes: u32,
+    /// Ops applied (Root, Split, Merge).
+    pub ops: u64,
+    /// Node payload received again for nodes held when the link was lost: only a fresh
+    /// reopen (a refused Resume, a model rebuilt under its name) sends any.
+    pub resent_payload_bytes: u64,
 }
 
 /// The answer to the newest View answered so far.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Answer {
-    view_seq: u32,
-    converged: bool,
-    ops: usize,
+pub struct Answer {
+    pub view_seq: u32,
+    pub converged: bool,
+    pub ops: usize,
 }
 
 /// Retry delays grow from this, doubling, up to [`RETRY_MAX_MS`].
@@ -131,6 +146,12 @@ pub struct LiveStream<T: Transport> {
     closed_bytes_in: u64,
     closed_bytes_out: u64,
     pub totals: StreamTotals,
+    /// Retry delays: the first, doubling up to the largest.
+    retry_ms: (f64, f64),
+    /// Nodes held before a fresh reopen; their payload counts as resent.
+    held_before_reopen: HashSet<NodeId>,
+    /// A streaming session lost its link and has not streamed since.
+    recovering: bool,
     cut_changed: bool,
     opened: Option<ModelInfo>,
     pub last_error: Option<String>,
@@ -163,6 +184,9 @@ impl<T: Transport> LiveStream<T> {
             closed_bytes_in: 0,
             closed_bytes_out: 0,
             totals: StreamTotals::default(),
+            retry_ms: (RETRY_FIRST_MS, RETRY_MAX_MS),
+            held_before_reopen: HashSet::new(),
+            recovering: false,
             cut_changed: false,
             opened: None,
             last_error: None,
@@ -174,6 +198,37 @@ impl<T: Transport> LiveStream<T> {
     pub fn wait_for_open(mut self) -> Self {
         self.open_on_welcome = false;
         self
+    }
+
+    /// Retries after `first_ms`, doubling up to `max_ms` (default [`RETRY_FIRST_MS`],
+    /// [`RETRY_MAX_MS`]).
+    pub fn with_retry(mut self, first_ms: f64, max_ms: f64) -> Self {
+        self.set_retry(first_ms, max_ms);
+        self
+    }
+
+    pub fn set_retry(&mut self, first_ms: f64, max_ms: f64) {
+        self.retry_ms = (first_ms, max_ms.max(first_ms));
+    }
+
+    /// Connections tried since the link was last streaming (0 while it is).
+    pub fn attempt(&self) -> u32 {
+        self.attempt
+    }
+
+    /// The newest View answered.
+    pub fn last_answer(&self) -> Option<Answer> {
+        self.last_answer
+    }
+
+    /// Whether View `seq` is still waiting for its Update.
+    pub fn is_in_flight(&self, seq: u32) -> bool {
+        self.in_flight.iter().any(|(s, _)| *s == seq)
+    }
+
+    /// The link, for a driver that moves its bytes (the async face).
+    pub fn transport_mut(&mut self) -> Option<&mut T> {
+        self.transport.as_mut()
     }
 
     /// Ends in `Failed` when the first connection fails before the server greeted.
@@ -390,8 +445,10 @@ impl<T: Transport> LiveStream<T> {
             self.closed_bytes_out += t.bytes_out();
         }
         self.in_flight.clear();
+        self.recovering |= self.session.is_some();
         self.attempt += 1;
-        let delay = (RETRY_FIRST_MS * 2f64.powi(self.attempt.min(8) as i32 - 1)).min(RETRY_MAX_MS);
+        let (first_ms, max_ms) = self.retry_ms;
+        let delay = (first_ms * 2f64.powi(self.attempt.min(16) as i32 - 1)).min(max_ms);
         self.retry_at_ms = now_ms + delay;
         let ever_connected = self.totals.updates > 0 || !self.models.is_empty();
         if !ever_connected && self.first_connect_fatal {
@@ -432,7 +489,15 @@ impl<T: Transport> LiveStream<T> {
                 },
             },
         };
-        self.session = None;
+        // The same model opened afresh after a lost session (a refused Resume, a rebuild
+        // under its name): what comes again of what was held counts as resent.
+        if let Some(old) = self.session.take() {
+            self.held_before_reopen = if old.info().name == name {
+                held_ids(&old)
+            } else {
+                HashSet::new()
+            };
+        }
         // Views of the model before are answered (if at all) before its ModelInfo, and
         // dropped: they must not count as in flight for the new one.
         self.in_flight.clear();
@@ -489,10 +554,14 @@ impl<T: Transport> LiveStream<T> {
             }
             return self.lost(now_ms, "an Update before any model was opened".into());
         };
+        if !self.held_before_reopen.is_empty() {
+            self.totals.resent_payload_bytes += resent_bytes(&self.held_before_reopen, update);
+        }
         match session.apply(update) {
             Ok(applied) => {
                 let t = &mut self.totals;
                 t.updates += 1;
+                t.ops += applied.ops as u64;
                 t.splits += applied.splits as u64;
                 t.merges += applied.merges as u64;
                 t.payload_bytes += applied.payload_bytes as u64;
@@ -500,8 +569,10 @@ impl<T: Transport> LiveStream<T> {
                 if applied.ops > 0 {
                     self.cut_changed = true;
                 }
-                if self.status == Status::Resuming {
+                if std::mem::take(&mut self.recovering) {
                     self.totals.resumes += 1;
+                }
+                if self.status == Status::Resuming {
                     // The View in flight when the link dropped was lost: report the camera anew.
                     self.last_answer = None;
                     self.last_sent_seq = None;
@@ -550,6 +621,42 @@ impl<T: Transport> LiveStream<T> {
             _ => self.last_error = Some(text),
         }
     }
+}
+
+/// The cut and every ancestor of it: what a client holds.
+fn held_ids(session: &ClientSession) -> HashSet<NodeId> {
+    let mut held = HashSet::new();
+    for (id, _) in session.cut() {
+        let mut node = Some(id);
+        while let Some(n) = node {
+            if !held.insert(n) {
+                break;
+            }
+            node = n.parent();
+        }
+    }
+    held
+}
+
+/// Payload bytes of `update` for nodes in `held`.
+fn resent_bytes(held: &HashSet<NodeId>, update: &Update) -> u64 {
+    let mut bytes = 0;
+    for op in &update.ops {
+        match op {
+            DeltaOp::Root { record } if held.contains(&NodeId::ROOT) => {
+                bytes += record.len() as u64;
+            }
+            DeltaOp::Split { node, children }
+                if node
+                    .children()
+                    .is_some_and(|c| c.iter().all(|c| held.contains(c))) =>
+            {
+                bytes += children.len() as u64;
+            }
+            _ => {}
+        }
+    }
+    bytes
 }
 
 #[cfg(test)]
