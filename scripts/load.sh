@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Loopback load test of the streaming server (issue "streaming server", Benchmarks): serves
-# lion-takanawa with the release binary and runs `cas-desktop load`: CLIENTS concurrent probe
+# lion-takanawa with the release binary and runs `cas-bench load`: CLIENTS concurrent probe
 # sessions (default 200), each orbiting the model at FPS Views per second, for DURATION seconds. Prints
 # one JSON line: p50/p99 update latency as the clients see it and as the server's /metrics
 # histogram does, updates/s, bytes/s, server CPU cores (from /proc), RSS, and how many of the
@@ -22,11 +22,11 @@ data="${DATA:-$root/../shared/data}"
 model="${MODEL:-lion-takanawa}"
 port="${PORT:-17980}"
 server="${CARGO_TARGET_DIR:-$root/target}/release/cas-server"
-tool="${CARGO_TARGET_DIR:-$root/target}/release/cas-desktop"
+tool="${CARGO_TARGET_DIR:-$root/target}/release/cas-bench"
 mkdir -p "$out"
 
 if [ "${NO_BUILD:-0}" != 1 ]; then
-  cargo build --release -p cas-server -p cas-desktop
+  cargo build --release -p cas-server -p cas-bench
 fi
 archive="$out/$model.cas"
 if [ ! -f "$archive" ]; then

@@ -1,11 +1,13 @@
 //! Measurement tools that are not part of the viewer: readers for the peers' real file formats
 //! (QSplat 1.0 `.qs`, COPC), models of how their viewers stream those files, and the commands
-//! that compare them with our statistical points byte for byte.
+//! that compare them with our statistical points byte for byte; and `load`, many streaming
+//! sessions against a local server with the server's CPU and its own latency histogram.
 
 pub mod copc;
 pub mod curve;
 pub mod fidelity;
 pub mod link;
+pub mod load;
 pub mod ours;
 pub mod path;
 pub mod points;

@@ -42,10 +42,21 @@ enum Command {
     /// Write an input's points as the importer reads them (binary PLY, local frame), for a
     /// peer encoder.
     ExportPoints(ExportArgs),
+    Load(cas_bench::load::LoadArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
+        Command::Load(args) => {
+            tracing_subscriber::fmt()
+                .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+                .with_writer(std::io::stderr)
+                .init();
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()?;
+            runtime.block_on(cas_bench::load::run(args))
+        }
         Command::Sweep(args) => {
             let rows = run_sweep(&args)?;
             print_table(&rows, &mut std::io::stdout().lock())?;

@@ -1,16 +1,11 @@
 //! `cas-desktop`: native front end of the context-aware-sample viewer and its headless tools.
-//! `probe` flies a camera path against a server and reports bytes and latency per frame;
-//! `load` runs many probes at once against a local server.
+//! `probe` flies a camera path against a server and reports bytes and latency per frame
+//! (`cas-bench load` runs many at once).
 
-mod load;
 mod local;
-mod pause_meter;
 mod probe;
 mod render_cmd;
 mod render_dp;
-mod scrape;
-mod stalls;
-mod stream;
 mod view_cmd;
 
 use std::process::ExitCode;
@@ -31,7 +26,6 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     Probe(probe::ProbeArgs),
-    Load(load::LoadArgs),
     /// Render a model offscreen once its cut has converged, and write a PNG.
     Render(render_cmd::RenderArgs),
     /// Open the viewer window.
@@ -57,7 +51,6 @@ fn main() -> ExitCode {
     let result = runtime.block_on(async {
         match cli.command {
             Command::Probe(args) => probe::run(args).await,
-            Command::Load(args) => load::run(args).await,
             Command::Render(args) => render_cmd::main(&args),
             Command::View(args) => view_cmd::main(&args),
         }

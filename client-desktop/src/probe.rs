@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use cas_client::remote::{RemoteSession, Retry};
 
-use crate::stream::StreamArgs;
+use cas_client::cli::StreamArgs;
 
 /// Fly a camera path against a server and report bytes, cut size and latency per frame.
 #[derive(Args, Debug, Clone)]

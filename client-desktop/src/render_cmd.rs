@@ -110,15 +110,6 @@ pub struct RenderReport {
     pub out: PathBuf,
 }
 
-pub fn parse_size(s: &str) -> anyhow::Result<[u32; 2]> {
-    let (w, h) = s.split_once(['x', 'X']).context("size must be WxH")?;
-    let size = [w.trim().parse()?, h.trim().parse()?];
-    if size.iter().any(|&v: &u32| v == 0 || v > 16_384) {
-        bail!("size {s} outside 1..=16384");
-    }
-    Ok(size)
-}
-
 /// Nine numbers → a camera with the fitted camera's field of view and clip planes scaled to
 /// the model.
 pub fn parse_camera(s: &str, scene_radius: f32) -> anyhow::Result<Camera> {
@@ -142,7 +133,7 @@ pub fn parse_camera(s: &str, scene_radius: f32) -> anyhow::Result<Camera> {
 }
 
 pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
-    let size = parse_size(&args.size)?;
+    let size = cas_client::cli::parse_size(&args.size).map_err(anyhow::Error::msg)?;
     let mut client = StreamClient::connect(&args.server, "cas-desktop render")?;
     let info = client.open(&args.model)?.clone();
     let (lo, hi) = (

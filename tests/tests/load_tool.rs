@@ -1,9 +1,9 @@
-//! `cas-desktop load` end to end against an in-process server (bunny, loopback port 0): its
+//! `cas-bench load` end to end against an in-process server (bunny, loopback port 0): its
 //! report agrees with the server's own `/metrics` about how many updates were served, the
 //! per-update CSV holds every timed update, and the pause meter ran. Needs the built
-//! `cas-desktop` binary next to this test's target directory (`cargo build -p cas-desktop`);
+//! `cas-bench` binary next to this test's target directory (`cargo build -p cas-bench`);
 //! without it the test says so and returns, unless `CAS_WINDOW_REQUIRED=1` (CI, which builds
-//! the binary for the window test too) says it must run.
+//! the tools' binaries) says it must run.
 
 mod render_common;
 
@@ -12,7 +12,7 @@ use std::process::Command;
 
 use render_common::*;
 
-/// `cas-desktop load` against `server` on bunny's orbit, `clients` sessions for `seconds`.
+/// `cas-bench load` against `server` on bunny's orbit, `clients` sessions for `seconds`.
 fn load(bin: &Path, server: &RenderServer, clients: &str, seconds: &str) -> Command {
     let mut cmd = Command::new(bin);
     cmd.args(["load", "--server", &server.url(), "--model", "bunny"])
@@ -23,12 +23,12 @@ fn load(bin: &Path, server: &RenderServer, clients: &str, seconds: &str) -> Comm
 
 #[test]
 fn load_reports_client_and_server_latency_for_the_same_updates() {
-    let Some(bin) = desktop_binary() else {
+    let Some(bin) = bench_binary() else {
         assert!(
             !std::env::var("CAS_WINDOW_REQUIRED").is_ok_and(|v| v == "1"),
-            "the cas-desktop binary is not built (CAS_WINDOW_REQUIRED=1)"
+            "the cas-bench binary is not built (CAS_WINDOW_REQUIRED=1)"
         );
-        println!("the cas-desktop binary is not built; skipping");
+        println!("the cas-bench binary is not built; skipping");
         return;
     };
     let Some(source) = data_or_shared("bunny.obj", "meshes/bunny.obj") else {
@@ -44,7 +44,7 @@ fn load_reports_client_and_server_latency_for_the_same_updates() {
         .arg(&csv)
         .arg("--pause-meter")
         .output()
-        .expect("run cas-desktop load");
+        .expect("run cas-bench load");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -88,7 +88,7 @@ fn load_reports_client_and_server_latency_for_the_same_updates() {
     let refused = load(&bin, &server, "1", "0.2")
         .args(["--metrics", "http://10.0.0.1:9/metrics"])
         .output()
-        .expect("run cas-desktop load");
+        .expect("run cas-bench load");
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("loopback"));
 }

@@ -1,6 +1,6 @@
 //! Statistical decoder tables shared by the sessions of one process that open the same model.
 //! The tables (codebooks, cone per σ_n class) are immutable and tens of kilobytes; a process
-//! running many sessions (`cas-desktop load` runs hundreds) otherwise keeps a copy per
+//! running many sessions (`cas-bench load` runs hundreds) otherwise keeps a copy per
 //! session, and decoding each arriving node missed the cache on its own copy's codebook.
 
 use std::sync::{Arc, Mutex, Weak};

@@ -25,8 +25,17 @@ use glam::Vec3;
 
 /// The built `cas-desktop` binary next to this test's target directory, if it is there.
 pub fn desktop_binary() -> Option<PathBuf> {
+    workspace_binary("cas-desktop")
+}
+
+/// The built `cas-bench` binary (`cargo build -p cas-bench`), if there is one.
+pub fn bench_binary() -> Option<PathBuf> {
+    workspace_binary("cas-bench")
+}
+
+fn workspace_binary(name: &str) -> Option<PathBuf> {
     let exe = std::env::current_exe().ok()?;
-    let bin = exe.parent()?.parent()?.join("cas-desktop");
+    let bin = exe.parent()?.parent()?.join(name);
     bin.exists().then_some(bin)
 }
 

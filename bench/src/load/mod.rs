@@ -1,4 +1,4 @@
-//! `cas-desktop load`: many probe sessions at once from one process (one tokio task each), all
+//! `cas-bench load`: many probe sessions at once from one process (one tokio task each), all
 //! flying the same camera path, each starting at a different frame, at a fixed View rate.
 //! Every session is opened and fully refined first; the clock starts when all are ready.
 //! Reports update latency percentiles, bytes per second and, given the server's pid, the CPU
@@ -8,6 +8,10 @@
 //! (`stalls`). Loopback only and bounded in clients and time: it is a measurement tool, not a
 //! traffic generator.
 
+mod pause_meter;
+mod scrape;
+mod stalls;
+
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -16,16 +20,17 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use cas_client::connection::Endpoint;
 use clap::Args;
+use procfs::process::Process;
 use serde::Serialize;
 use tokio::sync::{Barrier, watch};
 
-use crate::pause_meter::{PauseMeter, PauseReport};
-use crate::scrape::{self, Histogram};
-use crate::stalls::{self, Sample, StallReport};
 use cas_client::camera_path::ModelFrame;
 use cas_client::remote::RemoteSession;
+use pause_meter::{PauseMeter, PauseReport};
+use scrape::Histogram;
+use stalls::{Sample, StallReport};
 
-use crate::stream::StreamArgs;
+use cas_client::cli::StreamArgs;
 
 pub const MAX_CLIENTS: usize = 1000;
 pub const MAX_SECONDS: f64 = 600.0;
@@ -109,21 +114,21 @@ fn ensure_loopback(url: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// utime + stime of a process, seconds (Linux USER_HZ is 100).
+/// utime + stime of a process (`"self"` or a pid), seconds.
 fn cpu_seconds(pid: &str) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
+    let process = match pid {
+        "self" => Process::myself(),
+        pid => Process::new(pid.parse().ok()?),
+    }
+    .ok()?;
+    let stat = process.stat().ok()?;
+    Some((stat.utime + stat.stime) as f64 / procfs::ticks_per_second() as f64)
 }
 
 fn rss_mib(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
+    let process = Process::new(i32::try_from(pid).ok()?).ok()?;
+    let kib = process.status().ok()?.vmrss?;
+    Some(kib as f64 / 1024.0)
 }
 
 fn model_frame(stream: &RemoteSession) -> anyhow::Result<&ModelFrame> {
@@ -133,7 +138,7 @@ fn model_frame(stream: &RemoteSession) -> anyhow::Result<&ModelFrame> {
 /// Opens a session and flies its first frame (the full refinement from the initial cut), so
 /// the timed phase measures steady-state updates only.
 async fn warm_up(args: &StreamArgs, index: usize) -> anyhow::Result<(RemoteSession, u32, f64)> {
-    let mut stream = RemoteSession::open(&args.server, &args.model, "cas-desktop load").await?;
+    let mut stream = RemoteSession::open(&args.server, &args.model, "cas-bench load").await?;
     // Spread the sessions over the path, as real users would be.
     let frame = (index as u32).wrapping_mul(7) % args.path.frames;
     let camera = args.path.camera(frame, model_frame(&stream)?);

@@ -33,7 +33,7 @@ pub fn summarize(late_ms: &[f64]) -> PauseReport {
     PauseReport {
         pause_meter_ticks: sorted.len(),
         pause_max_ms: sorted.last().copied().unwrap_or(0.0),
-        pause_p99_ms: crate::load::percentile(&sorted, 99.0),
+        pause_p99_ms: super::percentile(&sorted, 99.0),
         pauses_over_10_ms: sorted.iter().filter(|&&l| l > 10.0).count(),
         pauses_over_50_ms: sorted.iter().filter(|&&l| l > 50.0).count(),
     }

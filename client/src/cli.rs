@@ -1,7 +1,8 @@
-//! The streaming options `probe` and `load` share; both drive the same session client
-//! (`cas_client::remote::RemoteSession`), so they measure exactly the same exchange.
+//! The streaming options the headless tools share (`cas-desktop probe`, `cas-bench load`);
+//! both drive the same session client ([`crate::remote::RemoteSession`]), so they measure
+//! exactly the same exchange. Behind the `cli` feature (clap).
 
-use cas_client::camera_path::CameraPath;
+use crate::camera_path::CameraPath;
 use cas_protocol::msg::ViewMode;
 use clap::Args;
 
@@ -36,12 +37,17 @@ fn parse_path(text: &str) -> Result<CameraPath, String> {
     CameraPath::parse(text).map_err(|e| e.to_string())
 }
 
+/// Largest viewport side a tool accepts (an offscreen texture's limit on common GPUs).
+pub const MAX_VIEWPORT_PX: u32 = 16_384;
+
+/// `WxH`, each side 1 ..= [`MAX_VIEWPORT_PX`].
 pub fn parse_size(text: &str) -> Result<[u32; 2], String> {
-    let bad = || format!("size {text:?}: expected WxH, e.g. 1024x1024");
+    let bad =
+        || format!("size {text:?}: expected WxH with sides 1..={MAX_VIEWPORT_PX}, e.g. 1024x1024");
     let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
     let w: u32 = w.trim().parse().map_err(|_| bad())?;
     let h: u32 = h.trim().parse().map_err(|_| bad())?;
-    if w == 0 || h == 0 {
+    if !(1..=MAX_VIEWPORT_PX).contains(&w) || !(1..=MAX_VIEWPORT_PX).contains(&h) {
         return Err(bad());
     }
     Ok([w, h])
@@ -74,6 +80,8 @@ mod tests {
         assert_eq!(parse_size("1024x768"), Ok([1024, 768]));
         assert!(parse_size("1024").is_err());
         assert!(parse_size("0x10").is_err());
+        assert!(parse_size("16385x10").is_err());
+        assert_eq!(parse_size("16384X1"), Ok([16_384, 1]));
         assert_eq!(parse_mode("view"), Ok(ViewMode::ViewDependent));
         assert_eq!(
             parse_mode("window:1,2,30,40"),

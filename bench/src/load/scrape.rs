@@ -6,13 +6,15 @@
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use bytes::Bytes;
+use http_body_util::{BodyExt, Empty, Limited};
+use hyper_util::rt::TokioIo;
 use tokio::net::TcpStream;
 
 /// The histogram family `cas-server` exports (`server/src/net/metrics.rs`).
 const FAMILY: &str = "cas_update_seconds_bucket";
 /// A metrics page is a few kilobytes; anything far larger is not one.
-const MAX_RESPONSE_BYTES: u64 = 1 << 20;
+const MAX_RESPONSE_BYTES: usize = 1 << 20;
 const TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Cumulative bucket counts by upper bound (seconds, ascending, the last `+Inf`).
@@ -105,7 +107,7 @@ fn split_url(url: &str) -> anyhow::Result<(&str, &str)> {
         None => (rest, "/"),
     };
     let host = authority.rsplit_once(':').map_or(authority, |(h, _)| h);
-    if !crate::load::is_loopback_host(host) {
+    if !super::is_loopback_host(host) {
         bail!("metrics are read from a loopback server only (got host {host:?})");
     }
     Ok((authority, path))
@@ -125,30 +127,32 @@ pub async fn fetch(url: &str) -> anyhow::Result<Histogram> {
     Histogram::parse(&body).with_context(|| format!("reading {url}"))
 }
 
-/// One HTTP/1.0 GET (the server closes after the body, so no chunking or keep-alive).
+/// One GET over HTTP/1.1 (hyper's client); the page must be 200 and at most
+/// [`MAX_RESPONSE_BYTES`].
 async fn get(authority: &str, path: &str) -> anyhow::Result<String> {
-    let mut stream = TcpStream::connect(authority)
+    let stream = TcpStream::connect(authority)
         .await
         .with_context(|| format!("connecting to {authority}"))?;
-    let request = format!("GET {path} HTTP/1.0\r\nHost: {authority}\r\n\r\n");
-    stream.write_all(request.as_bytes()).await?;
-    let mut raw = Vec::new();
-    (&mut stream)
-        .take(MAX_RESPONSE_BYTES + 1)
-        .read_to_end(&mut raw)
-        .await?;
-    if raw.len() as u64 > MAX_RESPONSE_BYTES {
-        bail!("the metrics page is over {MAX_RESPONSE_BYTES} bytes");
+    let (mut sender, conn) = hyper::client::conn::http1::handshake(TokioIo::new(stream))
+        .await
+        .context("HTTP handshake")?;
+    // The connection is driven beside the request; it ends when the response has been read.
+    tokio::spawn(async move {
+        let _ = conn.await;
+    });
+    let request = hyper::Request::get(path)
+        .header(hyper::header::HOST, authority)
+        .body(Empty::<Bytes>::new())?;
+    let response = sender.send_request(request).await?;
+    if response.status() != hyper::StatusCode::OK {
+        bail!("metrics request answered {}", response.status());
     }
-    let text = String::from_utf8(raw).context("the metrics page is not UTF-8")?;
-    let (head, body) = text
-        .split_once("\r\n\r\n")
-        .context("truncated HTTP response")?;
-    let status = head.lines().next().unwrap_or("");
-    if status.split_whitespace().nth(1) != Some("200") {
-        bail!("metrics request answered {status:?}");
-    }
-    Ok(body.to_owned())
+    let body = Limited::new(response.into_body(), MAX_RESPONSE_BYTES)
+        .collect()
+        .await
+        .map_err(|e| anyhow::anyhow!("reading the metrics page: {e}"))?
+        .to_bytes();
+    String::from_utf8(body.to_vec()).context("the metrics page is not UTF-8")
 }
 
 #[cfg(test)]
