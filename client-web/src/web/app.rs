@@ -26,6 +26,7 @@ use crate::params::{PageMode, PageParams};
 use crate::report::{PageReport, VIEW_BACKGROUND_RGB};
 use cas_client::live::Status;
 use cas_client::render::sync::sync_store;
+use cas_client::ui::frame_clock::FrameClock;
 
 pub struct WebApp {
     pub params: PageParams,
@@ -50,12 +51,10 @@ pub struct WebApp {
     was_settled: bool,
     pub report: PageReport,
     pub store_errors: usize,
-    pub frame_ms: f64,
+    pub clock: FrameClock,
     /// Bytes received per second, over the last second or so.
     pub bytes_per_s: f64,
     rate_mark: (f64, u64),
-    last_frame_ms: f64,
-    ui_frames: u64,
     app_ready_ms: f64,
     first_frame_ms: Option<f64>,
     status_shown: String,
@@ -93,11 +92,9 @@ impl WebApp {
             was_settled: false,
             report: PageReport::default(),
             store_errors: 0,
-            frame_ms: 0.0,
+            clock: FrameClock::default(),
             bytes_per_s: 0.0,
             rate_mark: (dom::now_ms(), 0),
-            last_frame_ms: dom::now_ms(),
-            ui_frames: 0,
             app_ready_ms: dom::now_ms(),
             first_frame_ms: None,
             status_shown: String::new(),
@@ -160,9 +157,7 @@ impl WebApp {
     /// Fits the camera to the open model again, keeping its up axis.
     pub fn refit(&mut self) {
         if let Some(info) = self.net.stream().session().map(|s| s.info().clone()) {
-            let q = &info.codec.quant;
-            let up = self.orbit.up;
-            self.orbit = OrbitCamera::fit(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max), up);
+            self.orbit = OrbitCamera::fit_model(&info, self.orbit.up);
         }
     }
 
@@ -172,14 +167,12 @@ impl WebApp {
     }
 
     fn on_model_opened(&mut self, info: &cas_protocol::msg::ModelInfo) {
-        let q = &info.codec.quant;
-        let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
         let up = match self.params.z_up {
             Some(true) => UpAxis::Z,
             Some(false) => UpAxis::Y,
             None => UpAxis::for_model(info),
         };
-        self.orbit = OrbitCamera::fit(lo, hi, up);
+        self.orbit = OrbitCamera::fit_model(info, up);
         self.model_frame = Some(ModelFrame::of(info));
         if info.codec.kind != cas_protocol::quant::ModelKind::Differential {
             self.dp = None;
@@ -271,8 +264,8 @@ impl WebApp {
         r.first_image_ms = self.first_image_ms;
         r.converged_ms = self.converged_ms;
         r.camera = camera;
-        r.ui_frames = self.ui_frames;
-        r.frame_ms = self.frame_ms;
+        r.ui_frames = self.clock.frames;
+        r.frame_ms = self.clock.frame_ms;
         r.app_ready_ms = Some(self.app_ready_ms);
         r.first_update_ms = s.first_update_ms;
         r.first_frame_ms = self.first_frame_ms;
@@ -362,14 +355,7 @@ impl WebApp {
 impl eframe::App for WebApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let now_ms = dom::now_ms();
-        let dt = now_ms - self.last_frame_ms;
-        self.frame_ms = if self.frame_ms == 0.0 {
-            dt
-        } else {
-            0.9 * self.frame_ms + 0.1 * dt
-        };
-        self.last_frame_ms = now_ms;
-        self.ui_frames += 1;
+        self.clock.tick(now_ms);
         let (mark_ms, mark_bytes) = self.rate_mark;
         if now_ms - mark_ms >= 1000.0 {
             let bytes = self.net.stream().bytes_in();

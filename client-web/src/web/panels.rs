@@ -119,7 +119,7 @@ fn stats_view(app: &WebApp) -> StatsView {
         extra.push(format!("converged {ms:.0} ms"));
     }
     StatsView {
-        frame_ms: app.frame_ms,
+        frame_ms: app.clock.frame_ms,
         drawn: Drawn::Count {
             label,
             count: r.points_drawn,

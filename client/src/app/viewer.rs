@@ -21,6 +21,7 @@ use crate::render::dp::{DpFrameStats, DpRenderSettings, DpRenderer};
 use crate::render::orbit::{OrbitCamera, UpAxis};
 use crate::render::sync::{sync_dps, sync_store};
 use crate::render::{FrameStats, RenderSettings, Renderer};
+use crate::ui::frame_clock::FrameClock;
 use crate::ui::input::{self, ViewInput};
 use crate::ui::settings::StreamingSettings;
 
@@ -87,7 +88,7 @@ pub struct Viewer {
     /// The user's MSAA choice (1 or 4); applied by [`Viewer::apply_msaa`].
     pub msaa_wanted: u32,
     pub stats: LiveStats,
-    last_frame: Instant,
+    clock: FrameClock,
     drag_start: Option<egui::Pos2>,
     started: Instant,
     pub screenshot_requested: bool,
@@ -150,7 +151,7 @@ impl Viewer {
             msaa_available,
             msaa_wanted: if msaa_available { 4 } else { 1 },
             stats: LiveStats::default(),
-            last_frame: Instant::now(),
+            clock: FrameClock::default(),
             drag_start: None,
             started: Instant::now(),
             screenshot_requested: false,
@@ -192,9 +193,7 @@ impl Viewer {
     /// Fits the camera to the open model's bounding box, `up` as given.
     fn fit_with(&mut self, up: UpAxis) {
         if let Some(info) = self.ctl.client().and_then(ViewerStream::info) {
-            let q = &info.codec.quant;
-            let (lo, hi) = (Vec3::from(q.bbox_min), Vec3::from(q.bbox_max));
-            self.orbit = OrbitCamera::fit(lo, hi, up);
+            self.orbit = OrbitCamera::fit_model(info, up);
             self.ctl.camera_dirty = true;
         }
     }
@@ -378,14 +377,8 @@ impl Viewer {
 impl eframe::App for Viewer {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.poll_pending();
-        let now = Instant::now();
-        let dt = now.duration_since(self.last_frame).as_secs_f64() * 1e3;
-        self.stats.frame_ms = if self.stats.frame_ms == 0.0 {
-            dt
-        } else {
-            0.9 * self.stats.frame_ms + 0.1 * dt
-        };
-        self.last_frame = now;
+        self.clock.tick(self.started.elapsed().as_secs_f64() * 1e3);
+        self.stats.frame_ms = self.clock.frame_ms;
         panels::top_bar(self, ui);
         panels::side_panel(self, ui);
         egui::CentralPanel::no_frame().show(ui, |ui| self.view_panel(ui));

@@ -65,6 +65,12 @@ const MAX_PITCH: f32 = 89.0 * std::f32::consts::PI / 180.0;
 
 impl OrbitCamera {
     /// The whole box in view from the front, a little above.
+    /// [`OrbitCamera::fit`] to an opened model's bounding box.
+    pub fn fit_model(info: &cas_protocol::msg::ModelInfo, up: UpAxis) -> Self {
+        let q = &info.codec.quant;
+        Self::fit(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max), up)
+    }
+
     pub fn fit(bbox_min: Vec3, bbox_max: Vec3, up: UpAxis) -> Self {
         let radius = (0.5 * (bbox_max - bbox_min).length()).max(1e-6);
         let fov_y_rad = std::f32::consts::FRAC_PI_4;

@@ -177,8 +177,7 @@ impl Drop for RenderServer {
 
 /// The fitted camera of a model.
 pub fn fitted_camera(info: &ModelInfo, up: UpAxis) -> Camera {
-    let q = &info.codec.quant;
-    OrbitCamera::fit(Vec3::from(q.bbox_min), Vec3::from(q.bbox_max), up).camera()
+    OrbitCamera::fit_model(info, up).camera()
 }
 
 /// A client whose cut has converged for `camera`.
