@@ -14,7 +14,7 @@ use cas_client::render::orbit::{OrbitCamera, UpAxis};
 use cas_client::ui::input;
 use cas_client::ui::settings::StreamingSettings;
 use cas_protocol::msg::{Camera, ViewMode};
-use egui::{Color32, Rect, Sense};
+use egui::Color32;
 use glam::Vec3;
 
 use super::dom;
@@ -27,6 +27,7 @@ use crate::report::{PageReport, VIEW_BACKGROUND_RGB};
 use cas_client::live::Status;
 use cas_client::render::sync::sync_store;
 use cas_client::ui::frame_clock::FrameClock;
+use cas_client::ui::view_area::ViewArea;
 
 pub struct WebApp {
     pub params: PageParams,
@@ -273,29 +274,21 @@ impl WebApp {
     }
 
     fn view_panel(&mut self, ui: &mut egui::Ui, now_ms: f64) {
-        let size = ui.available_size();
-        let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
-        let ppp = ui.ctx().pixels_per_point();
-        let viewport_px = [
-            (rect.width() * ppp).round().max(1.0) as u32,
-            (rect.height() * ppp).round().max(1.0) as u32,
-        ];
+        let area = ViewArea::allocate(ui);
+        let viewport_px = area.viewport_px;
         if self.path().is_none() {
             // The desktop viewer's controls: orbit, pan, zoom, WASD fly, F fit, ctrl-drag window.
-            let input = input::apply(ui, &response, &mut self.orbit, &mut self.drag_start);
+            let input = input::apply(ui, &area.response, &mut self.orbit, &mut self.drag_start);
             if input.fit_requested {
                 self.refit();
             }
             if let Some(w) = input.window_px {
-                self.window_px = Some(w.map(|v| (v as f32 * ppp) as u32));
+                self.window_px = Some(area.window_px(w));
                 self.streaming.on_demand = true;
                 self.last_sent = None;
             }
         }
         self.drive_views(now_ms, viewport_px);
-        let [r, g, b] = VIEW_BACKGROUND_RGB;
-        ui.painter()
-            .rect_filled(rect, 0.0, Color32::from_rgb(r, g, b));
         let camera = self.camera();
         // Nothing to draw before the first nodes: skip the (software) clear of the frame.
         let drawn_nodes = match &self.dp {
@@ -315,18 +308,12 @@ impl WebApp {
         } else {
             None
         };
-        if let Some(id) = texture {
-            let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-            ui.painter().image(id, rect, uv, Color32::WHITE);
-            if self.first_image_ms.is_none() && drawn_nodes > 0 {
-                self.first_image_ms = Some(now_ms);
-            }
+        if texture.is_some() && self.first_image_ms.is_none() && drawn_nodes > 0 {
+            self.first_image_ms = Some(now_ms);
         }
-        if let (Some(start), Some(now)) = (self.drag_start, response.interact_pointer_pos()) {
-            let r = Rect::from_two_pos(start, now);
-            ui.painter()
-                .rect_stroke(r, 0.0, (1.0, Color32::YELLOW), egui::StrokeKind::Inside);
-        }
+        let [r, g, b] = VIEW_BACKGROUND_RGB;
+        area.show(ui, texture, Color32::from_rgb(r, g, b), self.drag_start);
+        let rect = area.rect;
         self.report.viewport_px = viewport_px;
         self.report.view_rect_css = [rect.min.x, rect.min.y, rect.width(), rect.height()];
     }

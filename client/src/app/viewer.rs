@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::Instant;
 
 use cas_protocol::msg::ViewMode;
-use egui::{Color32, Rect, Sense, TextureId};
+use egui::{Color32, TextureId};
 use glam::Vec3;
 
 use super::controller::ViewerStream;
@@ -24,6 +24,7 @@ use crate::render::{FrameStats, RenderSettings, Renderer};
 use crate::ui::frame_clock::FrameClock;
 use crate::ui::input::{self, ViewInput};
 use crate::ui::settings::StreamingSettings;
+use crate::ui::view_area::ViewArea;
 
 pub use super::controller::VIEWS_PER_SECOND;
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -331,46 +332,25 @@ impl Viewer {
     }
 
     fn view_panel(&mut self, ui: &mut egui::Ui) {
-        let size = ui.available_size();
-        let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
-        let ppp = ui.ctx().pixels_per_point();
-        let viewport_px = [
-            (rect.width() * ppp).max(1.0) as u32,
-            (rect.height() * ppp).max(1.0) as u32,
-        ];
+        let area = ViewArea::allocate(ui);
         let ViewInput {
             camera_moved,
             fit_requested,
             window_px,
-        } = input::apply(ui, &response, &mut self.orbit, &mut self.drag_start);
+        } = input::apply(ui, &area.response, &mut self.orbit, &mut self.drag_start);
         if fit_requested {
             self.fit();
         }
         if let Some(w) = window_px {
-            let s = ppp;
-            self.window_px = Some([
-                (w[0] as f32 * s) as u32,
-                (w[1] as f32 * s) as u32,
-                (w[2] as f32 * s) as u32,
-                (w[3] as f32 * s) as u32,
-            ]);
+            self.window_px = Some(area.window_px(w));
             self.streaming.on_demand = true;
             self.ctl.camera_dirty = true;
         }
         self.ctl.camera_dirty |= camera_moved;
         self.apply_msaa();
-        self.pump_stream(viewport_px);
-        if let Some(id) = self.draw(viewport_px) {
-            let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-            ui.painter().image(id, rect, uv, Color32::WHITE);
-        } else {
-            ui.painter().rect_filled(rect, 0.0, Color32::from_gray(20));
-        }
-        if let (Some(start), Some(now)) = (self.drag_start, response.interact_pointer_pos()) {
-            let r = Rect::from_two_pos(start, now);
-            ui.painter()
-                .rect_stroke(r, 0.0, (1.0, Color32::YELLOW), egui::StrokeKind::Inside);
-        }
+        self.pump_stream(area.viewport_px);
+        let image = self.draw(area.viewport_px);
+        area.show(ui, image, Color32::from_gray(20), self.drag_start);
     }
 }
 
