@@ -42,6 +42,9 @@ pub struct ServeArgs {
     /// Seconds without a message before a session is closed.
     #[arg(long, default_value_t = Limits::default().idle_timeout.as_secs())]
     pub idle_timeout_s: u64,
+    /// Seconds a new connection has to send its stream header and Hello.
+    #[arg(long, default_value_t = Limits::default().handshake_timeout.as_secs())]
+    pub handshake_timeout_s: u64,
     /// Seconds a TCP frame may stay half-sent.
     #[arg(long, default_value_t = Limits::default().frame_timeout.as_secs())]
     pub frame_timeout_s: u64,
@@ -66,6 +69,7 @@ impl ServeArgs {
             max_clients: self.max_clients,
             max_frame_bytes: self.max_frame_bytes.max(1),
             idle_timeout: Duration::from_secs(self.idle_timeout_s.max(1)),
+            handshake_timeout: Duration::from_secs(self.handshake_timeout_s.max(1)),
             frame_timeout: Duration::from_secs(self.frame_timeout_s.max(1)),
             session_memory_bytes: self.session_memory_mib.saturating_mul(1 << 20),
             views_per_sec: self.views_per_sec,
@@ -81,8 +85,8 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     let mut models = Vec::with_capacity(args.models.len());
     for path in &args.models {
-        let entry =
-            ModelEntry::load(path).with_context(|| format!("loading {}", path.display()))?;
+        // Every LoadError names the archive's path.
+        let entry = ModelEntry::load(path)?;
         tracing::info!(
             model = %entry.info.name,
             nodes = entry.info.nodes,

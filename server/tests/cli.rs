@@ -133,6 +133,18 @@ fn bad_arguments_are_errors_not_panics() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
     assert!(!out_path.exists());
+    // `serve` names a bad archive once, not once per layer of the error.
+    for bad in [&missing, &not_archive] {
+        let path = bad.to_str().unwrap();
+        let out = bin()
+            .env("RUST_BACKTRACE", "0")
+            .args(["serve", path, "--no-http", "--tcp", "127.0.0.1:0"])
+            .output()
+            .unwrap();
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(err.matches(path).count(), 1, "{err}");
+    }
 }
 
 #[test]

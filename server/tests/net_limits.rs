@@ -99,6 +99,8 @@ async fn clients_over_the_limit_get_too_many_clients() {
     third.hello().await;
     for kind in BOTH {
         let mut refused = Client::connect(&server, kind).await;
+        // A place is taken at Hello, so the refusal answers it.
+        refused.send(&ClientMsg::hello("refused")).await;
         refused.expect_error(ErrorCode::TooManyClients).await;
         refused.expect_closed().await;
     }
@@ -106,6 +108,43 @@ async fn clients_over_the_limit_get_too_many_clients() {
     server.wait_sessions(2).await;
     let mut again = Client::ws(server.http).await;
     again.hello().await;
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
+/// Sockets that connect and then say nothing (or only the stream header) hold no place under
+/// `max_clients` and are dropped at the handshake deadline, so they cannot lock real clients
+/// out.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silent_sockets_hold_no_place_and_are_dropped_at_the_handshake_deadline() {
+    let limits = cas_server::net::Limits {
+        max_clients: 3,
+        handshake_timeout: Duration::from_millis(400),
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    let mut silent = Vec::new();
+    for _ in 0..8 {
+        silent.push(Client::tcp_raw(server.tcp).await);
+        silent.push(Client::ws_raw(server.http).await);
+        silent.push(Client::connect(&server, Kind::Tcp).await);
+        silent.push(Client::connect(&server, Kind::Ws).await);
+    }
+    // The third place is free for a real client while 32 silent ones wait.
+    let mut third = Client::tcp(server.tcp).await;
+    third.hello().await;
+    third.ping(1).await;
+    let started = Instant::now();
+    for mut s in silent {
+        s.expect_closed().await;
+    }
+    let waited = started.elapsed();
+    assert!(
+        waited < Duration::from_secs(5),
+        "silent sockets were held {waited:?}"
+    );
+    third.ping(2).await;
     healthy.finish().await;
     server.shutdown().await;
 }

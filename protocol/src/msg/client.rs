@@ -89,6 +89,8 @@ pub enum ViewError {
     NonFinite,
     #[error("camera eye equals its target")]
     EyeAtTarget,
+    #[error("camera eye and target are too far apart (their distance overflows f32)")]
+    TooFar,
     #[error("camera up vector is zero or parallel to the view direction")]
     UpParallel,
     #[error("field of view must lie in (0, pi)")]
@@ -119,7 +121,10 @@ impl View {
         let dir = glam::Vec3::from(c.target) - eye;
         let up = glam::Vec3::from(c.up);
         let dir_len = dir.length();
-        if !dir_len.is_finite() || dir_len <= 0.0 {
+        if !dir_len.is_finite() {
+            return Err(ViewError::TooFar);
+        }
+        if dir_len <= 0.0 {
             return Err(ViewError::EyeAtTarget);
         }
         let up_len = up.length();
@@ -195,6 +200,8 @@ mod tests {
             (|v| v.camera.eye[0] = f32::NAN, ViewError::NonFinite),
             (|v| v.camera.far = f32::INFINITY, ViewError::NonFinite),
             (|v| v.camera.eye = v.camera.target, ViewError::EyeAtTarget),
+            (|v| v.camera.eye = [1e30, 0.0, 0.0], ViewError::TooFar),
+            (|v| v.camera.eye = [3e38, 0.0, 0.0], ViewError::TooFar),
             (|v| v.camera.up = [0.0, 0.0, 5.0], ViewError::UpParallel),
             (|v| v.camera.up = [0.0; 3], ViewError::UpParallel),
             (|v| v.camera.fov_y_rad = 0.0, ViewError::BadFov),

@@ -8,10 +8,11 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum ArchiveError {
-    #[error("{path}: {source}")]
+    /// The I/O error's text is in the message, not chained as a source: said once.
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: not a .cas archive (first bytes {found:02x?}, expected {expected:02x?})")]
     BadMagic {
@@ -63,10 +64,10 @@ pub enum ArchiveError {
 }
 
 impl ArchiveError {
-    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: &std::path::Path, error: std::io::Error) -> Self {
         Self::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         }
     }
 

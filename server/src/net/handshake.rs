@@ -21,9 +21,9 @@ pub(super) async fn exchange_headers<T: Transport>(
     peer: SocketAddr,
     transport_name: &'static str,
 ) -> bool {
-    let received = match timeout(state.limits.idle_timeout, transport.recv_header()).await {
+    let received = match timeout(state.limits.handshake_timeout, transport.recv_header()).await {
         Err(_) => {
-            tracing::debug!(%peer, transport_name, "no stream header within the idle timeout");
+            tracing::debug!(%peer, transport_name, "no stream header within the handshake timeout");
             return false;
         }
         Ok(Ok(None)) => return false,

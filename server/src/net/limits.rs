@@ -18,6 +18,9 @@ pub struct Limits {
     pub frame_timeout: Duration,
     /// No complete message for this long closes the session (clients Ping to stay).
     pub idle_timeout: Duration,
+    /// The stream header and Hello must arrive within this long of the connection; only a
+    /// greeted client counts against `max_clients`, so silent sockets cannot lock others out.
+    pub handshake_timeout: Duration,
     /// Writing one message may take this long before the peer counts as gone.
     pub write_timeout: Duration,
     /// Cap on the session's cut mirror (`CutMirror::memory_bytes`).
@@ -42,6 +45,7 @@ impl Default for Limits {
             max_frame_bytes: 8 << 20,
             frame_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(300),
+            handshake_timeout: Duration::from_secs(10),
             write_timeout: Duration::from_secs(30),
             session_memory_bytes: 256 << 20,
             views_per_sec: 30.0,

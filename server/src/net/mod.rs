@@ -57,11 +57,12 @@ impl ModelEntry {
             .filter(|s| !s.is_empty())
             .ok_or_else(|| LoadError::BadName(path.to_path_buf()))?
             .to_owned();
-        let archive = Archive::open(path).map_err(|source| LoadError::Archive {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let served = ServedModel::from_archive(&name, &archive)?;
+        let archive = Archive::open(path)?;
+        let served =
+            ServedModel::from_archive(&name, &archive).map_err(|error| LoadError::Model {
+                path: path.to_path_buf(),
+                error,
+            })?;
         Ok(Self::new(served))
     }
 }
@@ -71,10 +72,11 @@ impl ModelEntry {
 pub enum LoadError {
     #[error("{0}: cannot name a model after this file")]
     BadName(PathBuf),
-    #[error("{path}: {source}")]
-    Archive { path: PathBuf, source: ArchiveError },
+    /// The archive's errors name its path already.
     #[error(transparent)]
-    Model(#[from] ModelError),
+    Archive(#[from] ArchiveError),
+    #[error("{path}: {error}")]
+    Model { path: PathBuf, error: ModelError },
     #[error("two models are named {0:?}")]
     DuplicateName(String),
     #[error("no models to serve")]

@@ -10,7 +10,7 @@ use cas_protocol::msg::{
     ClientMsg, ErrorCode, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View, encode_server,
     encode_update_packed,
 };
-use tokio::sync::watch;
+use tokio::sync::{OwnedSemaphorePermit, watch};
 use tokio::time::{Instant, sleep_until, timeout_at};
 
 use super::limits::TokenBucket;
@@ -42,6 +42,8 @@ struct Session<T> {
     message_bucket: TokenBucket,
     /// The newest View not yet refined (rate limit); older ones are dropped on arrival.
     pending_view: Option<View>,
+    /// A place under `max_clients`, taken at Hello and held until the session ends.
+    permit: Option<OwnedSemaphorePermit>,
 }
 
 /// Runs one client connection to its end. `transport_name` only labels logs.
@@ -56,16 +58,6 @@ pub(crate) async fn serve_connection<T: Transport>(
         transport.close().await;
         return;
     }
-    let Some(permit) = state.try_admit() else {
-        tracing::info!(%peer, transport_name, "refused: too many clients");
-        state.metrics.error(ErrorCode::TooManyClients);
-        let refusal = error_msg(ErrorCode::TooManyClients, "server is at its client limit");
-        if let Ok(bytes) = transport.send(&refusal).await {
-            state.metrics.add_sent(bytes);
-        }
-        transport.close().await;
-        return;
-    };
     let _gauge = state.metrics.session_started();
     tracing::debug!(%peer, transport_name, "session started");
     let limits = &state.limits;
@@ -79,10 +71,11 @@ pub(crate) async fn serve_connection<T: Transport>(
         packed_updates: false,
         open: None,
         pending_view: None,
+        permit: None,
     };
     session.run(shutdown).await;
     session.transport.close().await;
-    drop(permit);
+    drop(session.permit.take());
     tracing::debug!(%peer, transport_name, "session ended");
 }
 
@@ -97,6 +90,7 @@ impl<T: Transport> Session<T> {
     async fn run(&mut self, mut shutdown: watch::Receiver<bool>) {
         let idle_timeout = self.state.limits.idle_timeout;
         let mut idle_deadline = Instant::now() + idle_timeout;
+        let handshake_deadline = Instant::now() + self.state.limits.handshake_timeout;
         loop {
             let now = Instant::now();
             let view_due = match self.pending_view {
@@ -120,7 +114,14 @@ impl<T: Transport> Session<T> {
                         }
                     }
                 }
-                received = timeout_at(idle_deadline, self.transport.recv()) => match received {
+                received = timeout_at(
+                    if self.greeted { idle_deadline } else { idle_deadline.min(handshake_deadline) },
+                    self.transport.recv(),
+                ) => match received {
+                    Err(_) if !self.greeted => {
+                        tracing::debug!(peer = %self.peer, "no Hello within the handshake timeout");
+                        Flow::Close
+                    }
                     Err(_) => {
                         tracing::debug!(peer = %self.peer, "idle timeout");
                         let _ = self.send(&ServerMsg::Bye).await;
@@ -233,6 +234,17 @@ impl<T: Transport> Session<T> {
                         format!("server speaks version {PROTOCOL_VERSION}, client {version}");
                     return self.fail(ErrorCode::BadVersion, text, true).await;
                 }
+                let Some(permit) = self.state.try_admit() else {
+                    tracing::info!(peer = %self.peer, client_name, "refused: too many clients");
+                    return self
+                        .fail(
+                            ErrorCode::TooManyClients,
+                            "server is at its client limit",
+                            true,
+                        )
+                        .await;
+                };
+                self.permit = Some(permit);
                 tracing::debug!(peer = %self.peer, client_name, "hello");
                 self.greeted = true;
                 self.packed_updates = packed_updates && self.state.packed_updates;
