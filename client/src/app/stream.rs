@@ -181,8 +181,10 @@ impl StreamClient {
         done: impl Fn(&LiveStream<LinkTransport>) -> bool,
     ) -> Result<(), StreamError> {
         let deadline = Instant::now() + timeout;
+        // The first step opens the link without waiting.
+        let mut wait = Duration::ZERO;
         loop {
-            self.step(Duration::ZERO)?;
+            self.step(wait)?;
             if done(&self.stream) {
                 return Ok(());
             }
@@ -190,10 +192,7 @@ impl StreamClient {
             if left.is_zero() {
                 return Err(self.timeout(what));
             }
-            self.step(left.min(POLL))?;
-            if done(&self.stream) {
-                return Ok(());
-            }
+            wait = left.min(POLL);
         }
     }
 

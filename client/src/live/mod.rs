@@ -20,97 +20,26 @@ pub use async_transport::AsyncTransport;
 #[cfg(not(target_arch = "wasm32"))]
 pub use link_transport::LinkTransport;
 
+mod resent;
+mod status;
+mod transport;
+
 use std::collections::HashSet;
 
 use cas_protocol::NodeId;
-use cas_protocol::msg::DeltaOp;
+
+pub use status::{Answer, Status, StreamTotals};
+pub use transport::{LinkPhase, Transport};
 
 use crate::session::{ClientSession, SessionError};
 use cas_protocol::msg::{
     Camera, ClientMsg, ErrorCode, ModelInfo, ModelSummary, ServerMsg, Update, View, ViewMode,
 };
 use cas_protocol::quant::ModelKind;
-
-/// What a transport's socket is doing.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum LinkPhase {
-    Connecting,
-    Open,
-    Closed(String),
-}
-
-/// A message link that never blocks.
-pub trait Transport {
-    fn phase(&self) -> LinkPhase;
-    fn send(&mut self, msg: &ClientMsg) -> Result<(), String>;
-    fn try_recv(&mut self) -> Option<Result<ServerMsg, String>>;
-    fn bytes_in(&self) -> u64;
-    fn bytes_out(&self) -> u64;
-    /// Waits up to `timeout` for something to receive (headless drivers); a link that
-    /// cannot wait (the browser's) returns at once.
-    fn wait(&mut self, _timeout: std::time::Duration) {}
-}
+use resent::{held_ids, resent_bytes};
 
 /// At most this many Views a second, for every front end.
 pub const VIEWS_PER_SECOND: f64 = 10.0;
-
-/// Where the stream is, as the page shows it.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Status {
-    Connecting,
-    Handshake,
-    /// Greeted, no model asked for yet (a front end that lets the user pick).
-    Connected,
-    Opening,
-    Resuming,
-    Streaming,
-    Reconnecting {
-        attempt: u32,
-    },
-    Failed(String),
-}
-
-impl Status {
-    pub fn label(&self) -> String {
-        match self {
-            Status::Connecting => "connecting".into(),
-            Status::Handshake => "handshake".into(),
-            Status::Connected => "connected".into(),
-            Status::Opening => "opening model".into(),
-            Status::Resuming => "resuming".into(),
-            Status::Streaming => "streaming".into(),
-            Status::Reconnecting { attempt } => format!("reconnecting (attempt {attempt})"),
-            Status::Failed(why) => format!("failed: {why}"),
-        }
-    }
-}
-
-/// Totals over every connection of the page.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct StreamTotals {
-    pub updates: u64,
-    pub splits: u64,
-    pub merges: u64,
-    /// Node record bytes received.
-    pub payload_bytes: u64,
-    pub connections: u32,
-    /// Lost links after which the stream streamed again: resumed, or (a refused Resume, a
-    /// model rebuilt under its name) opened afresh.
-    pub resumes: u32,
-    /// Ops applied (Root, Split, Merge).
-    pub ops: u64,
-    /// Node payload received again for nodes held when the link was lost: only a fresh
-    /// reopen (a refused Resume, a model rebuilt under its name) sends any.
-    pub resent_payload_bytes: u64,
-}
-
-/// The answer to the newest View answered so far.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Answer {
-    pub view_seq: u32,
-    pub converged: bool,
-    pub ops: usize,
-}
 
 /// Retry delays grow from this, doubling, up to [`RETRY_MAX_MS`].
 pub const RETRY_FIRST_MS: f64 = 250.0;
@@ -265,7 +194,8 @@ impl<T: Transport> LiveStream<T> {
     }
 
     /// Waits up to `timeout` for the link (or until the next retry is due); for headless
-    /// drivers, which then [`LiveStream::tick`].
+    /// drivers, which then [`LiveStream::tick`]. Native only: a page cannot block.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn wait(&mut self, timeout: std::time::Duration, now_ms: f64) {
         match self.transport.as_mut() {
             Some(t) => t.wait(timeout),
@@ -621,42 +551,6 @@ impl<T: Transport> LiveStream<T> {
             _ => self.last_error = Some(text),
         }
     }
-}
-
-/// The cut and every ancestor of it: what a client holds.
-fn held_ids(session: &ClientSession) -> HashSet<NodeId> {
-    let mut held = HashSet::new();
-    for (id, _) in session.cut() {
-        let mut node = Some(id);
-        while let Some(n) = node {
-            if !held.insert(n) {
-                break;
-            }
-            node = n.parent();
-        }
-    }
-    held
-}
-
-/// Payload bytes of `update` for nodes in `held`.
-fn resent_bytes(held: &HashSet<NodeId>, update: &Update) -> u64 {
-    let mut bytes = 0;
-    for op in &update.ops {
-        match op {
-            DeltaOp::Root { record } if held.contains(&NodeId::ROOT) => {
-                bytes += record.len() as u64;
-            }
-            DeltaOp::Split { node, children }
-                if node
-                    .children()
-                    .is_some_and(|c| c.iter().all(|c| held.contains(c))) =>
-            {
-                bytes += children.len() as u64;
-            }
-            _ => {}
-        }
-    }
-    bytes
 }
 
 #[cfg(test)]
