@@ -13,4 +13,5 @@ pub mod path;
 pub mod points;
 pub mod qsplat;
 pub mod report;
+pub mod shadow;
 pub mod sweep;

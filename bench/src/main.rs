@@ -43,6 +43,8 @@ enum Command {
     /// peer encoder.
     ExportPoints(ExportArgs),
     Load(cas_bench::load::LoadArgs),
+    /// Statistical-point shadows against the mesh ray cast with exact shadow rays, per pixel.
+    Shadows(cas_bench::shadow::ShadowArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -110,6 +112,34 @@ fn main() -> anyhow::Result<()> {
             if let Some(path) = &args.csv {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 cas_bench::curve::write_csv(&points, &mut file)?;
+            }
+            Ok(())
+        }
+        Command::Shadows(args) => {
+            let c = cas_bench::shadow::run_shadows(&args)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&c)?);
+            } else {
+                println!(
+                    "{}: {}x{}, {} covered px, {} leaves; shadowed: truth {:.1} %, ours {:.1} %; hard agreement {:.2} % (one value per leaf at best {:.2} %; unquantized {}); {:.2} s{}",
+                    c.model,
+                    c.size[0],
+                    c.size[1],
+                    c.covered_px,
+                    c.queries,
+                    100.0 * c.truth_shadowed,
+                    100.0 * c.ours_shadowed,
+                    100.0 * c.hard_agreement,
+                    100.0 * c.hard_agreement_leaf_bound,
+                    c.hard_agreement_unquantized
+                        .map_or("n/a".into(), |a| format!("{:.2} %", 100.0 * a)),
+                    c.hard_seconds,
+                    c.soft_mean_abs_difference.map_or(String::new(), |d| format!(
+                        "; soft mean |difference| {d:.4} (one value per leaf at best {:.4}; {:.2} s)",
+                        c.soft_leaf_bound.unwrap_or(0.0),
+                        c.soft_seconds.unwrap_or(0.0)
+                    )),
+                );
             }
             Ok(())
         }

@@ -12,4 +12,5 @@ pub mod import;
 pub mod net;
 pub mod normals;
 pub mod serve;
+pub mod shadow;
 pub mod sp;

@@ -34,6 +34,8 @@ enum Command {
     Inspect(InspectArgs),
     /// Measure an archive against its input (PSNR at a cut, bits per vertex).
     Eval(EvalArgs),
+    /// Hierarchical hard and soft shadows of an archive from a light (Table 7.1's figures).
+    Shadows(cas_server::cli::shadows::ShadowsArgs),
     /// Stream archives to TCP/WebSocket clients and serve the web client over HTTP.
     Serve(cas_server::serve::ServeArgs),
 }
@@ -97,6 +99,11 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(args) => {
             let text = cas_server::cli::eval::run(args, &Bars::new())
                 .with_context(|| format!("evaluating {}", args.archive.display()))?;
+            print(&text)
+        }
+        Command::Shadows(args) => {
+            let text = cas_server::cli::shadows::run(args)
+                .with_context(|| format!("shadows of {}", args.archive.display()))?;
             print(&text)
         }
         Command::Serve(args) => {

@@ -7,3 +7,4 @@ pub mod build_dp;
 pub mod eval;
 pub mod inspect;
 pub mod progress;
+pub mod shadows;
