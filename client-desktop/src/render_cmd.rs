@@ -9,12 +9,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use cas_client::app::stream::StreamClient;
+use cas_client::render::SoftwareRenderer;
 use cas_client::render::headless::{Backend, HeadlessRenderer};
 use cas_client::render::orbit::{OrbitCamera, UpAxis};
+use cas_client::render::software::shadowed_fraction;
 use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderMode, RenderSettings, Sampling};
 use cas_client::session::ClientSession;
-use cas_protocol::msg::Camera;
+use cas_protocol::msg::{Camera, LightRequest, LightSource, ShadowKind};
 use clap::{Args, ValueEnum};
 use glam::Vec3;
 use serde::Serialize;
@@ -26,6 +28,13 @@ pub enum BackendArg {
     Gpu,
     Cpu,
     Software,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ShadowsArg {
+    Hard,
+    Soft,
+    Off,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -79,6 +88,40 @@ pub struct RenderArgs {
     /// Differential-point models: the primitive each DP is drawn as (§5.1, §6.1).
     #[arg(long, value_enum, default_value = "differential")]
     pub dp_primitive: DpPrimitiveArg,
+    /// Shadows from a point light at X,Y,Z (model coordinates), with a radius for soft
+    /// shadows; the server computes them (thesis ch. 7).
+    #[arg(long, value_name = "X,Y,Z[,RADIUS]", value_parser = cas_protocol::msg::parse_light_values, allow_hyphen_values = true, conflicts_with = "sun")]
+    pub light: Option<[f32; 4]>,
+    /// Shadows from a directional light toward DX,DY,DZ, with an angular radius in radians
+    /// for soft shadows.
+    #[arg(long, value_name = "DX,DY,DZ[,RADIANS]", value_parser = cas_protocol::msg::parse_light_values, allow_hyphen_values = true)]
+    pub sun: Option<[f32; 4]>,
+    /// Hard or soft shadows from `--light`/`--sun` (default hard when a light is given).
+    #[arg(long, value_enum)]
+    pub shadows: Option<ShadowsArg>,
+}
+
+impl RenderArgs {
+    /// The light asked for, if shadows are on.
+    pub fn light_request(&self) -> anyhow::Result<Option<LightRequest>> {
+        let source = match (self.light, self.sun) {
+            (Some(v), _) => Some(LightSource::from_values(v, false)),
+            (None, Some(v)) => Some(LightSource::from_values(v, true)),
+            (None, None) => None,
+        };
+        let kind = match (self.shadows, source) {
+            (Some(ShadowsArg::Off), _) | (None, None) => return Ok(None),
+            (Some(_), None) => {
+                bail!("--shadows needs --light X,Y,Z[,RADIUS] or --sun DX,DY,DZ[,RADIANS]")
+            }
+            (Some(ShadowsArg::Soft), Some(_)) => ShadowKind::Soft,
+            (Some(ShadowsArg::Hard) | None, Some(_)) => ShadowKind::Hard,
+        };
+        Ok(source.map(|source| LightRequest {
+            source,
+            shadows: kind,
+        }))
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -107,6 +150,10 @@ pub struct RenderReport {
     /// Mean over `--frames` repeated frames (render + read-back), when asked for.
     pub frame_ms: Option<f64>,
     pub covered_pixels: usize,
+    /// With shadows: the share of covered pixels whose light visibility is below ½.
+    pub shadowed_fraction: Option<f64>,
+    /// With shadows: seconds from converged to every cut node's final visibility.
+    pub shadows_s: Option<f64>,
     pub out: PathBuf,
 }
 
@@ -151,14 +198,27 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         Some(s) => parse_camera(s, fitted.scene_radius)?,
         None => fitted.camera(),
     };
+    let light = args.light_request()?;
+    if light.is_some() {
+        client.set_light(light);
+    }
     let started = Instant::now();
-    let views_sent = client.converge(&camera, size, None, Duration::from_secs(args.timeout_s))?;
+    let timeout = Duration::from_secs(args.timeout_s);
+    let views_sent = client.converge(&camera, size, None, timeout)?;
     let converge_s = started.elapsed().as_secs_f64();
+    let shadows_s = match light {
+        Some(_) => {
+            let t = Instant::now();
+            client.wait_shadows(timeout)?;
+            Some(t.elapsed().as_secs_f64())
+        }
+        None => None,
+    };
     let session = client.session().context("no session")?;
     let drawn = if session.is_differential() {
         draw_dp(args, session, &camera, size)?
     } else {
-        draw_points(args, session, &camera, size)?
+        draw_points(args, session, &camera, size, light.map(|l| l.source))?
     };
     Ok(RenderReport {
         model: info.name.clone(),
@@ -184,6 +244,8 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         render_s: drawn.render_s,
         frame_ms: drawn.frame_ms,
         covered_pixels: drawn.covered_pixels,
+        shadowed_fraction: drawn.shadowed_fraction,
+        shadows_s,
         out: args.out.clone(),
     })
 }
@@ -200,6 +262,7 @@ struct Drawn {
     render_s: f64,
     frame_ms: Option<f64>,
     covered_pixels: usize,
+    shadowed_fraction: Option<f64>,
 }
 
 /// Differential points: the DP renderer (or its software rasteriser), image saved.
@@ -230,6 +293,7 @@ fn draw_dp(
         render_s: dp.render_s,
         frame_ms: dp.frame_ms,
         covered_pixels: dp.image.covered_pixels(),
+        shadowed_fraction: None,
     })
 }
 
@@ -239,6 +303,7 @@ fn draw_points(
     session: &ClientSession,
     camera: &Camera,
     size: [u32; 2],
+    light: Option<LightSource>,
 ) -> anyhow::Result<Drawn> {
     let backend = match args.backend {
         BackendArg::Gpu => Backend::Gpu,
@@ -274,6 +339,8 @@ fn draw_points(
         },
         shading: cas_client::render::Shading {
             lit: !args.unlit,
+            // Shadows are for a light fixed to the model: shade from that light.
+            light_dir_model: light.map(|l| Vec3::from(l.direction_from(bbox_centre(session)))),
             ..Default::default()
         },
         ..RenderSettings::default()
@@ -291,7 +358,13 @@ fn draw_points(
     } else {
         None
     };
+    let shadowed_fraction = light.map(|_| {
+        let mut software = SoftwareRenderer::new();
+        sync_store(software.nodes(), session);
+        shadowed_fraction(&software.visibility_image(camera, size, &settings))
+    });
     Ok(Drawn {
+        shadowed_fraction,
         backend: format!("{:?}", args.backend).to_lowercase(),
         device: renderer.describe(),
         nodes_drawn: stats.nodes,
@@ -303,6 +376,14 @@ fn draw_points(
         frame_ms,
         covered_pixels: image.covered_pixels(),
     })
+}
+
+/// The centre of the model's bounding box (model-local): where a point light's direction
+/// for shading is taken from (one direction for the whole model, an approximation for a
+/// light close to it).
+fn bbox_centre(session: &ClientSession) -> [f32; 3] {
+    let q = &session.info().codec.quant;
+    ((Vec3::from(q.bbox_min) + Vec3::from(q.bbox_max)) * 0.5).to_array()
 }
 
 /// Runs the subcommand and prints its report.

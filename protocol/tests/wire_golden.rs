@@ -9,9 +9,9 @@ use cas_protocol::NodeId;
 use cas_protocol::codebook::Codebooks;
 use cas_protocol::codebook::grid::grid_value;
 use cas_protocol::msg::{
-    Camera, ClientMsg, DeltaOp, ErrorCode, ModelInfo, ModelSummary, PROTOCOL_VERSION, RecordLayout,
-    ServerMsg, UpAxisHint, Update, View, ViewMode, decode_client, decode_server, encode_client,
-    encode_server, encode_update_packed,
+    Camera, ClientMsg, DeltaOp, ErrorCode, LightRequest, LightSource, ModelInfo, ModelSummary,
+    PROTOCOL_VERSION, RecordLayout, ServerMsg, ShadowKind, ShadowUpdate, UpAxisHint, Update, View,
+    ViewMode, decode_client, decode_server, encode_client, encode_server, encode_update_packed,
 };
 use cas_protocol::quant::{ModelCodec, ModelKind, QuantParams};
 use cas_protocol::stream_header;
@@ -64,6 +64,26 @@ fn client_cases() -> Vec<(ClientMsg, &'static str)> {
         ),
         (ClientMsg::Ping { nonce: 9 }, GOLDEN_CLIENT[4]),
         (ClientMsg::Bye, GOLDEN_CLIENT[5]),
+        (
+            ClientMsg::SetLight {
+                seq: 3,
+                light: Some(LightRequest {
+                    source: LightSource::Directional {
+                        toward: [0.0, 1.0, 0.5],
+                        angular_radius_rad: 0.25,
+                    },
+                    shadows: ShadowKind::Soft,
+                }),
+            },
+            GOLDEN_CLIENT[6],
+        ),
+        (
+            ClientMsg::SetLight {
+                seq: 4,
+                light: None,
+            },
+            GOLDEN_CLIENT[7],
+        ),
     ]
 }
 
@@ -193,25 +213,37 @@ fn server_cases() -> Vec<(ServerMsg, &'static str)> {
         ),
         (ServerMsg::Pong { nonce: 9 }, GOLDEN_SERVER[5]),
         (ServerMsg::Bye, GOLDEN_SERVER[6]),
+        (
+            ServerMsg::Shadows(ShadowUpdate {
+                light_seq: 3,
+                nodes: vec![NodeId(4), NodeId(5), NodeId(300)],
+                visibility: vec![0, 200, 255],
+                complete: true,
+            }),
+            GOLDEN_SERVER[7],
+        ),
     ]
 }
 
-const GOLDEN_CLIENT: [&str; 6] = [
-    "000406676f6c64656e01",
+const GOLDEN_CLIENT: [&str; 8] = [
+    "000506676f6c64656e01",
     "010562756e6e79",
     "02fb2c01000000000000003f00000040000000000000000000000000000000000000803f000000000000403f0ad7233c00002041fb0004fb0003010000402001fc00000100",
     "030562756e6e7903020401",
     "0409",
     "05",
+    "06030101000000000000803f0000003f0000803e01",
+    "060400",
 ];
-const GOLDEN_SERVER: [&str; 7] = [
-    "00000403636173010562756e6e7900fba71afb6b8c01",
+const GOLDEN_SERVER: [&str; 8] = [
+    "00000503636173010562756e6e7900fba71afb6b8c01",
     "00010562756e6e79000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f0c0163646438ce7802089345000000fba71a0ffb6b8c0101",
     "0001036f6c64000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f1900636464983573a6ddd9333e407cc6968181c19e81a1c10e00000001000100",
     "000204fb2c0103020c01031a1f202122232425262728292a2b3e3f404142434445464748494a01021a9b9c9d9e9fa0a1a2a3a4a5a6a7babbbcbdbebfc0c1c2c3c4c5c628fdefcdab896745230101",
     "000303026e6f",
     "000409",
     "0005",
+    "000603040401a7020300c8ff01",
 ];
 const GOLDEN_PACKED_UPDATE: &str = concat!(
     "01fb77020101a5924d48545114c7dfbbefbdfbfece4c2926317de16d1a6ca0164316ba109c86c926b516d562760d2a11",
@@ -232,14 +264,14 @@ const GOLDEN_PACKED_UPDATE: &str = concat!(
 
 #[test]
 fn protocol_version_matches_the_golden_bytes() {
-    assert_eq!(PROTOCOL_VERSION, 4, "a new version needs new golden bytes");
+    assert_eq!(PROTOCOL_VERSION, 5, "a new version needs new golden bytes");
 }
 
 #[test]
 fn the_stream_header_is_pinned() {
     // "CASS", then the version as u32 little-endian: what each end sends before any message.
-    assert_eq!(hex(&stream_header::header()), "4341535304000000");
-    assert_eq!(stream_header::check(&unhex("4341535304000000")), Ok(4));
+    assert_eq!(hex(&stream_header::header()), "4341535305000000");
+    assert_eq!(stream_header::check(&unhex("4341535305000000")), Ok(5));
 }
 
 #[test]
@@ -286,3 +318,4 @@ fn packed_update_decodes_from_the_golden_bytes() {
         hex(&now)
     );
 }
+

@@ -62,7 +62,8 @@ pub struct GpuNode {
     pub cone_sin: f32,
     pub cone_cos: f32,
     pub id_hi: u32,
-    pub pad: u32,
+    /// The light's visible fraction at the node (1 without shadows), thesis ch. 7.
+    pub visibility: f32,
 }
 
 /// `GpuPoint` in common.wgsl: one generated point.

@@ -48,7 +48,8 @@ struct GpuNode {
     cone_sin: f32,
     cone_cos: f32,
     id_hi: u32,
-    pad: u32,
+    // The light's visible fraction at the node (1 without shadows).
+    visibility: f32,
 }
 
 struct GpuPoint {

@@ -23,7 +23,7 @@ fn hidden() -> NodeOut {
 }
 
 fn shaded_node(node: GpuNode) -> vec4<f32> {
-    return vec4<f32>(shade(node_albedo(node), node.frame_n[2].xyz, node.mu_p), 1.0);
+    return vec4<f32>(shade_visible(node_albedo(node), node.frame_n[2].xyz, node.mu_p, node.visibility), 1.0);
 }
 
 @vertex
@@ -119,7 +119,7 @@ fn vs_ellipsoid(@builtin(vertex_index) vertex: u32, @builtin(instance_index) slo
         + node.frame_p[2].xyz * (u.z / radii.z);
     var out: NodeOut;
     out.clip = frame.clip_from_model * vec4<f32>(p, 1.0);
-    out.color = vec4<f32>(shade(node_albedo(node), n, p), 1.0);
+    out.color = vec4<f32>(shade_visible(node_albedo(node), n, p, node.visibility), 1.0);
     out.disc = vec2<f32>(0.0);
     return out;
 }

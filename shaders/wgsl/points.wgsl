@@ -5,6 +5,8 @@
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<storage, read> points: array<GpuPoint>;
+// The node buffer, for each point's node's light visibility.
+@group(0) @binding(2) var<storage, read> nodes: array<GpuNode>;
 
 struct PointOut {
     @builtin(position) clip: vec4<f32>,
@@ -18,7 +20,8 @@ fn vs_point(@builtin(vertex_index) vertex: u32, @builtin(instance_index) instanc
     var out: PointOut;
     out.clip = square_corner(center, vertex, frame.viewport.z * point_scale_of(p.color));
     let albedo = unpack4x8unorm(p.color).rgb;
-    out.color = vec4<f32>(shade(albedo, p.normal, p.position), 1.0);
+    let visibility = nodes[p.slot].visibility;
+    out.color = vec4<f32>(shade_visible(albedo, p.normal, p.position, visibility), 1.0);
     return out;
 }
 

@@ -42,7 +42,10 @@ fn vs_pull(@builtin(vertex_index) vertex: u32, @builtin(instance_index) slot: u3
     // The scale read back from the packed colour, so the size is quantized as on every path.
     let size_px = frame.viewport.z * point_scale_of(p.color);
     out.clip = square_corner(frame.clip_from_model * vec4<f32>(p.position, 1.0), corner, size_px);
-    out.color = vec4<f32>(shade(unpack4x8unorm(p.color).rgb, p.normal, p.position), 1.0);
+    out.color = vec4<f32>(
+        shade_visible(unpack4x8unorm(p.color).rgb, p.normal, p.position, node.visibility),
+        1.0,
+    );
     return out;
 }
 

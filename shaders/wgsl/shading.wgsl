@@ -3,6 +3,17 @@
 // `cas_client::render::shading` for the software rasteriser.
 
 fn shade(albedo: vec3<f32>, normal_model: vec3<f32>, position_model: vec3<f32>) -> vec3<f32> {
+    return shade_visible(albedo, normal_model, position_model, 1.0);
+}
+
+// `shade` for a point that sees `visibility` of the light (thesis ch. 7): the diffuse and
+// specular terms scaled by it, the ambient term not.
+fn shade_visible(
+    albedo: vec3<f32>,
+    normal_model: vec3<f32>,
+    position_model: vec3<f32>,
+    visibility: f32,
+) -> vec3<f32> {
     if frame.material.w == 0.0 {
         return albedo;
     }
@@ -22,5 +33,6 @@ fn shade(albedo: vec3<f32>, normal_model: vec3<f32>, position_model: vec3<f32>) 
     let diffuse = max(dot(n, l), 0.0);
     let h = normalize(l + v);
     let specular = select(0.0, pow(max(dot(n, h), 0.0), frame.material.z), diffuse > 0.0);
-    return albedo * (frame.light_view.w + frame.material.x * diffuse) + vec3<f32>(frame.material.y * specular);
+    return albedo * (frame.light_view.w + frame.material.x * diffuse * visibility)
+        + vec3<f32>(frame.material.y * specular * visibility);
 }

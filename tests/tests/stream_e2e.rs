@@ -38,11 +38,7 @@ impl Server {
     async fn start(models: &[Arc<ServedModel>]) -> Self {
         let entries = models
             .iter()
-            .map(|m| ModelEntry {
-                served: Arc::clone(m),
-                info: m.info(),
-                summary: m.summary(),
-            })
+            .map(|m| ModelEntry::shared(Arc::clone(m)))
             .collect();
         let limits = Limits {
             views_per_sec: 10_000.0,

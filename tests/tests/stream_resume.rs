@@ -47,11 +47,7 @@ struct Server {
 
 impl Server {
     async fn start(model: &Arc<ServedModel>, tcp: SocketAddr, http: SocketAddr) -> Self {
-        let entry = ModelEntry {
-            served: Arc::clone(model),
-            info: model.info(),
-            summary: model.summary(),
-        };
+        let entry = ModelEntry::shared(Arc::clone(model));
         let limits = Limits {
             views_per_sec: 10_000.0,
             view_burst: 1_000.0,

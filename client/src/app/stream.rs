@@ -106,6 +106,26 @@ impl StreamClient {
             .ok_or_else(|| StreamError::Failed("no model is open".into()))
     }
 
+    /// Asks for shadows from `light` (`None`: off); see [`LiveStream::set_light`].
+    pub fn set_light(&mut self, light: Option<cas_protocol::msg::LightRequest>) {
+        self.stream.set_light(light);
+    }
+
+    /// Waits until every node of the cut has its final light visibility. Blocking; a light
+    /// the server refused is an error.
+    pub fn wait_shadows(&mut self, timeout: Duration) -> Result<(), StreamError> {
+        self.pump_until("the light visibility of the cut", timeout, |s| {
+            s.light().is_none() || s.session().is_some_and(ClientSession::shadows_complete)
+        })?;
+        if self.stream.light().is_none() {
+            let why = self.stream.last_error.clone();
+            return Err(StreamError::Failed(
+                why.unwrap_or_else(|| "no light was asked for".into()),
+            ));
+        }
+        Ok(())
+    }
+
     /// Sends Views for `camera` until one is answered by a converged Update without ops.
     /// Returns the number of Views sent.
     pub fn converge(

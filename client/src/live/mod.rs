@@ -86,6 +86,8 @@ pub struct LiveStream<T: Transport> {
     pub last_error: Option<String>,
     /// When the first Update was applied (the `now_ms` of that tick).
     pub first_update_ms: Option<f64>,
+    /// The light the front end wants shadows from, asked for again after every (re)open.
+    light: Option<cas_protocol::msg::LightRequest>,
 }
 
 impl<T: Transport> LiveStream<T> {
@@ -120,7 +122,30 @@ impl<T: Transport> LiveStream<T> {
             opened: None,
             last_error: None,
             first_update_ms: None,
+            light: None,
         }
+    }
+
+    /// Shadows from `light` (`None`: off), asked for now if a model is streaming and again
+    /// after every reconnect or reopen.
+    pub fn set_light(&mut self, light: Option<cas_protocol::msg::LightRequest>) {
+        self.light = light;
+        if self.status == Status::Streaming
+            && let Some(session) = self.session.as_mut()
+        {
+            let msg = session.set_light(light);
+            self.send(&msg);
+        } else if light.is_none()
+            && let Some(session) = self.session.as_mut()
+        {
+            // Nothing to tell a server we are not streaming from; just drop the values.
+            let _ = session.set_light(None);
+        }
+    }
+
+    /// The light asked for.
+    pub fn light(&self) -> Option<&cas_protocol::msg::LightRequest> {
+        self.light.as_ref()
     }
 
     /// Waits for [`LiveStream::request_open`] after the Welcome instead of opening a model.
@@ -472,6 +497,21 @@ impl<T: Transport> LiveStream<T> {
             ServerMsg::Update(update) => self.apply(&update, now_ms),
             ServerMsg::Error { code, message } => self.server_error(code, message, now_ms),
             ServerMsg::Pong { .. } => {}
+            ServerMsg::Shadows(update) => {
+                let Some(session) = self.session.as_mut() else {
+                    return self.lost(now_ms, "shadows before any model was opened".into());
+                };
+                match session.apply_shadows(&update) {
+                    Ok(n) => {
+                        self.totals.shadow_values += n as u64;
+                        // The stores mirror visibility as they mirror the cut.
+                        if n > 0 {
+                            self.cut_changed = true;
+                        }
+                    }
+                    Err(e) => self.lost(now_ms, format!("bad shadows: {e}")),
+                }
+            }
             ServerMsg::Bye => self.lost(now_ms, "the server said Bye".into()),
         }
     }
@@ -507,7 +547,15 @@ impl<T: Transport> LiveStream<T> {
                     self.last_answer = None;
                     self.last_sent_seq = None;
                 }
+                let reopened = self.status != Status::Streaming;
                 self.status = Status::Streaming;
+                if reopened && let Some(light) = self.light {
+                    // A server session starts without a light: ask for it again.
+                    if let Some(session) = self.session.as_mut() {
+                        let msg = session.set_light(Some(light));
+                        self.send(&msg);
+                    }
+                }
                 self.attempt = 0;
                 // The server may coalesce Views: an Update answers its View and all before it.
                 if let Some(pos) = self
@@ -547,6 +595,14 @@ impl<T: Transport> LiveStream<T> {
             ErrorCode::BadVersion | ErrorCode::UnknownModel => self.fail(text),
             ErrorCode::TooManyClients | ErrorCode::MemoryLimit | ErrorCode::Internal => {
                 self.lost(now_ms, text)
+            }
+            ErrorCode::BadLight => {
+                // The stream goes on without shadows; asking again would be refused again.
+                self.light = None;
+                if let Some(session) = self.session.as_mut() {
+                    let _ = session.set_light(None);
+                }
+                self.last_error = Some(text);
             }
             _ => self.last_error = Some(text),
         }

@@ -48,6 +48,8 @@ pub struct StreamTotals {
     /// Node payload received again for nodes held when the link was lost: only a fresh
     /// reopen (a refused Resume, a model rebuilt under its name) sends any.
     pub resent_payload_bytes: u64,
+    /// Light visibility values received (Shadows messages).
+    pub shadow_values: u64,
 }
 
 /// The answer to the newest View answered so far.

@@ -64,6 +64,6 @@ pub fn encode_node(id: NodeId, node: &SpNode) -> Option<GpuNode> {
         cone_sin: bounds.cone_sin,
         cone_cos: bounds.cone_cos,
         id_hi: (id.0 >> 32) as u32,
-        pad: 0,
+        visibility: 1.0,
     })
 }

@@ -80,6 +80,26 @@ impl NodeStore {
         Ok(slot)
     }
 
+    /// Sets the light visibility of a stored node (1 = lit); `false` when `id` is not stored.
+    /// Only a change marks the slot dirty.
+    pub fn set_visibility(&mut self, id: NodeId, visibility: f32) -> bool {
+        let Some(&slot) = self.by_id.get(&id) else {
+            return false;
+        };
+        let v = if visibility.is_finite() {
+            visibility.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        if let Some(stored) = self.slots[slot as usize].as_mut()
+            && stored.gpu.visibility != v
+        {
+            stored.gpu.visibility = v;
+            self.mark(slot);
+        }
+        true
+    }
+
     /// Frees the slot of `id`; `None` when it was not stored.
     pub fn remove(&mut self, id: NodeId) -> Option<Slot> {
         let slot = self.by_id.remove(&id)?;

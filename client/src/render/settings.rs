@@ -75,6 +75,20 @@ pub struct Shading {
     pub light_dir_view: Vec3,
     /// Light a surface from whichever side faces the eye (scanned normals have no sign).
     pub two_sided: bool,
+    /// A light fixed to the model instead (direction towards it, model space): the light a
+    /// shadow computation is for; it replaces `light_dir_view`.
+    pub light_dir_model: Option<Vec3>,
+}
+
+impl Shading {
+    /// Unit direction towards the light in view space.
+    pub fn light_view(&self, view_from_model: &glam::Mat4) -> Vec3 {
+        let l = match self.light_dir_model {
+            Some(d) => view_from_model.transform_vector3(d),
+            None => self.light_dir_view,
+        };
+        l.try_normalize().unwrap_or(Vec3::Z)
+    }
 }
 
 impl Default for Shading {
@@ -87,6 +101,7 @@ impl Default for Shading {
             shininess: 32.0,
             light_dir_view: Vec3::new(0.4, 0.6, 1.0).normalize(),
             two_sided: true,
+            light_dir_model: None,
         }
     }
 }

@@ -13,6 +13,26 @@ pub fn shade(
     view_from_model: &Mat4,
     s: &Shading,
 ) -> Vec3 {
+    shade_visible(
+        albedo,
+        normal_model,
+        position_model,
+        view_from_model,
+        s,
+        1.0,
+    )
+}
+
+/// [`shade`] for a point that sees `visibility` of the light (thesis ch. 7): the light's
+/// diffuse and specular terms scaled by it, the ambient term not.
+pub fn shade_visible(
+    albedo: Vec3,
+    normal_model: Vec3,
+    position_model: Vec3,
+    view_from_model: &Mat4,
+    s: &Shading,
+    visibility: f32,
+) -> Vec3 {
     if !s.lit {
         return albedo;
     }
@@ -27,7 +47,7 @@ pub fn shade(
     if s.two_sided && n.dot(v) < 0.0 {
         n = -n;
     }
-    let l = s.light_dir_view.try_normalize().unwrap_or(Vec3::Z);
+    let l = s.light_view(view_from_model);
     let diffuse = n.dot(l).max(0.0);
     let h = (l + v).normalize_or_zero();
     let specular = if diffuse > 0.0 {
@@ -35,5 +55,6 @@ pub fn shade(
     } else {
         0.0
     };
-    albedo * (s.ambient + s.diffuse * diffuse) + Vec3::splat(s.specular * specular)
+    albedo * (s.ambient + s.diffuse * diffuse * visibility)
+        + Vec3::splat(s.specular * specular * visibility)
 }

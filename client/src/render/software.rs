@@ -15,7 +15,7 @@ use super::cpu_gen::generate_gpu_points;
 use super::image::RenderedImage;
 use super::node_store::NodeStore;
 use super::settings::{RenderMode, RenderSettings};
-use super::shading::shade;
+use super::shading::shade_visible;
 
 /// A point ready to splat: model-space position, final RGBA and size relative to the
 /// splatter's `size_px`.
@@ -167,7 +167,14 @@ impl SoftwareRenderer {
                         .map_or(Vec3::splat(cas_protocol::generate::NO_COLOR_GREY), |c| {
                             c.mu_c.clamp(Vec3::ZERO, Vec3::ONE)
                         });
-                    let c = shade(albedo, s.node.frame_n[2], s.node.mu_p, &view, &shading);
+                    let c = shade_visible(
+                        albedo,
+                        s.node.frame_n[2],
+                        s.node.mu_p,
+                        &view,
+                        &shading,
+                        s.gpu.visibility,
+                    );
                     Splat {
                         position: s.node.mu_p,
                         rgba: [to_u8(c.x), to_u8(c.y), to_u8(c.z), 255],
@@ -180,12 +187,14 @@ impl SoftwareRenderer {
                 .par_iter()
                 .map(|p| {
                     let position = Vec3::from(p.position);
-                    let c = shade(
+                    let visibility = self.store.get(p.slot).map_or(1.0, |s| s.gpu.visibility);
+                    let c = shade_visible(
                         unpack(p.color),
                         Vec3::from(p.normal),
                         position,
                         &view,
                         &shading,
+                        visibility,
                     );
                     Splat {
                         position,
@@ -205,5 +214,53 @@ impl SoftwareRenderer {
             self.samples,
         );
         (image, splats.len() as u64)
+    }
+
+    /// The same points, each drawn as its node's light visibility in grey (0 shadowed … 255
+    /// lit) over a transparent background, one sample per pixel: what `shadowed_fraction`
+    /// counts.
+    pub fn visibility_image(
+        &mut self,
+        camera: &Camera,
+        viewport_px: [u32; 2],
+        settings: &RenderSettings,
+    ) -> RenderedImage {
+        let splats: Vec<Splat> = generate_gpu_points(&self.store, camera, viewport_px, settings)
+            .iter()
+            .map(|p| {
+                let v = self.store.get(p.slot).map_or(1.0, |s| s.gpu.visibility);
+                let g = to_u8(v);
+                Splat {
+                    position: Vec3::from(p.position),
+                    rgba: [g, g, g, 255],
+                    scale: unpack_point_scale(p.color),
+                }
+            })
+            .collect();
+        splat_points(
+            &splats,
+            camera,
+            viewport_px,
+            settings.point_size_px,
+            [0, 0, 0, 0],
+            1,
+        )
+    }
+}
+
+/// The share of an image's covered pixels (alpha > 0) whose grey is below ½: of a
+/// [`SoftwareRenderer::visibility_image`], the covered pixels in shadow.
+pub fn shadowed_fraction(image: &RenderedImage) -> f64 {
+    let (mut covered, mut dark) = (0u64, 0u64);
+    for p in image.rgba.chunks_exact(4) {
+        if p[3] > 0 {
+            covered += 1;
+            dark += u64::from(p[0] < 128);
+        }
+    }
+    if covered == 0 {
+        0.0
+    } else {
+        dark as f64 / covered as f64
     }
 }

@@ -50,6 +50,11 @@ pub fn sync_store(store: &mut NodeStore, session: &ClientSession) -> StoreSync {
             Err(e) => report.failed.push((id, e.to_string())),
         }
     }
+    // Light visibility (thesis ch. 7): what the server sent, lit where it sent nothing.
+    let ids: Vec<NodeId> = store.iter().map(|(_, s)| s.id).collect();
+    for id in ids {
+        store.set_visibility(id, session.visibility(id).unwrap_or(1.0));
+    }
     report
 }
 

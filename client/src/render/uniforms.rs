@@ -26,7 +26,7 @@ pub fn frame_uniforms(
     let eye = geometry.eye();
     let forward = geometry.forward();
     let s = &settings.shading;
-    let light = s.light_dir_view.try_normalize().unwrap_or(glam::Vec3::Z);
+    let light = s.light_view(&view);
     let mut flags = 0;
     if settings.backface_cull {
         flags |= FLAG_BACKFACE_CULL;

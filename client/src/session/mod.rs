@@ -11,6 +11,7 @@
 mod apply;
 mod held;
 mod payload;
+mod shadows;
 mod shared_decoder;
 
 use std::sync::Arc;
@@ -25,6 +26,7 @@ use thiserror::Error;
 use held::HeldSet;
 pub use payload::DP_SLOT_BYTES;
 use payload::NodeCodec;
+pub use shadows::ShadowApplyError;
 
 /// Why an Update was refused. The ops before the offending one have been applied.
 #[derive(Debug, Error, PartialEq)]
@@ -123,6 +125,7 @@ pub struct ClientSession {
     record_len: usize,
     held: HeldSet,
     updates: u64,
+    shadows: shadows::ShadowState,
 }
 
 impl ClientSession {
@@ -140,6 +143,7 @@ impl ClientSession {
             record_len,
             held: HeldSet::new(record_len),
             updates: 0,
+            shadows: shadows::ShadowState::default(),
         }
     }
 

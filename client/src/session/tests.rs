@@ -293,3 +293,62 @@ fn sessions_of_one_model_share_decoder_tables() {
     let d = ClientSession::new(unique());
     assert_eq!(d.decoder.decode(&rec).ok(), own.decode(&rec).ok());
 }
+
+#[test]
+fn shadows_of_the_current_light_are_taken_and_the_rest_refused_or_ignored() {
+    use cas_protocol::msg::{LightRequest, LightSource, ShadowKind, ShadowUpdate};
+    let mut s = started();
+    let light = LightRequest {
+        source: LightSource::Directional {
+            toward: [0.0, 0.0, 1.0],
+            angular_radius_rad: 0.0,
+        },
+        shadows: ShadowKind::Hard,
+    };
+    let ClientMsg::SetLight { seq, light: sent } = s.set_light(Some(light)) else {
+        panic!("SetLight expected");
+    };
+    assert_eq!(sent, Some(light));
+    let shadows = |light_seq, nodes: &[u64], visibility: Vec<u8>, complete| ShadowUpdate {
+        light_seq,
+        nodes: nodes.iter().map(|&n| NodeId(n)).collect(),
+        visibility,
+        complete,
+    };
+    // An older light's values are dropped.
+    assert_eq!(
+        s.apply_shadows(&shadows(seq - 1, &[3], vec![0], true)),
+        Ok(0)
+    );
+    assert_eq!(s.visibility(NodeId(3)), None);
+    // Coarse values first, then the rest: complete only once the whole cut has one.
+    assert_eq!(
+        s.apply_shadows(&shadows(seq, &[3, 4], vec![0, 255], true)),
+        Ok(2)
+    );
+    assert!(!s.shadows_complete(), "node 5 has no value yet");
+    assert_eq!(s.apply_shadows(&shadows(seq, &[5], vec![128], true)), Ok(1));
+    assert!(s.shadows_complete());
+    assert_eq!(s.visibility(NodeId(3)), Some(0.0));
+    assert_eq!(s.visibility(NodeId(4)), Some(1.0));
+    // Malformed or for nodes not held: refused, nothing applied.
+    assert!(
+        s.apply_shadows(&shadows(seq, &[4, 3], vec![9, 9], true))
+            .is_err()
+    );
+    assert!(matches!(
+        s.apply_shadows(&shadows(seq, &[3, 999], vec![9, 9], true)),
+        Err(ShadowApplyError::NotHeld(NodeId(999)))
+    ));
+    assert!(s.apply_shadows(&shadows(seq, &[3], vec![], true)).is_err());
+    assert_eq!(s.visibility(NodeId(3)), Some(0.0));
+    // The same light again (after a Resume) keeps the values until new ones come.
+    let again = s.light_request().expect("a light is set");
+    assert!(matches!(again, ClientMsg::SetLight { seq: s2, .. } if s2 == seq + 1));
+    assert_eq!(s.visibility(NodeId(3)), Some(0.0));
+    assert!(!s.shadows_complete());
+    // Off drops them.
+    let _ = s.set_light(None);
+    assert_eq!(s.visibility(NodeId(3)), None);
+    assert!(!s.shadows_complete());
+}

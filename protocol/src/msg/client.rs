@@ -36,6 +36,12 @@ pub enum ClientMsg {
         nonce: u64,
     },
     Bye,
+    /// Shadows of the open model from this light (`None`: off). The server answers with
+    /// `ServerMsg::Shadows` carrying `seq`, now and after every Update.
+    SetLight {
+        seq: u32,
+        light: Option<super::LightRequest>,
+    },
 }
 
 impl ClientMsg {

@@ -145,6 +145,20 @@ mod tests {
             },
             ClientMsg::Ping { nonce: u64::MAX },
             ClientMsg::Bye,
+            ClientMsg::SetLight {
+                seq: 1,
+                light: Some(crate::msg::LightRequest {
+                    source: crate::msg::LightSource::Point {
+                        position: [1.0, -2.0, 3.5],
+                        radius: 0.25,
+                    },
+                    shadows: crate::msg::ShadowKind::Soft,
+                }),
+            },
+            ClientMsg::SetLight {
+                seq: u32::MAX,
+                light: None,
+            },
         ]
     }
 
@@ -207,6 +221,12 @@ mod tests {
             },
             ServerMsg::Pong { nonce: 5 },
             ServerMsg::Bye,
+            ServerMsg::Shadows(crate::msg::ShadowUpdate {
+                light_seq: 4,
+                nodes: vec![NodeId(2), NodeId(3), NodeId(900)],
+                visibility: vec![0, 128, 255],
+                complete: true,
+            }),
         ]
     }
 

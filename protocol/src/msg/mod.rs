@@ -8,6 +8,7 @@ mod client;
 mod codec;
 mod digest;
 mod id_list;
+mod light;
 pub mod packed;
 mod server;
 
@@ -17,9 +18,13 @@ pub use codec::{
     encode_update_packed,
 };
 pub use digest::{cut_digest, cut_digest_term, splitmix64};
+pub use light::{
+    LightRequest, LightSource, ShadowKind, ShadowUpdate, ShadowUpdateError, parse_light_values,
+    visibility_byte, visibility_fraction,
+};
 pub use packed::{PackError, RecordLayout, canonical_order};
 pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
 
 /// Version both ends put in their stream header (`crate::stream_header`) and in
 /// Hello/Welcome; a mismatch in Hello is answered with [`ErrorCode::BadVersion`].
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;

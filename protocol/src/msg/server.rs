@@ -27,6 +27,8 @@ pub enum ServerMsg {
         nonce: u64,
     },
     Bye,
+    /// Light visibility of nodes of the cut (after SetLight; appended variant, protocol 5).
+    Shadows(super::ShadowUpdate),
 }
 
 /// One entry of the Welcome model list.
@@ -101,11 +103,14 @@ pub enum ErrorCode {
     MemoryLimit,
     Internal,
     NoModelOpen,
+    /// A SetLight the server cannot use (not finite, no radius for soft shadows, a
+    /// differential model).
+    BadLight,
 }
 
 impl ErrorCode {
     /// Every code, for metrics that report a counter per code.
-    pub const ALL: [ErrorCode; 11] = [
+    pub const ALL: [ErrorCode; 12] = [
         ErrorCode::BadVersion,
         ErrorCode::UnknownModel,
         ErrorCode::BadView,
@@ -117,6 +122,7 @@ impl ErrorCode {
         ErrorCode::MemoryLimit,
         ErrorCode::Internal,
         ErrorCode::NoModelOpen,
+        ErrorCode::BadLight,
     ];
 
     /// Stable snake_case name (metric labels, logs).
@@ -133,6 +139,7 @@ impl ErrorCode {
             ErrorCode::MemoryLimit => "memory_limit",
             ErrorCode::Internal => "internal",
             ErrorCode::NoModelOpen => "no_model_open",
+            ErrorCode::BadLight => "bad_light",
         }
     }
 }

@@ -19,10 +19,10 @@ use crate::shadow::{
 #[command(group = clap::ArgGroup::new("source").args(["light", "sun"]))]
 pub struct LightArgs {
     /// A point light at X,Y,Z in model coordinates, with an optional radius for soft shadows.
-    #[arg(long, value_name = "X,Y,Z[,RADIUS]", value_parser = parse_light, allow_hyphen_values = true)]
+    #[arg(long, value_name = "X,Y,Z[,RADIUS]", value_parser = cas_protocol::msg::parse_light_values, allow_hyphen_values = true)]
     pub light: Option<[f32; 4]>,
     /// A directional light toward DX,DY,DZ, with an optional angular radius in radians.
-    #[arg(long, value_name = "DX,DY,DZ[,RADIANS]", value_parser = parse_light, allow_hyphen_values = true)]
+    #[arg(long, value_name = "DX,DY,DZ[,RADIANS]", value_parser = cas_protocol::msg::parse_light_values, allow_hyphen_values = true)]
     pub sun: Option<[f32; 4]>,
 }
 
@@ -79,21 +79,6 @@ pub struct ShadowsArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-}
-
-fn parse_light(text: &str) -> Result<[f32; 4], String> {
-    let values = text
-        .split(',')
-        .map(|v| v.trim().parse::<f32>().map_err(|e| format!("{v:?}: {e}")))
-        .collect::<Result<Vec<_>, _>>()?;
-    match values.as_slice() {
-        [x, y, z] => Ok([*x, *y, *z, 0.0]),
-        [x, y, z, r] => Ok([*x, *y, *z, *r]),
-        _ => Err(format!(
-            "expected 3 or 4 comma-separated numbers, got {}",
-            values.len()
-        )),
-    }
 }
 
 #[derive(Debug, Error)]

@@ -36,14 +36,22 @@ pub struct ModelEntry {
     pub served: Arc<ServedModel>,
     pub info: ModelInfo,
     pub summary: ModelSummary,
+    /// Shadow computations for the lights sessions ask for (built on first use).
+    pub shadows: crate::shadow::service::ModelShadows,
 }
 
 impl ModelEntry {
     pub fn new(served: ServedModel) -> Self {
+        Self::shared(Arc::new(served))
+    }
+
+    /// An entry for a model already shared (say, by a server started again on it).
+    pub fn shared(served: Arc<ServedModel>) -> Self {
         let info = served.info();
         let summary = served.summary();
         Self {
-            served: Arc::new(served),
+            shadows: crate::shadow::service::ModelShadows::new(Arc::clone(&served)),
+            served,
             info,
             summary,
         }

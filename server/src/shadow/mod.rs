@@ -12,6 +12,7 @@
 mod hard;
 mod light;
 mod occluder;
+pub mod service;
 mod soft;
 #[cfg(test)]
 mod tests;

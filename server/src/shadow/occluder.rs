@@ -8,6 +8,7 @@ use glam::Vec3;
 
 use super::ShadowError;
 use crate::archive::{Archive, ArchiveKind};
+use crate::cut::ServedModel;
 use crate::sp::SpTree;
 
 /// A hierarchy ready for shadow queries. Node indices are the archive's breadth-first ones.
@@ -129,6 +130,34 @@ impl OccluderTree {
             &nodes,
             archive.first_child_array(),
             extent(quant.bbox_min, quant.bbox_max),
+        )
+    }
+
+    /// The decoded nodes of a model the server streams.
+    pub fn from_served(model: &ServedModel) -> Result<Self, ShadowError> {
+        let codec = model.codec();
+        if codec.kind != cas_protocol::quant::ModelKind::Statistical {
+            return Err(ShadowError::NotStatistical);
+        }
+        let decoder = cas_protocol::sp::SpDecoder::new(codec);
+        let n = model.node_count();
+        let nodes = (0..n as u32)
+            .map(|i| {
+                decoder
+                    .decode(model.record(i))
+                    .map_err(|error| ShadowError::Decode {
+                        index: i as usize,
+                        error,
+                    })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let first_child: Vec<u32> = (0..n as u32)
+            .map(|i| model.first_child(i).unwrap_or(0))
+            .collect();
+        Self::new(
+            &nodes,
+            &first_child,
+            extent(codec.quant.bbox_min, codec.quant.bbox_max),
         )
     }
 

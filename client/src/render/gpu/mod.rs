@@ -202,7 +202,7 @@ impl Renderer {
                         quasi,
                     ],
                 ),
-                points: group(&p.points_layout, &[frame, &points.points]),
+                points: group(&p.points_layout, &[frame, &points.points, &nodes.nodes]),
                 pull: group(&p.pull_layout, &[frame, tables, &nodes.nodes, quasi]),
                 nodes: group(&p.nodes_layout, &[frame, &nodes.nodes, &nodes.draws]),
             }

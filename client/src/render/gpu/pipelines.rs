@@ -70,7 +70,7 @@ impl Pipelines {
         });
         let points_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("cas points"),
-            entries: &[uniform(0, vf), storage(1, v, true)],
+            entries: &[uniform(0, vf), storage(1, v, true), storage(2, v, true)],
         });
         let nodes_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("cas nodes"),

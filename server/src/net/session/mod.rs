@@ -13,6 +13,8 @@ use cas_protocol::msg::{
 use tokio::sync::{OwnedSemaphorePermit, watch};
 use tokio::time::{Instant, sleep_until, timeout_at};
 
+mod shadows;
+
 use super::limits::TokenBucket;
 use super::transport::{RecvError, SendError, Transport};
 use super::{ModelEntry, ServerState};
@@ -44,6 +46,10 @@ struct Session<T> {
     pending_view: Option<View>,
     /// A place under `max_clients`, taken at Hello and held until the session ends.
     permit: Option<OwnedSemaphorePermit>,
+    /// The light the client asked for, and what of it was sent.
+    shadows: Option<shadows::SessionShadows>,
+    /// Progress of that light's computation (kept apart so `select!` can borrow it alone).
+    shadow_progress: Option<watch::Receiver<usize>>,
 }
 
 /// Runs one client connection to its end. `transport_name` only labels logs.
@@ -72,6 +78,8 @@ pub(crate) async fn serve_connection<T: Transport>(
         open: None,
         pending_view: None,
         permit: None,
+        shadows: None,
+        shadow_progress: None,
     };
     session.run(shutdown).await;
     session.transport.close().await;
@@ -103,6 +111,7 @@ impl<T: Transport> Session<T> {
                     let _ = self.send(&ServerMsg::Bye).await;
                     Flow::Close
                 }
+                () = shadows::progressed(&mut self.shadow_progress) => self.send_shadows().await,
                 () = sleep_until(view_due), if self.pending_view.is_some() => {
                     match self.pending_view.take() {
                         Some(view) if self.view_bucket.try_take(Instant::now()) => {
@@ -208,6 +217,7 @@ impl<T: Transport> Session<T> {
             ClientMsg::Resume { model, cut } => self.resume(&model, &cut).await,
             ClientMsg::View(view) => self.view(view).await,
             ClientMsg::Ping { nonce } => self.reply(&ServerMsg::Pong { nonce }).await,
+            ClientMsg::SetLight { seq, light } => self.set_light(seq, light).await,
             ClientMsg::Bye => {
                 let _ = self.send(&ServerMsg::Bye).await;
                 Flow::Close
@@ -314,6 +324,9 @@ impl<T: Transport> Session<T> {
     ) -> Flow {
         self.pending_view = None;
         self.open = None;
+        // A light is for one model: the client sets it again for this one.
+        self.shadows = None;
+        self.shadow_progress = None;
         if let Flow::Close = self.check_memory(mirror.memory_bytes()).await {
             return Flow::Close;
         }
@@ -397,7 +410,8 @@ impl<T: Transport> Session<T> {
         match sent {
             Ok(()) => {
                 self.state.metrics.update_sent(started.elapsed());
-                Flow::Continue
+                // Nodes that entered the cut get their light visibility right after.
+                self.send_shadows().await
             }
             Err(_) => Flow::Close,
         }
