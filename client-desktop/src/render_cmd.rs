@@ -12,6 +12,7 @@ use cas_client::app::stream::StreamClient;
 use cas_client::render::SoftwareRenderer;
 use cas_client::render::headless::{Backend, HeadlessRenderer};
 use cas_client::render::orbit::{OrbitCamera, UpAxis};
+use cas_client::render::shading::model_light_direction;
 use cas_client::render::software::shadowed_fraction;
 use cas_client::render::sync::sync_store;
 use cas_client::render::{RenderMode, RenderSettings, Sampling};
@@ -340,7 +341,7 @@ fn draw_points(
         shading: cas_client::render::Shading {
             lit: !args.unlit,
             // Shadows are for a light fixed to the model: shade from that light.
-            light_dir_model: light.map(|l| Vec3::from(l.direction_from(bbox_centre(session)))),
+            light_dir_model: light.map(|l| model_light_direction(&l, session.info())),
             ..Default::default()
         },
         ..RenderSettings::default()
@@ -376,14 +377,6 @@ fn draw_points(
         frame_ms,
         covered_pixels: image.covered_pixels(),
     })
-}
-
-/// The centre of the model's bounding box (model-local): where a point light's direction
-/// for shading is taken from (one direction for the whole model, an approximation for a
-/// light close to it).
-fn bbox_centre(session: &ClientSession) -> [f32; 3] {
-    let q = &session.info().codec.quant;
-    ((Vec3::from(q.bbox_min) + Vec3::from(q.bbox_max)) * 0.5).to_array()
 }
 
 /// Runs the subcommand and prints its report.

@@ -3,10 +3,13 @@
 //! `?path=orbit:DIST,FRAMES` (a scripted camera, as the desktop's headless runs take),
 //! `?budget_kib=N` (byte budget per Update), `?cpu=1` / `?gpu=1` (force the CPU or the GPU
 //! generation path; by default a software WebGPU adapter gets the CPU one), `?msaa=1|4` (samples per pixel of the GPU view; 4 where supported by default) and
-//! `?up=y|z` (the model's up axis for the mouse camera; guessed from its box by default).
+//! `?up=y|z` (the model's up axis for the mouse camera; guessed from its box by default),
+//! `?sun=DX,DY,DZ[,RADIANS]` or `?light=X,Y,Z[,RADIUS]` with `?shadows=hard|soft|off`
+//! (server-computed shadows from that light, model coordinates; hard by default).
 //! Pure string handling, so it is tested natively.
 
 use cas_client::camera_path::{CameraPath, PathError};
+use cas_protocol::msg::{LightRequest, LightSource, ShadowKind, parse_light_values};
 use thiserror::Error;
 
 /// A parameter the page cannot use.
@@ -22,6 +25,16 @@ pub enum ParamError {
     BothPaths,
     #[error("up={0:?}: expected y or z")]
     BadUp(String),
+    #[error("{name}={value:?}: {why}")]
+    BadLight {
+        name: &'static str,
+        value: String,
+        why: String,
+    },
+    #[error("shadows={0:?}: expected hard, soft or off")]
+    BadShadows(String),
+    #[error("shadows= needs sun=DX,DY,DZ[,RADIANS] or light=X,Y,Z[,RADIUS]")]
+    ShadowsWithoutLight,
     #[error("{name}={value:?}: expected a whole number")]
     BadNumber { name: &'static str, value: String },
     #[error(transparent)]
@@ -60,6 +73,8 @@ pub struct PageParams {
     pub msaa: Option<u32>,
     /// `true` for z-up (LIDAR), `false` for y-up; `None`: guessed.
     pub z_up: Option<bool>,
+    /// Shadows from this light (the server computes them).
+    pub light: Option<LightRequest>,
 }
 
 /// `%XX` and `+` decoding of one query component; malformed escapes stay as written.
@@ -108,8 +123,28 @@ impl PageParams {
     /// Parses `location.search`; unknown names are ignored, bad values are errors.
     pub fn parse(query: &str) -> Result<Self, ParamError> {
         let mut p = PageParams::default();
+        let mut source = None;
+        let mut shadows = None;
         for (name, value) in query_pairs(query) {
             match name.as_str() {
+                "sun" | "light" => {
+                    let name = if name == "sun" { "sun" } else { "light" };
+                    let values =
+                        parse_light_values(&value).map_err(|why| ParamError::BadLight {
+                            name,
+                            value: value.clone(),
+                            why,
+                        })?;
+                    source = Some(LightSource::from_values(values, name == "sun"));
+                }
+                "shadows" => {
+                    shadows = Some(match value.as_str() {
+                        "hard" => Some(ShadowKind::Hard),
+                        "soft" => Some(ShadowKind::Soft),
+                        "off" => None,
+                        _ => return Err(ParamError::BadShadows(value)),
+                    })
+                }
                 "model" if !value.is_empty() => p.model = Some(value),
                 "server" => {
                     if !(value.starts_with("ws://") || value.starts_with("wss://")) {
@@ -160,6 +195,14 @@ impl PageParams {
                 _ => {}
             }
         }
+        p.light = match (source, shadows) {
+            (_, Some(None)) | (None, None) => None,
+            (None, Some(Some(_))) => return Err(ParamError::ShadowsWithoutLight),
+            (Some(source), kind) => Some(LightRequest {
+                source,
+                shadows: kind.flatten().unwrap_or(ShadowKind::Hard),
+            }),
+        };
         Ok(p)
     }
 
@@ -185,6 +228,42 @@ impl PageParams {
 mod tests {
     use super::*;
     use cas_client::camera_path::PathKind;
+
+    #[test]
+    fn lights_and_shadows_are_read_and_bad_ones_refused() {
+        let p = PageParams::parse("?sun=0.4%2C1%2C0.3&shadows=soft").expect("valid");
+        assert_eq!(
+            p.light,
+            Some(LightRequest {
+                source: LightSource::Directional {
+                    toward: [0.4, 1.0, 0.3],
+                    angular_radius_rad: 0.0,
+                },
+                shadows: ShadowKind::Soft,
+            })
+        );
+        let p = PageParams::parse("?light=-1,2,3,0.5").expect("valid");
+        assert_eq!(p.light.map(|l| l.shadows), Some(ShadowKind::Hard));
+        assert_eq!(
+            PageParams::parse("?sun=0,1,0&shadows=off")
+                .expect("valid")
+                .light,
+            None
+        );
+        assert_eq!(PageParams::parse("").expect("valid").light, None);
+        assert_eq!(
+            PageParams::parse("?shadows=hard"),
+            Err(ParamError::ShadowsWithoutLight)
+        );
+        assert!(matches!(
+            PageParams::parse("?sun=1,2"),
+            Err(ParamError::BadLight { name: "sun", .. })
+        ));
+        assert!(matches!(
+            PageParams::parse("?sun=0,1,0&shadows=dark"),
+            Err(ParamError::BadShadows(_))
+        ));
+    }
 
     #[test]
     fn every_parameter_is_read() {

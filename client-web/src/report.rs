@@ -46,6 +46,10 @@ pub struct PageReport {
     pub resumes: u32,
     /// Node payload received again for nodes held when the link was lost (0 after a Resume).
     pub resent_payload_bytes: u64,
+    /// Light visibility values received (`?sun=` / `?light=`), and whether every node of
+    /// the cut has its final one.
+    pub shadow_values: u64,
+    pub shadows_complete: bool,
     pub converged: bool,
     pub path_frame: u32,
     pub path_frames: u32,

@@ -318,4 +318,3 @@ fn packed_update_decodes_from_the_golden_bytes() {
         hex(&now)
     );
 }
-

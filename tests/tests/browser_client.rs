@@ -179,6 +179,35 @@ fn webgl2_page_falls_back_to_cpu_generation() {
     check_holes(&r, &shot);
 }
 
+/// `?sun=`: the page asks the server for shadows and shades with them (thesis ch. 7).
+#[test]
+fn the_page_shades_with_the_shadows_the_server_streams() {
+    let Some((env, archive)) = setup() else {
+        return;
+    };
+    let _one = browser_support::one_browser();
+    let server = WebServer::start(&archive, &env.dist);
+    let shot = browser_support::shot_path("bunny-shadows-webgl2.png");
+    let summary = browser_support::run_driver(
+        &env,
+        &server.page_url("?model=bunny&sun=0.4%2C1%2C0.3"),
+        "webgl",
+        "load",
+        Some(&shot),
+        |_, _| {},
+    );
+    let r = check_clean_run(&summary, "WebGL2", "cpu");
+    println!("shadowed page: {}", r.line("RESULT"));
+    assert!(
+        r.shadow_values as usize >= r.nodes_in_cut,
+        "{} visibility values for a cut of {}",
+        r.shadow_values,
+        r.nodes_in_cut
+    );
+    assert!(r.shadows_complete, "{r:#?}");
+    check_coverage(&server, &r, &shot);
+}
+
 /// Each scripted frame is settled before the next, so the server refines the same cut with the
 /// same Views as for a native client following the same cameras: the cut and the bytes of node
 /// records must match at every frame.

@@ -73,8 +73,10 @@ impl WebApp {
             budget_on: params.budget_kib.is_some(),
             budget_kib: params.budget_kib.unwrap_or(64),
         };
+        let net = Net::new(&url, params.model.clone(), cc.egui_ctx.clone());
+        net.stream_mut().set_light(params.light);
         WebApp {
-            net: Net::new(&url, params.model.clone(), cc.egui_ctx.clone()),
+            net,
             params,
             painter,
             dp: None,
@@ -175,6 +177,10 @@ impl WebApp {
         };
         self.orbit = OrbitCamera::fit_model(info, up);
         self.model_frame = Some(ModelFrame::of(info));
+        self.settings.shading.light_dir_model = self
+            .params
+            .light
+            .map(|l| cas_client::render::shading::model_light_direction(&l.source, info));
         if info.codec.kind != cas_protocol::quant::ModelKind::Differential {
             self.dp = None;
         }
@@ -259,6 +265,10 @@ impl WebApp {
         r.connections = s.totals.connections;
         r.resumes = s.totals.resumes;
         r.resent_payload_bytes = s.totals.resent_payload_bytes;
+        r.shadow_values = s.totals.shadow_values;
+        r.shadows_complete = s
+            .session()
+            .is_some_and(cas_client::session::ClientSession::shadows_complete);
         r.converged = converged;
         r.path_frame = self.path_frame;
         r.path_frames = path_frames;

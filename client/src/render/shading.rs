@@ -5,6 +5,18 @@ use glam::{Mat4, Vec3};
 
 use super::settings::Shading;
 
+/// The direction toward a shadow-casting light a front end shades with (`Shading::
+/// light_dir_model`): for a point light, from the centre of the model's box (one direction for
+/// the whole model; an approximation for a light close to it).
+pub fn model_light_direction(
+    light: &cas_protocol::msg::LightSource,
+    info: &cas_protocol::msg::ModelInfo,
+) -> Vec3 {
+    let q = &info.codec.quant;
+    let centre = (Vec3::from(q.bbox_min) + Vec3::from(q.bbox_max)) * 0.5;
+    Vec3::from(light.direction_from(centre.to_array()))
+}
+
 /// Lit colour of a point with `albedo` (0..1), normal and position in model space.
 pub fn shade(
     albedo: Vec3,
