@@ -38,6 +38,8 @@ pub struct WebApp {
     pub settings: RenderSettings,
     /// On-demand mode and byte budget (from `?mode=` and `?budget_kib=`, then the panel).
     pub streaming: StreamingSettings,
+    /// The sun control (a `?sun=` light stays until it is used).
+    pub shadows: cas_client::ui::shadows::ShadowControls,
     /// The refinement window last dragged with ctrl, view pixels `[x, y, w, h]`.
     window_px: Option<[u32; 4]>,
     drag_start: Option<egui::Pos2>,
@@ -82,6 +84,7 @@ impl WebApp {
             dp: None,
             settings,
             streaming,
+            shadows: cas_client::ui::shadows::ShadowControls::default(),
             window_px: None,
             drag_start: None,
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),

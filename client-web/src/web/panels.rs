@@ -67,6 +67,12 @@ pub fn side_panel(app: &mut WebApp, ui: &mut egui::Ui) {
         if !differential {
             ui.separator();
             settings::shading_settings(ui, &mut app.settings.shading);
+            ui.separator();
+            if cas_client::ui::shadows::shadow_settings(ui, &mut app.shadows) {
+                let (light, direction) = app.shadows.light(app.orbit.up);
+                app.net.stream_mut().set_light(light);
+                app.settings.shading.light_dir_model = direction;
+            }
         }
         ui.separator();
         if settings::streaming_settings(ui, &mut app.streaming) {

@@ -72,6 +72,8 @@ pub struct Controller {
     epoch: Instant,
     bytes_window: Vec<(Instant, u64)>,
     pub bytes_per_s: f64,
+    /// The light shadows are asked for, on this connection and every later one.
+    light: Option<cas_protocol::msg::LightRequest>,
 }
 
 impl Controller {
@@ -87,6 +89,15 @@ impl Controller {
             epoch: Instant::now(),
             bytes_window: Vec::new(),
             bytes_per_s: 0.0,
+            light: None,
+        }
+    }
+
+    /// Shadows from `light` (`None`: off), now and after any reconnect.
+    pub fn set_light(&mut self, light: Option<cas_protocol::msg::LightRequest>) {
+        self.light = light;
+        if let Conn::Live { stream, .. } = &mut self.conn {
+            stream.set_light(light);
         }
     }
 
@@ -139,11 +150,12 @@ impl Controller {
             return;
         }
         let stream = LiveStream::new(&address, model.map(str::to_owned), CLIENT_NAME);
-        let stream = if model.is_some() {
+        let mut stream = if model.is_some() {
             stream
         } else {
             stream.wait_for_open()
         };
+        stream.set_light(self.light);
         self.status = format!("connecting to {address}…");
         self.error = None;
         self.conn = Conn::Live {

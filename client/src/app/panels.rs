@@ -100,6 +100,13 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
         if !differential {
             ui.separator();
             settings::shading_settings(ui, &mut v.settings.shading);
+            ui.separator();
+            if crate::ui::shadows::shadow_settings(ui, &mut v.shadows) {
+                // Shadows are for a light fixed to the model: shade from it too.
+                let (light, direction) = v.shadows.light(v.orbit.up);
+                v.ctl.set_light(light);
+                v.settings.shading.light_dir_model = direction;
+            }
         }
         ui.separator();
         if settings::streaming_settings(ui, &mut v.streaming) {

@@ -80,6 +80,8 @@ pub struct Viewer {
     pub settings: RenderSettings,
     /// How differential-point models are drawn (primitive, shading).
     pub dp_settings: DpRenderSettings,
+    /// The sun the server computes shadows from.
+    pub shadows: crate::ui::shadows::ShadowControls,
     /// On-demand mode and byte budget.
     pub streaming: StreamingSettings,
     pub window_px: Option<[u32; 4]>,
@@ -146,6 +148,7 @@ impl Viewer {
             orbit: OrbitCamera::fit(Vec3::splat(-1.0), Vec3::splat(1.0), UpAxis::Y),
             settings: RenderSettings::default(),
             dp_settings: DpRenderSettings::default(),
+            shadows: crate::ui::shadows::ShadowControls::default(),
             streaming: StreamingSettings::default(),
             window_px: None,
             msaa_note,

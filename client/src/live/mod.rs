@@ -88,7 +88,14 @@ pub struct LiveStream<T: Transport> {
     pub first_update_ms: Option<f64>,
     /// The light the front end wants shadows from, asked for again after every (re)open.
     light: Option<cas_protocol::msg::LightRequest>,
+    /// A light change not sent yet (a dragged slider changes it every frame; the server
+    /// hears at most [`LIGHTS_PER_SECOND`] of them), and when the last one went out.
+    light_pending: bool,
+    last_light_ms: f64,
 }
+
+/// SetLight messages a stream sends per second at most; the last change always goes out.
+pub const LIGHTS_PER_SECOND: f64 = 5.0;
 
 impl<T: Transport> LiveStream<T> {
     pub fn new(url: &str, model: Option<String>, client_name: &str) -> Self {
@@ -123,23 +130,43 @@ impl<T: Transport> LiveStream<T> {
             last_error: None,
             first_update_ms: None,
             light: None,
+            light_pending: false,
+            last_light_ms: f64::NEG_INFINITY,
         }
     }
 
-    /// Shadows from `light` (`None`: off), asked for now if a model is streaming and again
-    /// after every reconnect or reopen.
+    /// Shadows from `light` (`None`: off): asked for on the next tick that the rate allows
+    /// while a model is streaming, and again after every reconnect or reopen.
     pub fn set_light(&mut self, light: Option<cas_protocol::msg::LightRequest>) {
+        if light == self.light {
+            return;
+        }
         self.light = light;
-        if self.status == Status::Streaming
-            && let Some(session) = self.session.as_mut()
-        {
-            let msg = session.set_light(light);
-            self.send(&msg);
-        } else if light.is_none()
+        self.light_pending = true;
+        if self.status != Status::Streaming
+            && light.is_none()
             && let Some(session) = self.session.as_mut()
         {
             // Nothing to tell a server we are not streaming from; just drop the values.
             let _ = session.set_light(None);
+            self.light_pending = false;
+        }
+    }
+
+    /// Sends the pending light change when streaming and the rate allows.
+    fn flush_light(&mut self, now_ms: f64) {
+        if !self.light_pending
+            || self.status != Status::Streaming
+            || now_ms - self.last_light_ms < 1e3 / LIGHTS_PER_SECOND
+        {
+            return;
+        }
+        let light = self.light;
+        if let Some(session) = self.session.as_mut() {
+            let msg = session.set_light(light);
+            self.send(&msg);
+            self.light_pending = false;
+            self.last_light_ms = now_ms;
         }
     }
 
@@ -368,6 +395,7 @@ impl<T: Transport> LiveStream<T> {
             _ => {}
         }
         self.drain(now_ms);
+        self.flush_light(now_ms);
     }
 
     fn drain(&mut self, now_ms: f64) {
@@ -549,12 +577,11 @@ impl<T: Transport> LiveStream<T> {
                 }
                 let reopened = self.status != Status::Streaming;
                 self.status = Status::Streaming;
-                if reopened && let Some(light) = self.light {
+                if reopened && self.light.is_some() {
                     // A server session starts without a light: ask for it again.
-                    if let Some(session) = self.session.as_mut() {
-                        let msg = session.set_light(Some(light));
-                        self.send(&msg);
-                    }
+                    self.light_pending = true;
+                    self.last_light_ms = f64::NEG_INFINITY;
+                    self.flush_light(now_ms);
                 }
                 self.attempt = 0;
                 // The server may coalesce Views: an Update answers its View and all before it.

@@ -376,3 +376,97 @@ fn views_are_rate_limited_and_wait_for_the_answer() {
     );
     assert!(s.view_due(true, min_gap_ms));
 }
+
+fn sun(x: f32) -> cas_protocol::msg::LightRequest {
+    cas_protocol::msg::LightRequest {
+        source: cas_protocol::msg::LightSource::Directional {
+            toward: [x, 0.0, 1.0],
+            angular_radius_rad: 0.0,
+        },
+        shadows: cas_protocol::msg::ShadowKind::Hard,
+    }
+}
+
+fn set_lights(sent: &[ClientMsg]) -> Vec<(u32, Option<cas_protocol::msg::LightRequest>)> {
+    sent.iter()
+        .filter_map(|m| match m {
+            ClientMsg::SetLight { seq, light } => Some((*seq, *light)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_dragged_light_is_rate_limited_its_values_applied_and_asked_again_after_resume() {
+    let mut links = Vec::new();
+    let mut s = streaming(&mut links);
+    let link = links[0].clone();
+    let mut connect = |_: &str| -> Result<Fake, String> { panic!("connected already") };
+    // A slider dragged over ten frames in 50 ms: one SetLight now, the last value after.
+    for i in 0..10 {
+        s.set_light(Some(sun(i as f32 * 0.1)));
+        s.tick(10.0 + i as f64 * 5.0, &mut connect);
+    }
+    let first = set_lights(&link.sent());
+    assert_eq!(first.len(), 1, "{first:?}");
+    assert_eq!(first[0].1, Some(sun(0.0)));
+    s.tick(10.0 + 1e3 / LIGHTS_PER_SECOND, &mut connect);
+    let last = set_lights(&link.sent());
+    assert_eq!(last.len(), 1, "{last:?}");
+    let (seq, light) = last[0];
+    assert_eq!(light, Some(sun(9.0 * 0.1)));
+    // Its values are applied (and one of an older light is not).
+    let shadows = |light_seq, v| {
+        ServerMsg::Shadows(cas_protocol::msg::ShadowUpdate {
+            light_seq,
+            nodes: vec![NodeId(2), NodeId(3)],
+            visibility: vec![0, v],
+            complete: true,
+        })
+    };
+    link.push(shadows(first[0].0, 7));
+    link.push(shadows(seq, 255));
+    s.tick(400.0, &mut connect);
+    let session = s.session().expect("session");
+    assert_eq!(session.visibility(NodeId(3)), Some(1.0));
+    assert_eq!(session.visibility(NodeId(2)), Some(0.0));
+    assert!(session.shadows_complete());
+    assert_eq!(s.totals.shadow_values, 2);
+    assert!(s.take_cut_changed(), "the stores re-sync their visibility");
+    // Shadows for a node the client does not hold: the link is dropped, the cut kept.
+    link.push(ServerMsg::Shadows(cas_protocol::msg::ShadowUpdate {
+        light_seq: seq,
+        nodes: vec![NodeId(99)],
+        visibility: vec![1],
+        complete: false,
+    }));
+    s.tick(500.0, &mut connect);
+    assert_eq!(s.status(), &Status::Reconnecting { attempt: 1 });
+    // After the Resume the light is asked for again, and the old values stay meanwhile.
+    let fresh = Fake::new();
+    let f = fresh.clone();
+    s.tick(500.0 + RETRY_FIRST_MS, &mut |_| Ok(f.clone()));
+    fresh.set(LinkPhase::Open);
+    fresh.push(welcome());
+    s.tick(900.0, &mut |_| panic!("connected already"));
+    fresh.push(ServerMsg::ModelInfo(info()));
+    fresh.push(update(0, 0, Vec::new(), &[2, 3], true));
+    s.tick(901.0, &mut |_| panic!("connected already"));
+    assert_eq!(s.status(), &Status::Streaming);
+    let again = set_lights(&fresh.sent());
+    assert_eq!(again.len(), 1, "{again:?}");
+    assert_eq!(again[0].1, Some(sun(9.0 * 0.1)));
+    assert_eq!(
+        s.session().expect("session").visibility(NodeId(2)),
+        Some(0.0)
+    );
+    // A refused light turns shadows off without ending the stream.
+    fresh.push(ServerMsg::Error {
+        code: ErrorCode::BadLight,
+        message: "no".into(),
+    });
+    s.tick(902.0, &mut |_| panic!("connected already"));
+    assert_eq!(s.status(), &Status::Streaming);
+    assert_eq!(s.light(), None);
+    assert_eq!(s.session().expect("session").visibility(NodeId(2)), None);
+}

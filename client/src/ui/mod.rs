@@ -8,5 +8,6 @@
 pub mod frame_clock;
 pub mod input;
 pub mod settings;
+pub mod shadows;
 pub mod stats;
 pub mod view_area;

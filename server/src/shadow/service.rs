@@ -5,7 +5,7 @@
 //! coarse nodes are done first, so a session can answer at once with a node's nearest computed
 //! ancestor and refine as the waves complete.
 
-use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use cas_protocol::msg::{LightRequest, LightSource, ShadowKind, visibility_byte};
@@ -94,6 +94,34 @@ pub struct ShadowJob {
     values: Vec<AtomicU8>,
     progress: watch::Sender<usize>,
     cancel: AtomicBool,
+    /// Sessions holding a [`JobLease`]: an unfinished computation nobody holds any more (the
+    /// light was dragged on) is cancelled.
+    holders: AtomicUsize,
+}
+
+/// A session's hold on a computation; see [`ShadowJob::holders`].
+pub struct JobLease(Arc<ShadowJob>);
+
+impl JobLease {
+    fn new(job: &Arc<ShadowJob>) -> Self {
+        job.holders.fetch_add(1, Ordering::Relaxed);
+        Self(Arc::clone(job))
+    }
+}
+
+impl std::ops::Deref for JobLease {
+    type Target = ShadowJob;
+    fn deref(&self) -> &ShadowJob {
+        &self.0
+    }
+}
+
+impl Drop for JobLease {
+    fn drop(&mut self) {
+        if self.0.holders.fetch_sub(1, Ordering::Relaxed) == 1 && !self.0.is_complete() {
+            self.0.cancel.store(true, Ordering::Relaxed);
+        }
+    }
 }
 
 impl ShadowJob {
@@ -183,19 +211,24 @@ impl ModelShadows {
     }
 
     /// The computation for `request`: the cached one, or a new one started on its own thread.
-    pub fn job(&self, request: &LightRequest) -> Result<Arc<ShadowJob>, LightError> {
+    pub fn job(&self, request: &LightRequest) -> Result<JobLease, LightError> {
         let (light, mode) = light_of(request)?;
         let key = JobKey::of(request);
         let mut jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
+        // A computation cancelled unfinished is of no use to anyone: start it again.
+        jobs.retain(|(_, j)| !j.cancel.load(Ordering::Relaxed));
         if let Some(pos) = jobs.iter().position(|(k, _)| *k == key) {
             let entry = jobs.remove(pos);
-            let job = Arc::clone(&entry.1);
+            let lease = JobLease::new(&entry.1);
             jobs.push(entry);
-            return Ok(job);
+            return Ok(lease);
         }
         if jobs.len() >= MAX_LIGHTS_PER_MODEL {
             // Evict the least recently asked-for light no session holds any more.
-            let Some(pos) = jobs.iter().position(|(_, j)| Arc::strong_count(j) == 1) else {
+            let Some(pos) = jobs
+                .iter()
+                .position(|(_, j)| j.holders.load(Ordering::Relaxed) == 0)
+            else {
                 return Err(LightError::Busy);
             };
             let (_, old) = jobs.remove(pos);
@@ -208,14 +241,25 @@ impl ModelShadows {
             tree,
             progress,
             cancel: AtomicBool::new(false),
+            holders: AtomicUsize::new(0),
         });
         let worker = Arc::clone(&job);
         std::thread::Builder::new()
             .name("shadows".into())
             .spawn(move || worker.run(light, mode))
             .map_err(|_| LightError::Busy)?;
-        jobs.push((key, Arc::clone(&job)));
-        Ok(job)
+        let lease = JobLease::new(&job);
+        jobs.push((key, job));
+        Ok(lease)
+    }
+
+    /// Cached computations still running (neither complete nor cancelled).
+    pub fn running(&self) -> usize {
+        self.jobs.lock().map_or(0, |jobs| {
+            jobs.iter()
+                .filter(|(_, j)| !j.is_complete() && !j.cancel.load(Ordering::Relaxed))
+                .count()
+        })
     }
 
     /// Lights with a computation cached.

@@ -471,3 +471,66 @@ fn malformed_trees_are_refused() {
     assert!(OccluderTree::new(&nodes, &[1, 0, 0], f32::NAN).is_err());
     assert!(OccluderTree::new(&nodes, &[1, 0, 0], 1.0).is_ok());
 }
+
+#[test]
+fn a_light_nobody_holds_any_more_is_cancelled_and_the_same_light_is_shared() {
+    use std::sync::Arc;
+
+    use cas_protocol::msg::{LightRequest, LightSource, ShadowKind};
+
+    use crate::cut::synthetic::plane_model;
+    use crate::shadow::service::ModelShadows;
+
+    let model = Arc::new(plane_model("plane", 14, 8).expect("model"));
+    let shadows = ModelShadows::new(Arc::clone(&model));
+    let sun = |x: f32| LightRequest {
+        source: LightSource::Directional {
+            toward: [x, 0.0, 1.0],
+            angular_radius_rad: 0.05,
+        },
+        shadows: ShadowKind::Soft,
+    };
+    let a = shadows.job(&sun(0.1)).expect("job");
+    let a_again = shadows.job(&sun(0.1)).expect("job");
+    assert_eq!(shadows.cached_lights(), 1, "one computation for one light");
+    drop(a);
+    // Still held: it runs on and completes.
+    let mut progress = a_again.subscribe();
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .build()
+        .expect("runtime");
+    runtime.block_on(async {
+        while !a_again.is_complete() {
+            if progress.changed().await.is_err() {
+                break;
+            }
+        }
+    });
+    assert!(a_again.is_complete());
+    // A light dragged past: dropped unfinished, it is cancelled and asked again from scratch.
+    for step in 0..20 {
+        let lease = shadows.job(&sun(0.2 + step as f32 * 0.01)).expect("job");
+        drop(lease);
+    }
+    assert!(shadows.cached_lights() <= crate::shadow::service::MAX_LIGHTS_PER_MODEL);
+    assert_eq!(
+        shadows.running(),
+        0,
+        "nobody holds them: finished or cancelled"
+    );
+    let fresh = shadows.job(&sun(0.2)).expect("job");
+    let mut progress = fresh.subscribe();
+    runtime.block_on(async {
+        while !fresh.is_complete() {
+            if progress.changed().await.is_err() {
+                break;
+            }
+        }
+    });
+    assert!(
+        fresh.is_complete(),
+        "a light asked for again after a cancel completes"
+    );
+    let (v, own) = fresh.value(0);
+    assert!(own && v == 255, "the plane's root is lit: {v} {own}");
+}

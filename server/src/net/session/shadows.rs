@@ -3,7 +3,6 @@
 //! cut's nodes the client does not have at its current precision.
 
 use std::collections::HashMap;
-use std::sync::Arc;
 
 use cas_protocol::NodeId;
 use cas_protocol::msg::{ErrorCode, LightRequest, ServerMsg, ShadowUpdate};
@@ -11,12 +10,12 @@ use tokio::sync::watch;
 
 use super::super::transport::Transport;
 use super::{Flow, Session};
-use crate::shadow::service::{LightError, ShadowJob};
+use crate::shadow::service::{JobLease, LightError};
 
 /// What this session's client was sent of its light.
 pub(super) struct SessionShadows {
     seq: u32,
-    job: Arc<ShadowJob>,
+    job: JobLease,
     /// Per node: the value sent and whether it was the node's own (final) value.
     sent: HashMap<NodeId, (u8, bool)>,
     complete_sent: bool,
@@ -43,18 +42,24 @@ impl<T: Transport> Session<T> {
                 .fail(ErrorCode::NoModelOpen, "SetLight before OpenModel", false)
                 .await;
         };
-        self.shadows = None;
-        self.shadow_progress = None;
         let Some(request) = light else {
+            self.shadows = None;
+            self.shadow_progress = None;
             return Flow::Continue;
         };
+        // The new lease is taken before the old one is dropped, so asking for the same light
+        // again never cancels its computation.
         let job = match open.entry.shadows.job(&request) {
             Ok(job) => job,
-            Err(LightError::Busy) => {
-                let text = LightError::Busy.to_string();
-                return self.fail(ErrorCode::MemoryLimit, text, false).await;
+            Err(e) => {
+                self.shadows = None;
+                self.shadow_progress = None;
+                return match e {
+                    LightError::Busy => self.fail(ErrorCode::MemoryLimit, e.to_string(), false),
+                    LightError::Shadow(_) => self.fail(ErrorCode::BadLight, e.to_string(), false),
+                }
+                .await;
             }
-            Err(e) => return self.fail(ErrorCode::BadLight, e.to_string(), false).await,
         };
         self.shadow_progress = Some(job.subscribe());
         self.shadows = Some(SessionShadows {
