@@ -78,6 +78,8 @@ pub enum ShadowError {
     NoSuchNode(u32),
     #[error("cancelled")]
     Cancelled,
+    #[error("the model cannot cast shadows: {0}")]
+    Model(String),
 }
 
 /// What is computed for each query node.

@@ -90,7 +90,8 @@ pub fn light_of(request: &LightRequest) -> Result<(Light, ShadowMode), ShadowErr
 
 /// One light's visibility of every node, filled wave by wave.
 pub struct ShadowJob {
-    tree: Arc<OccluderTree>,
+    /// For the parents a not-yet-computed node falls back on.
+    model: Arc<ServedModel>,
     values: Vec<AtomicU8>,
     progress: watch::Sender<usize>,
     cancel: AtomicBool,
@@ -148,21 +149,36 @@ impl ShadowJob {
                 let v = self.values[node as usize].load(Ordering::Relaxed);
                 return (v, node == index);
             }
-            match self.tree.parent(node) {
+            match self.model.parent(node) {
                 Some(parent) => node = parent,
                 None => return (u8::MAX, false),
             }
         }
     }
 
-    fn run(&self, light: Light, mode: ShadowMode) {
-        let n = self.values.len();
+    /// Builds the model's occluder tree if no computation has yet (decoding every node, so
+    /// on this thread and not a session's), then fills the values wave by wave.
+    fn run(&self, tree: &TreeCell, light: Light, mode: ShadowMode) {
+        let built = tree.get_or_init(|| {
+            OccluderTree::from_served(&self.model)
+                .map(Arc::new)
+                .map_err(|e| e.to_string())
+        });
+        let tree = match built {
+            Ok(tree) => Arc::clone(tree),
+            Err(e) => {
+                tracing::warn!(model = self.model.name(), "no shadows: {e}");
+                self.cancel.store(true, Ordering::Relaxed);
+                return;
+            }
+        };
+        let n = self.values.len().min(tree.len());
         let params = ShadowParams::default();
         let (mut start, mut size) = (0usize, FIRST_WAVE);
         while start < n {
             let end = (start + size).min(n);
             let nodes: Vec<u32> = (start as u32..end as u32).collect();
-            match compute(&self.tree, &light, &params, mode, &nodes, &self.cancel) {
+            match compute(&tree, &light, &params, mode, &nodes, &self.cancel) {
                 Ok(map) => {
                     for (&node, &v) in map.nodes.iter().zip(&map.visibility) {
                         self.values[node as usize].store(visibility_byte(v), Ordering::Relaxed);
@@ -182,10 +198,13 @@ impl ShadowJob {
     }
 }
 
+/// The model's occluder tree, built once by the first computation that needs it.
+type TreeCell = OnceLock<Result<Arc<OccluderTree>, String>>;
+
 /// The shadows of one served model.
 pub struct ModelShadows {
     model: Arc<ServedModel>,
-    tree: OnceLock<Result<Arc<OccluderTree>, String>>,
+    tree: Arc<TreeCell>,
     jobs: Mutex<Vec<(JobKey, Arc<ShadowJob>)>>,
 }
 
@@ -193,26 +212,20 @@ impl ModelShadows {
     pub fn new(model: Arc<ServedModel>) -> Self {
         Self {
             model,
-            tree: OnceLock::new(),
+            tree: Arc::new(OnceLock::new()),
             jobs: Mutex::new(Vec::new()),
-        }
-    }
-
-    fn tree(&self) -> Result<Arc<OccluderTree>, ShadowError> {
-        let built = self.tree.get_or_init(|| {
-            OccluderTree::from_served(&self.model)
-                .map(Arc::new)
-                .map_err(|e| e.to_string())
-        });
-        match built {
-            Ok(tree) => Ok(Arc::clone(tree)),
-            Err(_) => Err(ShadowError::NotStatistical),
         }
     }
 
     /// The computation for `request`: the cached one, or a new one started on its own thread.
     pub fn job(&self, request: &LightRequest) -> Result<JobLease, LightError> {
         let (light, mode) = light_of(request)?;
+        if self.model.codec().kind != cas_protocol::quant::ModelKind::Statistical {
+            return Err(ShadowError::NotStatistical.into());
+        }
+        if let Some(Err(e)) = self.tree.get() {
+            return Err(ShadowError::Model(e.clone()).into());
+        }
         let key = JobKey::of(request);
         let mut jobs = self.jobs.lock().unwrap_or_else(|p| p.into_inner());
         // A computation cancelled unfinished is of no use to anyone: start it again.
@@ -234,19 +247,21 @@ impl ModelShadows {
             let (_, old) = jobs.remove(pos);
             old.cancel.store(true, Ordering::Relaxed);
         }
-        let tree = self.tree()?;
         let (progress, _) = watch::channel(0usize);
         let job = Arc::new(ShadowJob {
-            values: (0..tree.len()).map(|_| AtomicU8::new(u8::MAX)).collect(),
-            tree,
+            values: (0..self.model.node_count())
+                .map(|_| AtomicU8::new(u8::MAX))
+                .collect(),
+            model: Arc::clone(&self.model),
             progress,
             cancel: AtomicBool::new(false),
             holders: AtomicUsize::new(0),
         });
         let worker = Arc::clone(&job);
+        let tree = Arc::clone(&self.tree);
         std::thread::Builder::new()
             .name("shadows".into())
-            .spawn(move || worker.run(light, mode))
+            .spawn(move || worker.run(&tree, light, mode))
             .map_err(|_| LightError::Busy)?;
         let lease = JobLease::new(&job);
         jobs.push((key, job));
