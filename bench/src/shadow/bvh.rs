@@ -141,16 +141,11 @@ impl MeshBvh {
         if self.nodes.is_empty() {
             return;
         }
-        let inv = dir.recip();
         let mut stack = Vec::with_capacity(64);
         stack.push(0usize);
         while let Some(i) = stack.pop() {
             let node = self.nodes[i];
-            let t0 = (node.min - origin) * inv;
-            let t1 = (node.max - origin) * inv;
-            let near = t0.min(t1).max_element().max(t_min);
-            let far = t0.max(t1).min_element().min(t_max);
-            if near > far {
+            if !slab_hit(node.min, node.max, origin, dir, t_min, t_max) {
                 continue;
             }
             if node.count == 0 {
@@ -170,6 +165,25 @@ impl MeshBvh {
             }
         }
     }
+}
+
+/// Whether the ray meets the box within `(t_min, t_max)`. An axis the ray runs parallel to
+/// is tested by position: the slab formula would give 0 × ∞ = NaN for a ray in a box face.
+fn slab_hit(min: Vec3, max: Vec3, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+    let (mut near, mut far) = (t_min, t_max);
+    for a in 0..3 {
+        let (o, d) = (origin[a], dir[a]);
+        if d == 0.0 {
+            if o < min[a] || o > max[a] {
+                return false;
+            }
+            continue;
+        }
+        let (t0, t1) = ((min[a] - o) / d, (max[a] - o) / d);
+        near = near.max(t0.min(t1));
+        far = far.min(t0.max(t1));
+    }
+    near <= far
 }
 
 /// Möller–Trumbore; `triangle` of the hit is left 0 for the caller to fill.
