@@ -10,18 +10,16 @@
 //! truth agree on shadowed (visibility < ½); soft = the mean absolute difference.
 
 pub mod bvh;
+mod truth;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::Context;
-use cas_protocol::msg::Camera;
-use cas_protocol::view::ViewGeometry;
 use cas_server::archive::Archive;
 use cas_server::cli::shadows::LightArgs;
 use cas_server::eval::nearest::PointIndex;
-use cas_server::import::PointCloud;
 use cas_server::shadow::{
     self, Light, OccluderTree, QueryCut, ShadowMap, ShadowMode, ShadowParams, sphere_samples,
 };
@@ -33,6 +31,8 @@ use serde::Serialize;
 use crate::fidelity::Reference;
 use crate::ours::OursModel;
 use bvh::MeshBvh;
+pub use truth::default_light;
+use truth::{Sample, Scene, ground_truth};
 
 /// Arguments of `cas-bench shadows`.
 #[derive(Args, Clone, Debug)]
@@ -95,125 +95,19 @@ pub struct ShadowComparison {
     pub soft_seconds: Option<f64>,
 }
 
-/// One pixel's ground truth.
-#[derive(Clone, Copy)]
-struct Sample {
-    point: Vec3,
-    normal: Vec3,
-    hard_lit: bool,
-    soft_lit: f32,
-}
-
-/// The light used when none is given: a sun from the viewer's upper left, in front of
-/// the model, so that most of what is seen is lit and cast shadows fall in view; angular
-/// radius 0.08 rad (soft shadows).
-pub fn default_light(camera: &Camera) -> Light {
-    let [right, up, forward] = ViewGeometry::new(camera, [1, 1]).basis();
-    Light::Directional {
-        toward: (up * 0.8 - right * 0.9 - forward * 0.6).normalize(),
-        angular_radius_rad: 0.08,
-    }
-}
-
-/// Unit ray direction through the centre of pixel (x, y).
-/// `basis` is the eye's right, up and forward.
-fn pixel_ray(basis: [Vec3; 3], camera: &Camera, size: [u32; 2], x: u32, y: u32) -> Vec3 {
-    let [right, up, forward] = basis;
-    let tan_y = (camera.fov_y_rad * 0.5).tan();
-    let tan_x = tan_y * size[0] as f32 / size[1] as f32;
-    let sx = ((x as f32 + 0.5) / size[0] as f32 * 2.0 - 1.0) * tan_x;
-    let sy = (1.0 - (y as f32 + 0.5) / size[1] as f32 * 2.0) * tan_y;
-    (forward + right * sx + up * sy).normalize()
-}
-
-/// What the ground truth is cast for.
-struct Scene<'a> {
-    camera: &'a Camera,
-    size: [u32; 2],
-    light: &'a Light,
-    /// Where a directional light is placed ([`Light::sphere_from`]).
-    far_m: f32,
-    /// The light's unit sample directions (empty: hard shadows only).
-    samples: &'a [Vec3],
-    /// Shadow rays start this far off the surface, along its geometric normal.
-    offset_m: f32,
-}
-
-/// Ray casts the mesh for every pixel: `None` where it is not covered.
-fn ground_truth(bvh: &MeshBvh, mesh: &PointCloud, scene: &Scene) -> Vec<Option<Sample>> {
-    let Scene {
-        camera,
-        size,
-        light,
-        far_m,
-        samples,
-        offset_m,
-    } = *scene;
-    let eye = Vec3::from(camera.eye);
-    let basis = ViewGeometry::new(camera, size).basis();
-    (0..size[0] * size[1])
-        .into_par_iter()
-        .map(|i| {
-            let (x, y) = (i % size[0], i / size[0]);
-            let dir = pixel_ray(basis, camera, size, x, y);
-            let hit = bvh.closest(eye, dir, 0.0, f32::INFINITY)?;
-            let point = eye + dir * hit.t;
-            let [a, b, c] = bvh.triangle(hit.triangle);
-            let mut geometric = (b - a).cross(c - a).normalize_or_zero();
-            if geometric.dot(dir) > 0.0 {
-                geometric = -geometric;
-            }
-            let [u, v] = hit.uv;
-            let face = bvh.face(hit.triangle);
-            let n = |k: usize| {
-                mesh.normals
-                    .get(face[k] as usize)
-                    .map_or(geometric, |n| Vec3::from(*n))
-            };
-            let mut normal = (n(0) * (1.0 - u - v) + n(1) * u + n(2) * v).normalize_or_zero();
-            if normal.dot(geometric) < 0.0 {
-                normal = -normal;
-            }
-            let origin = point + geometric * offset_m;
-            let (centre, radius_m) = light.sphere_from(point, far_m);
-            let blocked = |to: Vec3| {
-                let d = to - origin;
-                let len = d.length();
-                len > 0.0 && bvh.occluded(origin, d / len, 0.0, len)
-            };
-            let hard_lit = !blocked(centre);
-            let soft_lit = if samples.is_empty() {
-                0.0
-            } else {
-                samples
-                    .iter()
-                    .filter(|&&s| !blocked(centre + s * radius_m))
-                    .count() as f32
-                    / samples.len() as f32
-            };
-            Some(Sample {
-                point,
-                normal,
-                hard_lit,
-                soft_lit,
-            })
-        })
+/// The leaf nearest each covered pixel's point (its slot in the leaf cut).
+fn leaf_per_pixel(truth: &[Option<Sample>], index: &PointIndex) -> Vec<Option<usize>> {
+    truth
+        .par_iter()
+        .map(|s| Some(index.nearest(&s.as_ref()?.point.to_array())?.0))
         .collect()
 }
 
-/// The visibility of the leaf nearest each covered pixel's point.
-fn ours_per_pixel(
-    truth: &[Option<Sample>],
-    index: &PointIndex,
-    map: &ShadowMap,
-) -> Vec<Option<f32>> {
-    truth
-        .par_iter()
-        .map(|s| {
-            let s = s.as_ref()?;
-            let (k, _) = index.nearest(&s.point.to_array())?;
-            map.visibility.get(k).copied()
-        })
+/// The visibility `map` gives each covered pixel's leaf.
+fn ours_per_pixel(leaf_of: &[Option<usize>], map: &ShadowMap) -> Vec<Option<f32>> {
+    leaf_of
+        .iter()
+        .map(|k| map.visibility.get((*k)?).copied())
         .collect()
 }
 
@@ -287,8 +181,8 @@ pub fn compare(
     let truth = ground_truth(&bvh, &mesh, &scene);
 
     let means: Vec<[f32; 3]> = leaves.iter().map(|&n| tree.mean(n).to_array()).collect();
-    let index = PointIndex::new(&means);
-    let ours = ours_per_pixel(&truth, &index, &hard);
+    let leaf_of = leaf_per_pixel(&truth, &PointIndex::new(&means));
+    let ours = ours_per_pixel(&leaf_of, &hard);
     let covered = truth.iter().flatten().count() as u64;
     let agreement = |ours: &[Option<f32>]| {
         let agree = truth
@@ -304,9 +198,9 @@ pub fn compare(
     let hard_agreement = agreement(&ours);
     let hard_agreement_leaf_bound = {
         let mut votes = vec![[0u64; 2]; leaves.len()];
-        for t in truth.iter().flatten() {
-            if let Some((k, _)) = index.nearest(&t.point.to_array()) {
-                votes[k][usize::from(t.hard_lit)] += 1;
+        for (t, k) in truth.iter().zip(&leaf_of) {
+            if let (Some(t), Some(k)) = (t, k) {
+                votes[*k][usize::from(t.hard_lit)] += 1;
             }
         }
         votes.iter().map(|v| v[0].max(v[1])).sum::<u64>() as f64 / covered.max(1) as f64
@@ -321,15 +215,13 @@ pub fn compare(
             let quant = &archive.codec().quant;
             let floats = OccluderTree::from_sp_tree(&built, quant.bbox_min, quant.bbox_max)?;
             let map = shadow::compute(&floats, &light, params, ShadowMode::Hard, &leaves, &never)?;
-            Some(agreement(&ours_per_pixel(&truth, &index, &map)))
+            Some(agreement(&ours_per_pixel(&leaf_of, &map)))
         } else {
             None
         }
     };
 
-    let soft_ours = soft_map
-        .as_ref()
-        .map(|map| ours_per_pixel(&truth, &index, map));
+    let soft_ours = soft_map.as_ref().map(|map| ours_per_pixel(&leaf_of, map));
     let soft_mean_abs_difference = soft_ours.as_ref().map(|ours| {
         truth
             .iter()
@@ -340,11 +232,7 @@ pub fn compare(
     });
     let soft_leaf_bound = soft.then(|| {
         let mut sums = vec![(0f64, 0u64); leaves.len()];
-        let slots: Vec<Option<usize>> = truth
-            .iter()
-            .map(|t| Some(index.nearest(&t.as_ref()?.point.to_array())?.0))
-            .collect();
-        for (t, k) in truth.iter().zip(&slots) {
+        for (t, k) in truth.iter().zip(&leaf_of) {
             if let (Some(t), Some(k)) = (t, k) {
                 sums[*k].0 += f64::from(t.soft_lit);
                 sums[*k].1 += 1;
@@ -352,7 +240,7 @@ pub fn compare(
         }
         truth
             .iter()
-            .zip(&slots)
+            .zip(&leaf_of)
             .filter_map(|(t, k)| {
                 let (sum, n) = sums[(*k)?];
                 Some((f64::from(t.as_ref()?.soft_lit) - sum / n.max(1) as f64).abs())
