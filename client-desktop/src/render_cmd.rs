@@ -110,18 +110,14 @@ impl RenderArgs {
             (None, Some(v)) => Some(LightSource::from_values(v, true)),
             (None, None) => None,
         };
-        let kind = match (self.shadows, source) {
-            (Some(ShadowsArg::Off), _) | (None, None) => return Ok(None),
-            (Some(_), None) => {
-                bail!("--shadows needs --light X,Y,Z[,RADIUS] or --sun DX,DY,DZ[,RADIANS]")
-            }
-            (Some(ShadowsArg::Soft), Some(_)) => ShadowKind::Soft,
-            (Some(ShadowsArg::Hard) | None, Some(_)) => ShadowKind::Hard,
-        };
-        Ok(source.map(|source| LightRequest {
-            source,
-            shadows: kind,
-        }))
+        let shadows = self.shadows.map(|s| match s {
+            ShadowsArg::Hard => Some(ShadowKind::Hard),
+            ShadowsArg::Soft => Some(ShadowKind::Soft),
+            ShadowsArg::Off => None,
+        });
+        LightRequest::from_options(source, shadows).map_err(|_| {
+            anyhow::anyhow!("--shadows needs --light X,Y,Z[,RADIUS] or --sun DX,DY,DZ[,RADIANS]")
+        })
     }
 }
 

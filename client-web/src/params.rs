@@ -195,14 +195,8 @@ impl PageParams {
                 _ => {}
             }
         }
-        p.light = match (source, shadows) {
-            (_, Some(None)) | (None, None) => None,
-            (None, Some(Some(_))) => return Err(ParamError::ShadowsWithoutLight),
-            (Some(source), kind) => Some(LightRequest {
-                source,
-                shadows: kind.flatten().unwrap_or(ShadowKind::Hard),
-            }),
-        };
+        p.light = LightRequest::from_options(source, shadows)
+            .map_err(|_| ParamError::ShadowsWithoutLight)?;
         Ok(p)
     }
 

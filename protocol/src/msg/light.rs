@@ -99,6 +99,29 @@ impl LightSource {
     }
 }
 
+/// Shadows asked for without a light to cast them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("shadows need a light")]
+pub struct NoLightSource;
+
+impl LightRequest {
+    /// What a command line or URL asks for: a light `source` if given, and `shadows` if
+    /// given (`Some(None)`: off). A light alone casts hard shadows.
+    pub fn from_options(
+        source: Option<LightSource>,
+        shadows: Option<Option<ShadowKind>>,
+    ) -> Result<Option<Self>, NoLightSource> {
+        match (source, shadows) {
+            (_, Some(None)) | (None, None) => Ok(None),
+            (None, Some(Some(_))) => Err(NoLightSource),
+            (Some(source), kind) => Ok(Some(LightRequest {
+                source,
+                shadows: kind.flatten().unwrap_or(ShadowKind::Hard),
+            })),
+        }
+    }
+}
+
 /// Visibility as a byte, and back.
 pub fn visibility_byte(fraction: f32) -> u8 {
     (fraction.clamp(0.0, 1.0) * 255.0).round() as u8

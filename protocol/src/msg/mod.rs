@@ -19,8 +19,8 @@ pub use codec::{
 };
 pub use digest::{cut_digest, cut_digest_term, splitmix64};
 pub use light::{
-    LightRequest, LightSource, ShadowKind, ShadowUpdate, ShadowUpdateError, parse_light_values,
-    visibility_byte, visibility_fraction,
+    LightRequest, LightSource, NoLightSource, ShadowKind, ShadowUpdate, ShadowUpdateError,
+    parse_light_values, visibility_byte, visibility_fraction,
 };
 pub use packed::{PackError, RecordLayout, canonical_order};
 pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
