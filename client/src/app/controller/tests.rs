@@ -208,7 +208,8 @@ fn bad_address_and_refused_connect_are_shown_then_a_good_server_works() {
         .port();
     ctl.address = format!("127.0.0.1:{port}");
     ctl.connect();
-    assert!(ctl.is_connecting());
+    // A refused loopback connect may already have failed inside `connect`'s first pump.
+    assert!(matches!(ctl.conn, Conn::Live { .. }));
     pump_until(&mut ctl, &mut store, |c| !c.is_connecting());
     let e = ctl.error.clone().expect("refused error");
     assert!(
