@@ -360,3 +360,68 @@ fn octree_tree_satisfies_invariants_and_splits_at_midpoints() {
     let two_means = build(&cloud, &BuildParams::default()).unwrap();
     assert_ne!(tree.len(), two_means.len());
 }
+
+/// A dense plane with a few stray points strewn far apart beside it (like foliage or spray in
+/// a scan): the strays end in leaves of their own, so none is drawn as one wide Gaussian
+/// across the empty space; the plane's leaves are what they would be without the strays.
+#[test]
+fn sparse_leaves_are_split_down_to_their_points() {
+    let dense = plane(64, 1.0);
+    let mut cloud = dense.clone();
+    // 12 strays 20 units apart on a line off the plane's edge: about 40× the plane's spacing
+    // for a leaf of them (the limit is 4× the median leaf's).
+    let strays: Vec<[f32; 3]> = (0..12).map(|i| [80.0 + 20.0 * i as f32, 30.0, 5.0]).collect();
+    for &p in &strays {
+        cloud.positions.push(p);
+        cloud.normals.push([0.0, 0.0, 1.0]);
+    }
+    let params = BuildParams::default();
+    let tree = build(&cloud, &params).unwrap();
+    check_tree(&cloud, &tree, &params);
+    let first_stray = dense.positions.len() as u32;
+    for i in 0..tree.len() {
+        let points = tree.points_of(i);
+        let holds_stray = points.iter().any(|&p| p >= first_stray);
+        if tree.is_leaf(i) && holds_stray {
+            assert_eq!(points.len(), 1, "leaf {i} holds {points:?}");
+        }
+    }
+    // The plane's leaves are not fragmented: none is sparse, so each keeps several points,
+    // and alone the plane gets as many leaves as its 2-means tree makes anyway.
+    for i in 0..tree.len() {
+        let points = tree.points_of(i);
+        if tree.is_leaf(i) && points.iter().all(|&p| p < first_stray) {
+            assert!(points.len() >= 2, "plane leaf {i} holds {points:?}");
+        }
+    }
+    let plane_tree = build(&dense, &params).unwrap();
+    let leaves = (0..plane_tree.len()).filter(|&i| plane_tree.is_leaf(i)).count();
+    assert!(
+        (0..plane_tree.len()).all(|i| !plane_tree.is_leaf(i) || plane_tree.point_count[i] >= 2)
+            && leaves < dense.positions.len() / 4,
+        "{leaves} leaves"
+    );
+}
+
+/// The octree of Table 6.3's comparison keeps its plain leaf rule.
+#[test]
+fn octree_leaves_are_not_split_for_sparseness() {
+    let mut cloud = plane(32, 1.0);
+    for i in 0..8 {
+        cloud.positions.push([60.0 + 25.0 * i as f32, 10.0, 0.0]);
+        cloud.normals.push([0.0, 0.0, 1.0]);
+    }
+    let params = BuildParams {
+        hierarchy: cas_server::sp::Hierarchy::Octree,
+        ..BuildParams::default()
+    };
+    let tree = build(&cloud, &params).unwrap();
+    check_tree(&cloud, &tree, &params);
+    let first_stray = 32 * 32;
+    // The first midpoint split (x = 117.5) leaves the five strays right of it in one leaf.
+    assert!(
+        (0..tree.len()).any(|i| tree.is_leaf(i)
+            && tree.points_of(i).iter().filter(|&&p| p >= first_stray).count() >= 2),
+        "the octree split its strays apart"
+    );
+}
