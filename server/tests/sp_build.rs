@@ -370,7 +370,9 @@ fn sparse_leaves_are_split_down_to_their_points() {
     let mut cloud = dense.clone();
     // 12 strays 20 units apart on a line off the plane's edge: about 40× the plane's spacing
     // for a leaf of them (the limit is 4× the median leaf's).
-    let strays: Vec<[f32; 3]> = (0..12).map(|i| [80.0 + 20.0 * i as f32, 30.0, 5.0]).collect();
+    let strays: Vec<[f32; 3]> = (0..12)
+        .map(|i| [80.0 + 20.0 * i as f32, 30.0, 5.0])
+        .collect();
     for &p in &strays {
         cloud.positions.push(p);
         cloud.normals.push([0.0, 0.0, 1.0]);
@@ -395,7 +397,9 @@ fn sparse_leaves_are_split_down_to_their_points() {
         }
     }
     let plane_tree = build(&dense, &params).unwrap();
-    let leaves = (0..plane_tree.len()).filter(|&i| plane_tree.is_leaf(i)).count();
+    let leaves = (0..plane_tree.len())
+        .filter(|&i| plane_tree.is_leaf(i))
+        .count();
     assert!(
         (0..plane_tree.len()).all(|i| !plane_tree.is_leaf(i) || plane_tree.point_count[i] >= 2)
             && leaves < dense.positions.len() / 4,
@@ -421,7 +425,12 @@ fn octree_leaves_are_not_split_for_sparseness() {
     // The first midpoint split (x = 117.5) leaves the five strays right of it in one leaf.
     assert!(
         (0..tree.len()).any(|i| tree.is_leaf(i)
-            && tree.points_of(i).iter().filter(|&&p| p >= first_stray).count() >= 2),
+            && tree
+                .points_of(i)
+                .iter()
+                .filter(|&&p| p >= first_stray)
+                .count()
+                >= 2),
         "the octree split its strays apart"
     );
 }
