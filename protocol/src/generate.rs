@@ -18,6 +18,7 @@
 //! [`crate::prng::splitmix64`]).
 
 pub mod exp_map;
+pub mod unified;
 pub mod unit_sample;
 
 use glam::Vec3;
@@ -103,26 +104,51 @@ impl NodeSampler {
 /// Appends `count` points generated from `node` (§3.2.2) to `out`.
 pub fn generate_points(node: &SpNode, count: u32, mode: SampleMode, out: &mut Vec<GeneratedPoint>) {
     let sampler = NodeSampler::new(node);
+    generate_with(node, count, mode, out, |g| sampler.point(g));
+}
+
+/// [`generate_points`] for a unified node: the same unit samples, with its normal and colour
+/// conditioned on its position (`unified`).
+pub fn generate_unified_points(
+    node: &SpNode,
+    coeffs: &unified::UnifiedCoeffs,
+    count: u32,
+    mode: SampleMode,
+    out: &mut Vec<GeneratedPoint>,
+) {
+    let sampler = unified::UnifiedSampler::new(node, coeffs);
+    generate_with(node, count, mode, out, |g| sampler.point(g));
+}
+
+/// The unit samples of `mode` for `count` points of `node`, each turned into a point by `point`.
+fn generate_with(
+    node: &SpNode,
+    count: u32,
+    mode: SampleMode,
+    out: &mut Vec<GeneratedPoint>,
+    point: impl Fn(&UnitSample) -> GeneratedPoint,
+) {
     let count = count as usize;
     out.reserve(count);
     match mode {
         SampleMode::Quasi => {
             let table = quasi_table();
             let from_table = count.min(table.len());
-            out.extend(table[..from_table].iter().map(|g| sampler.point(g)));
+            out.extend(table[..from_table].iter().map(&point));
             if count > from_table {
                 let first = FIRST_SOBOL_INDEX.wrapping_add(QUASI_TABLE_LEN as u32);
                 let mut seq = SobolSequence::<UNIFORMS_PER_SAMPLE>::starting_at(first);
-                out.extend((from_table..count).map(|_| {
-                    sampler.point(&unit_sample_from_uniforms(seq.next_point().map(unit_f32)))
-                }));
+                out.extend(
+                    (from_table..count)
+                        .map(|_| point(&unit_sample_from_uniforms(seq.next_point().map(unit_f32)))),
+                );
             }
         }
         SampleMode::Pseudo { seed } => {
             let mut rng = Pcg32::new(seed, pseudo_stream(node));
             out.extend((0..count).map(|_| {
                 let u: [f32; UNIFORMS_PER_SAMPLE] = std::array::from_fn(|_| rng.next_unit_f32());
-                sampler.point(&unit_sample_from_uniforms(u))
+                point(&unit_sample_from_uniforms(u))
             }));
         }
     }

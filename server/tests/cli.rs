@@ -217,6 +217,27 @@ fn build_inspect_eval_on_bunny() {
     assert!(num(&eval, "psnr_reverse_db") > 40.0, "{eval}");
     assert!((num(&eval, "bits_per_vertex") - leaves * 13.0 * 8.0 / 35947.0).abs() < 1e-9);
     assert!(num(&eval, "codebook_bytes") > 0.0);
+    assert!(num(&eval, "normal_error_deg") > 0.0 && num(&eval, "normal_error_deg") < 30.0);
+    assert_eq!(
+        eval.get("color_psnr_db"),
+        Some(&Value::Null),
+        "the bunny has no colour"
+    );
+    assert_eq!(eval.get("pca").and_then(Value::as_str), Some("separate"));
+    let unified = json(&run(&[
+        "-q",
+        "eval",
+        archive,
+        "--against",
+        input,
+        "--json",
+        "--pca",
+        "unified",
+    ]));
+    assert!(
+        num(&unified, "normal_error_deg") < num(&eval, "normal_error_deg"),
+        "{unified} {eval}"
+    );
 
     let sweep = run(&[
         "-q",
@@ -257,6 +278,13 @@ fn build_inspect_eval_on_bunny() {
     );
     let text = run(&["-q", "eval", small, "--against", input]);
     assert!(String::from_utf8_lossy(&text.stdout).contains("no point map"));
+    let refused = run(&["-q", "eval", small, "--against", input, "--pca", "unified"]);
+    assert!(!refused.status.success());
+    assert!(
+        stderr(&refused).contains("no point map"),
+        "{}",
+        stderr(&refused)
+    );
 }
 
 #[test]
@@ -286,6 +314,9 @@ fn differential_build_and_inspect() {
     assert!((14.0..15.5).contains(&num(dp, "bytes_per_dp")), "{dp}");
     let text = String::from_utf8_lossy(&run(&["inspect", out_s]).stdout).into_owned();
     assert!(text.contains("after simplification"), "{text}");
+    let eval = run(&["-q", "eval", out_s, "--against", input.to_str().unwrap()]);
+    assert!(!eval.status.success());
+    assert!(stderr(&eval).contains("holds differential points"), "{}", stderr(&eval));
     // Bad DP parameters are clean errors.
     for bad in [&["--epsilon", "0"][..], &["--delta=-1"]] {
         let mut args = vec!["build", "--kind", "differential", input.to_str().unwrap()];

@@ -210,3 +210,44 @@ fn greedy_cuts_keep_their_budget_and_thickness_first_beats_levels_on_the_bunny()
         }
     }
 }
+
+/// Normals conditioned on position (the unified Gaussian) follow the bunny's curvature inside
+/// each node: at coarse cuts the mean angle to the nearest original's normal drops by more
+/// than a fifth, and the positions, generated from the same unit samples, are the same.
+#[test]
+fn unified_nodes_generate_better_normals_from_the_same_positions() {
+    use cas_server::eval::{CutSpec, Pca, evaluate_cuts_with};
+    let Some(input) = bunny() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (archive, cloud) = build_bunny(dir.path(), &input);
+    let cuts = [CutSpec::Level(Some(6)), CutSpec::Level(Some(10))];
+    let run = |pca| evaluate_cuts_with(&archive, &cloud, &cuts, pca, &|_| {}).unwrap();
+    let (separate, unified) = (run(Pca::Separate), run(Pca::Unified));
+    for (s, u) in separate.iter().zip(&unified) {
+        assert_eq!((s.pca, u.pca), (Pca::Separate, Pca::Unified));
+        let (ns, nu) = (s.normal_error_deg.unwrap(), u.normal_error_deg.unwrap());
+        assert!(nu < 0.8 * ns, "level {}: {nu} against {ns}", s.level);
+        assert!((s.psnr_db - u.psnr_db).abs() < 1e-9, "{s:?} {u:?}");
+        assert_eq!(
+            (s.color_psnr_db, u.color_psnr_db),
+            (None, None),
+            "the bunny has no colour"
+        );
+    }
+
+    // Without the point map there is nothing to estimate the correlations from.
+    let opts = BuildOptions {
+        params: BuildParams::default(),
+        import: ImportOptions::default(),
+        point_map: false,
+    };
+    let no_map = dir.path().join("no-map.cas");
+    build_archive(std::slice::from_ref(&input), &opts, &no_map, &NoProgress).unwrap();
+    let no_map = Archive::open(&no_map).unwrap();
+    let err = evaluate_cuts_with(&no_map, &cloud, &cuts, Pca::Unified, &|_| {}).unwrap_err();
+    assert!(
+        matches!(err, EvalError::UnifiedNeedsPointMap { .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("--no-point-map"), "{err}");
+}

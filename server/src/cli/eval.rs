@@ -9,7 +9,9 @@ use thiserror::Error;
 
 use super::progress::PhaseProgress;
 use crate::archive::{Archive, ArchiveError};
-use crate::eval::{CutSpec, EvalError, EvalReport, Matching, SplitPriority, evaluate_cuts};
+use crate::eval::{
+    CutSpec, EvalError, EvalReport, Matching, Pca, SplitPriority, evaluate_cuts_with,
+};
 use crate::import::{ImportError, ImportOptions, import_paths};
 
 /// Arguments of `cas-server eval`.
@@ -35,6 +37,11 @@ pub struct EvalArgs {
     /// `thickness` (points × σ_p³², best on point-to-plane).
     #[arg(long, value_enum, default_value = "size")]
     pub priority: PriorityArg,
+    /// How cut nodes generate normals and colours: `separate` (as stored) or `unified`
+    /// (conditioned on position, with correlations estimated from each node's own points;
+    /// needs the archive's point map).
+    #[arg(long, value_enum, default_value = "separate")]
+    pub pca: PcaArg,
     /// Print JSON (one object; an array with --levels or --bpv).
     #[arg(long, conflicts_with = "csv")]
     pub json: bool,
@@ -48,6 +55,13 @@ pub struct EvalArgs {
 pub enum PriorityArg {
     Thickness,
     Size,
+}
+
+/// `--pca`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PcaArg {
+    Separate,
+    Unified,
 }
 
 /// A cut depth, or all leaves.
@@ -105,7 +119,11 @@ pub fn run(args: &EvalArgs, progress: &dyn PhaseProgress) -> Result<String, Eval
         tracing::debug!(phase = name, "eval");
         progress.begin(name, None);
     };
-    let reports = evaluate_cuts(&archive, &cloud, &cuts, &on_phase)?;
+    let pca = match args.pca {
+        PcaArg::Separate => Pca::Separate,
+        PcaArg::Unified => Pca::Unified,
+    };
+    let reports = evaluate_cuts_with(&archive, &cloud, &cuts, pca, &on_phase)?;
     progress.end();
     tracing::info!(
         secs = format!("{:.2}", started.elapsed().as_secs_f64()),
@@ -125,14 +143,15 @@ pub fn run(args: &EvalArgs, progress: &dyn PhaseProgress) -> Result<String, Eval
 }
 
 const CSV_HEADER: &str = "level,nodes_in_cut,generated_points,rms,psnr_db,rms_plane,psnr_plane_db,\
-                          rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching,selection";
+                          rms_reverse,psnr_reverse_db,bits_per_vertex,codebook_bytes,peak,matching,selection,\
+                          normal_error_deg,color_psnr_db,pca";
 
 fn csv(reports: &[EvalReport]) -> String {
     let mut out = String::from(CSV_HEADER);
     out.push('\n');
     for r in reports {
         out.push_str(&format!(
-            "{},{},{},{:e},{:.3},{:e},{:.3},{:e},{:.3},{:.4},{},{:e},{},{}\n",
+            "{},{},{},{:e},{:.3},{:e},{:.3},{:e},{:.3},{:.4},{},{:e},{},{},{},{},{}\n",
             r.level,
             r.nodes_in_cut,
             r.generated_points,
@@ -147,9 +166,24 @@ fn csv(reports: &[EvalReport]) -> String {
             r.peak,
             matching_name(r.matching),
             r.selection,
+            optional(r.normal_error_deg),
+            optional(r.color_psnr_db),
+            pca_name(r.pca),
         ));
     }
     out
+}
+
+/// An optional figure as CSV: three decimals, or empty.
+fn optional(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.3}")).unwrap_or_default()
+}
+
+fn pca_name(p: Pca) -> &'static str {
+    match p {
+        Pca::Separate => "separate",
+        Pca::Unified => "unified",
+    }
 }
 
 fn matching_name(m: Matching) -> &'static str {
@@ -172,6 +206,8 @@ fn describe(r: &EvalReport) -> String {
          \x20 thesis PSNR   {:7.2} dB  (RMS {:.4e}; {matching})\n\
          \x20 plane PSNR    {:7.2} dB  (RMS {:.4e}; to the tangent plane of the nearest input point)\n\
          \x20 reverse PSNR  {:7.2} dB  (RMS {:.4e}; input → nearest generated point)\n\
+         \x20 normal error  {}  (mean angle to the match's normal; {} Gaussians)\n\
+         \x20 colour PSNR   {}  (against the match's colour, 8-bit peak)\n\
          \x20 peak (bbox diagonal) {:.4e}\n\
          \x20 bits/vertex   {:.3} (node records of the cut; codebooks {} bytes more)\n",
         r.selection,
@@ -184,6 +220,11 @@ fn describe(r: &EvalReport) -> String {
         r.rms_plane,
         r.psnr_reverse_db,
         r.rms_reverse,
+        r.normal_error_deg
+            .map_or("   none   ".to_owned(), |v| format!("{v:7.2} deg")),
+        pca_name(r.pca),
+        r.color_psnr_db
+            .map_or("   none   ".to_owned(), |v| format!("{v:7.2} dB ")),
         r.peak,
         r.bits_per_vertex,
         r.codebook_bytes,

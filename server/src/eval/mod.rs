@@ -11,6 +11,13 @@
 //! - reverse: each input point to the nearest generated point, so holes count too.
 //!
 //! Bits per vertex count the cut's node records only; the codebooks are reported separately.
+//!
+//! Two attribute measures go with the thesis one, over the same matches (each generated point
+//! and its nearest original): the mean angle between their normals, and the PSNR of their
+//! colours (8-bit peak). With [`Pca::Unified`] each cut node's normals and colours are
+//! generated conditioned on position, with correlations estimated from the node's own points
+//! (`crate::sp::unified`): what a unified node would give before its correlations are
+//! quantized.
 
 mod cut;
 pub mod nearest;
@@ -18,7 +25,9 @@ pub mod points;
 
 use std::borrow::Cow;
 
-use cas_protocol::generate::{GeneratedPoint, SampleMode, generate_points};
+use cas_protocol::generate::{
+    GeneratedPoint, SampleMode, generate_points, generate_unified_points,
+};
 use cas_protocol::sp::SpDecoder;
 use cas_protocol::sp::codec::CodecError;
 use rayon::prelude::*;
@@ -47,6 +56,28 @@ pub enum EvalError {
     InputMismatch { input: usize, archive: u64 },
     #[error("the input has no points")]
     EmptyInput,
+    #[error(
+        "{path} has no point map: unified nodes are estimated from each node's own points; \
+         rebuild the archive without --no-point-map"
+    )]
+    UnifiedNeedsPointMap { path: String },
+    #[error(
+        "{path} holds differential points; eval measures statistical-point archives (build one \
+         with --kind statistical)"
+    )]
+    Differential { path: String },
+}
+
+/// How cut nodes generate their attributes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pca {
+    /// Three independent Gaussians, as stored (§3.2.2).
+    #[default]
+    Separate,
+    /// Normal and colour conditioned on position (the unified Gaussian of §2.3.1), with
+    /// correlations from the node's own points, unquantized.
+    Unified,
 }
 
 /// Which original points the thesis measure matches against.
@@ -72,6 +103,12 @@ pub struct EvalReport {
     pub psnr_plane_db: f64,
     pub rms_reverse: f64,
     pub psnr_reverse_db: f64,
+    /// Mean angle between a generated point's normal and its match's; `None` when the input
+    /// has no normals.
+    pub normal_error_deg: Option<f64>,
+    /// Generated colours against their matches', 8-bit peak; `None` without colour on both.
+    pub color_psnr_db: Option<f64>,
+    pub pca: Pca,
     /// Node bytes of the cut × 8 / input points.
     pub bits_per_vertex: f64,
     /// Codebook bytes as stored (f32 entries), not in `bits_per_vertex`.
@@ -144,11 +181,18 @@ fn psnr_db(peak: f64, rms: f64) -> f64 {
     20.0 * (peak / rms).log10()
 }
 
-/// Everything measured at one cut, as sums of squares.
+/// Everything measured at one cut, as sums.
 #[derive(Default, Clone, Copy)]
 struct Sums {
     thesis: f64,
     plane: f64,
+    /// Angles in degrees, and how many.
+    normal_deg: f64,
+    normals: u64,
+    /// Squared colour differences over the three channels, in [0, 1] units, and how many
+    /// points.
+    color2: f64,
+    colors: u64,
 }
 
 impl std::ops::Add for Sums {
@@ -157,6 +201,10 @@ impl std::ops::Add for Sums {
         Sums {
             thesis: self.thesis + o.thesis,
             plane: self.plane + o.plane,
+            normal_deg: self.normal_deg + o.normal_deg,
+            normals: self.normals + o.normals,
+            color2: self.color2 + o.color2,
+            colors: self.colors + o.colors,
         }
     }
 }
@@ -197,11 +245,32 @@ pub fn evaluate_cuts(
     cuts: &[CutSpec],
     phase: &(dyn Fn(&str) + Sync),
 ) -> Result<Vec<EvalReport>, EvalError> {
+    evaluate_cuts_with(archive, cloud, cuts, Pca::Separate, phase)
+}
+
+/// [`evaluate_cuts`] with the cut nodes generating as `pca` says.
+pub fn evaluate_cuts_with(
+    archive: &Archive,
+    cloud: &PointCloud,
+    cuts: &[CutSpec],
+    pca: Pca,
+    phase: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<EvalReport>, EvalError> {
+    if archive.kind() == crate::archive::ArchiveKind::Differential {
+        return Err(EvalError::Differential {
+            path: archive.path().display().to_string(),
+        });
+    }
     if cloud.positions.is_empty() {
         return Err(EvalError::EmptyInput);
     }
     phase("reading point map");
     let point_map = archive.read_point_map()?;
+    if pca == Pca::Unified && point_map.is_none() {
+        return Err(EvalError::UnifiedNeedsPointMap {
+            path: archive.path().display().to_string(),
+        });
+    }
     if point_map.is_some() && cloud.positions.len() as u64 != archive.input_points() {
         return Err(EvalError::InputMismatch {
             input: cloud.positions.len(),
@@ -253,6 +322,11 @@ pub fn evaluate_cuts(
             decoder: &decoder,
             positions: &positions,
             normals: &cloud.normals,
+            colors: cloud
+                .colors
+                .as_deref()
+                .filter(|_| archive.codec().has_color),
+            pca,
             whole: &whole,
             point_map: point_map.as_deref(),
             starts: &starts,
@@ -275,6 +349,10 @@ pub fn evaluate_cuts(
             psnr_plane_db: psnr_db(peak, rms_plane),
             rms_reverse,
             psnr_reverse_db: psnr_db(peak, rms_reverse),
+            normal_error_deg: (sums.normals > 0).then(|| sums.normal_deg / sums.normals as f64),
+            color_psnr_db: (sums.colors > 0)
+                .then(|| psnr_db(1.0, (sums.color2 / (3 * sums.colors) as f64).sqrt())),
+            pca,
             bits_per_vertex: (cut.len() * archive.record_len() * 8) as f64
                 / archive.input_points().max(1) as f64,
             codebook_bytes: archive.codebook_bytes(),
@@ -296,6 +374,9 @@ struct CutContext<'a> {
     decoder: &'a SpDecoder,
     positions: &'a [[f32; 3]],
     normals: &'a [[f32; 3]],
+    /// The input's colours, when the archive has colour too.
+    colors: Option<&'a [[u8; 3]]>,
+    pca: Pca,
     whole: &'a PointIndex<'a>,
     point_map: Option<&'a [u32]>,
     starts: &'a [u32],
@@ -341,34 +422,63 @@ impl CutContext<'_> {
                 index,
                 source,
             })?;
+        let own_points = self.point_map.map(|map| {
+            let start = self.starts[index] as usize;
+            &map[start..start + out.len()]
+        });
         buf.clear();
-        generate_points(&node, out.len() as u32, SampleMode::Quasi, buf);
+        match (self.pca, own_points) {
+            (Pca::Unified, Some(own)) => {
+                let coeffs = crate::sp::unified::unified_coeffs(
+                    &node,
+                    own,
+                    self.positions,
+                    self.normals,
+                    self.colors,
+                );
+                generate_unified_points(&node, &coeffs, out.len() as u32, SampleMode::Quasi, buf);
+            }
+            _ => generate_points(&node, out.len() as u32, SampleMode::Quasi, buf),
+        }
         for (o, g) in out.iter_mut().zip(buf.iter()) {
             *o = g.position.to_array();
         }
-        let thesis = match self.point_map {
-            Some(map) => {
-                let start = self.starts[index] as usize;
-                let originals: Vec<[f32; 3]> = map[start..start + out.len()]
-                    .iter()
-                    .map(|&p| self.positions[p as usize])
-                    .collect();
-                PointIndex::new(&originals).sum_nearest_dist2(out)
+        // Each generated point's match: the nearest of its node's originals, or of the model.
+        let originals: Option<Vec<[f32; 3]>> =
+            own_points.map(|own| own.iter().map(|&p| self.positions[p as usize]).collect());
+        let own_tree = own_points.zip(originals.as_deref().map(PointIndex::new));
+        let mut sums = Sums::default();
+        for g in buf.iter() {
+            let at = g.position.to_array();
+            let found = match &own_tree {
+                Some((own, tree)) => tree.nearest(&at).map(|(i, d2)| (own[i] as usize, d2)),
+                None => self.whole.nearest(&at),
+            };
+            let Some((q, d2)) = found else { continue };
+            sums.thesis += f64::from(d2);
+            if let Some(n) = self.normals.get(q) {
+                let dot = g.normal.dot(glam::Vec3::from(*n)).clamp(-1.0, 1.0);
+                sums.normal_deg += f64::from(dot).acos().to_degrees();
+                sums.normals += 1;
             }
-            None => self.whole.sum_nearest_dist2(out),
-        };
+            if let Some(c) = self.colors.and_then(|c| c.get(q)) {
+                let want = glam::Vec3::from(c.map(|v| f32::from(v) / 255.0));
+                sums.color2 += f64::from((g.color - want).length_squared());
+                sums.colors += 1;
+            }
+        }
         let plane_one = |g: &[f32; 3]| {
             self.whole.nearest(g).map_or(0.0, |(q, _)| {
                 plane_dist2(self.positions, self.normals, q, g)
             })
         };
-        let plane = if out.len() > 4096 {
+        sums.plane = if out.len() > 4096 {
             out.par_chunks(4096)
                 .map(|c| c.iter().map(plane_one).sum::<f64>())
                 .sum()
         } else {
             out.iter().map(plane_one).sum()
         };
-        Ok(Sums { thesis, plane })
+        Ok(sums)
     }
 }

@@ -13,6 +13,7 @@ mod node_stats;
 mod octree;
 mod quant;
 mod split;
+pub mod unified;
 
 use cas_protocol::SpNode;
 use cas_protocol::codebook::{MAX_SIGMA_C_CLASSES, MAX_SIGMA_N_CLASSES, MAX_SIGMA_P_CLASSES};
