@@ -324,9 +324,9 @@ fn split_sparse_leaves(
     let (_, &mut median, _) = votes.select_nth_unstable_by(mid, f64::total_cmp);
     let limit = SPARSE_SPACING_FACTOR * median;
     let sparse = |recs: &[PointRec]| recs.len() >= 2 && spacing_measure(recs) > limit;
-    let any_sparse = preorder.iter().any(|p| {
-        p.right == 0 && sparse(&recs[p.start as usize..(p.start + p.count) as usize])
-    });
+    let any_sparse = preorder
+        .iter()
+        .any(|p| p.right == 0 && sparse(&recs[p.start as usize..(p.start + p.count) as usize]));
     if !any_sparse || !limit.is_finite() || limit <= 0.0 {
         return Ok(preorder);
     }
