@@ -63,6 +63,7 @@ fn synthetic_parts(n_points: u32, color: bool) -> ArchiveParts {
         point_map: Some(point_map),
         dp_build: None,
         up: None,
+        unified: None,
     }
 }
 
@@ -122,6 +123,36 @@ fn round_trip_keeps_every_record_count_and_codec() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(names, vec![std::ffi::OsString::from("sample.cas")]);
+}
+
+#[test]
+fn unified_nodes_round_trip_and_separate_archives_have_none() {
+    use cas_protocol::generate::unified::UnifiedCoeffs;
+    use cas_server::archive::UnifiedNodes;
+    let dir = tempfile::tempdir().unwrap();
+    for color in [true, false] {
+        let mut parts = synthetic_parts(2000, color);
+        let plain = Archive::open(write_sample(dir.path(), &parts)).unwrap();
+        assert!(plain.unified().is_none());
+        let k = UnifiedCoeffs {
+            normal: [[0.8, 0.0, 0.0], [0.0, 0.4, 0.0]],
+            color: [[0.0, 0.0, -0.6], [0.0; 3], [0.0; 3]],
+        };
+        parts.unified = Some(UnifiedNodes::new(vec![(0, k), (3, k)]));
+        let archive = Archive::open(write_sample(dir.path(), &parts)).unwrap();
+        let unified = archive.unified().unwrap();
+        assert_eq!(unified.len(), 2);
+        let back = unified.get(3).unwrap();
+        assert!((back.normal[0][0] - 0.8).abs() < 0.034);
+        let want_color = if color { -0.6 } else { 0.0 };
+        assert!((back.color[0][2] - want_color).abs() < 0.034, "{back:?}");
+        assert!(unified.get(1).is_none());
+        // A node outside the tree is refused when the archive is written.
+        parts.unified = Some(UnifiedNodes::new(vec![(u32::MAX, k)]));
+        let path = dir.path().join("bad.cas");
+        let err = write_archive(&path, &parts).unwrap_err().to_string();
+        assert!(err.contains("unified"), "{err}");
+    }
 }
 
 #[test]

@@ -104,6 +104,30 @@ fn bad_arguments_are_errors_not_panics() {
             1,
             "does-not-exist.obj",
         ),
+        (
+            vec!["build", "in.obj", "-o", out, "--pca", "hybrid:0"],
+            2,
+            "must be 1..=",
+        ),
+        (
+            vec!["build", "in.obj", "-o", out, "--pca", "joint"],
+            2,
+            "separate, unified or hybrid:LEVEL",
+        ),
+        (
+            vec![
+                "build",
+                "in.obj",
+                "-o",
+                out,
+                "--kind",
+                "differential",
+                "--pca",
+                "unified",
+            ],
+            1,
+            "--pca applies to statistical points",
+        ),
         (vec!["inspect", missing.to_str().unwrap()], 1, "missing.cas"),
         (
             vec!["inspect", not_archive.to_str().unwrap()],
@@ -287,6 +311,48 @@ fn build_inspect_eval_on_bunny() {
     );
 }
 
+/// `--pca hybrid:L` stores the correlations of the inner nodes above depth L; `inspect` counts
+/// them and `eval` draws them as built, with better normals than the separate Gaussians.
+#[test]
+fn hybrid_build_is_inspected_and_evaluated_as_built() {
+    let Some(input) = bunny() else { return };
+    let input = input.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("hybrid.cas");
+    let archive = path.to_str().unwrap();
+    let built = run(&["build", input, "-o", archive, "--pca", "hybrid:9"]);
+    assert!(built.status.success(), "{}", stderr(&built));
+    assert!(String::from_utf8_lossy(&built.stdout).contains("unified)"));
+    let info = json(&run(&["inspect", archive, "--json"]));
+    // Inner nodes at depths 0..=8: at most 2⁹ − 1, and most of them correlate.
+    let unified = num(&info, "unified_nodes");
+    assert!(unified > 300.0 && unified < 512.0, "{info}");
+    let eval = |pca: &str| {
+        json(&run(&[
+            "-q",
+            "eval",
+            archive,
+            "--against",
+            input,
+            "--level",
+            "8",
+            "--json",
+            "--pca",
+            pca,
+        ]))
+    };
+    let (as_built, separate) = (eval("as-built"), eval("separate"));
+    assert_eq!(
+        as_built.get("pca").and_then(Value::as_str),
+        Some("as_built")
+    );
+    assert!(
+        num(&as_built, "normal_error_deg") < 0.8 * num(&separate, "normal_error_deg"),
+        "{as_built} {separate}"
+    );
+    assert_eq!(num(&as_built, "psnr_db"), num(&separate, "psnr_db"));
+}
+
 #[test]
 fn differential_build_and_inspect() {
     let Some(input) = bunny() else { return };
@@ -316,7 +382,11 @@ fn differential_build_and_inspect() {
     assert!(text.contains("after simplification"), "{text}");
     let eval = run(&["-q", "eval", out_s, "--against", input.to_str().unwrap()]);
     assert!(!eval.status.success());
-    assert!(stderr(&eval).contains("holds differential points"), "{}", stderr(&eval));
+    assert!(
+        stderr(&eval).contains("holds differential points"),
+        "{}",
+        stderr(&eval)
+    );
     // Bad DP parameters are clean errors.
     for bad in [&["--epsilon", "0"][..], &["--delta=-1"]] {
         let mut args = vec!["build", "--kind", "differential", input.to_str().unwrap()];

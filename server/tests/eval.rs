@@ -110,6 +110,7 @@ fn whole_model_matching_is_never_worse_than_per_node() {
         records: archive.records().to_vec(),
         record_len: archive.record_len(),
         point_map: None,
+        unified: None,
         dp_build: None,
         up: None,
     };

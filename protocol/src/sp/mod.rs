@@ -6,6 +6,7 @@ pub mod codec;
 pub mod frame_code;
 mod node;
 pub mod position_code;
+pub mod unified_code;
 
 pub use codec::CodecError;
 pub use codec::{SP_COLOR_BYTES, SP_NODE_BYTES, SigmaClassIds, SpDecoder, SpEncoder};

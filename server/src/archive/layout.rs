@@ -56,6 +56,7 @@ pub mod section {
     pub const DP_CODEC: u32 = 6;
     pub const DP_BUILD: u32 = 7;
     pub const VIEW_HINTS: u32 = 8;
+    pub const UNIFIED: u32 = 9;
 
     /// Human name of a section id, for messages and `inspect`.
     pub fn name(id: u32) -> &'static str {
@@ -68,6 +69,7 @@ pub mod section {
             DP_CODEC => "DP codec parameters",
             DP_BUILD => "DP build summary",
             VIEW_HINTS => "view hints",
+            UNIFIED => "unified correlations",
             _ => "unknown",
         }
     }

@@ -49,6 +49,7 @@ mod model_header;
 mod read;
 pub mod stats;
 pub mod topology;
+mod unified_section;
 mod write;
 
 use std::fs::File;
@@ -62,6 +63,7 @@ pub use error::ArchiveError;
 pub use layout::{ArchiveKind, FORMAT_VERSION, MAGIC, SectionEntry, section};
 pub use model_header::ModelHeader;
 pub use stats::ArchiveStats;
+pub use unified_section::UnifiedNodes;
 pub use write::{ArchiveParts, write_archive};
 
 /// An opened, fully checked archive. Node indices are breadth-first positions (root 0).
@@ -80,6 +82,8 @@ pub struct Archive {
     /// Differential archives: the decoded records and their offsets.
     dp: Option<DpContents>,
     up: Option<UpAxisHint>,
+    /// Statistical archives built with `--pca unified|hybrid`: their unified nodes.
+    unified: Option<UnifiedNodes>,
 }
 
 impl Archive {
@@ -103,6 +107,11 @@ impl Archive {
     /// The up axis the builder took from the input format, if it knew one.
     pub fn up_hint(&self) -> Option<UpAxisHint> {
         self.up
+    }
+
+    /// The unified nodes' correlations, when the archive has any.
+    pub fn unified(&self) -> Option<&UnifiedNodes> {
+        self.unified.as_ref()
     }
 
     /// The decoded DPs of a differential archive.

@@ -314,6 +314,16 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
         }
         None => None,
     };
+    let unified = match entries.iter().find(|e| e.id == section::UNIFIED) {
+        Some(entry) if kind == ArchiveKind::Statistical => {
+            let bytes = read_section(&mut file, path, entry)?;
+            Some(
+                super::UnifiedNodes::from_bytes(&bytes, header.codec.has_color, header.node_count)
+                    .map_err(|m| malformed("unified correlations", m))?,
+            )
+        }
+        _ => None,
+    };
     Ok(Archive {
         path: PathBuf::from(path),
         file_bytes,
@@ -327,5 +337,6 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
         point_map_entry,
         dp,
         up,
+        unified,
     })
 }

@@ -41,6 +41,8 @@ pub struct ArchiveStats {
     pub codebook_sigma_n: usize,
     pub codebook_sigma_c: usize,
     pub codebook_bytes: u64,
+    /// Nodes stored unified (`build --pca`); 0 for a separate archive.
+    pub unified_nodes: usize,
     pub sections: Vec<SectionSize>,
     /// Differential archives only.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -175,6 +177,7 @@ impl ArchiveStats {
             codebook_sigma_n: books.sigma_n.len(),
             codebook_sigma_c: books.sigma_c.len(),
             codebook_bytes: archive.codebook_bytes(),
+            unified_nodes: archive.unified().map_or(0, |u| u.len()),
             sections,
             dp,
         }

@@ -41,6 +41,8 @@ pub struct ArchiveParts {
     pub dp_build: Option<DpBuildSummary>,
     /// The up axis the input format implies, for clients' first camera.
     pub up: Option<cas_protocol::msg::UpAxisHint>,
+    /// Statistical archives: the unified nodes (`None` or empty: all separate).
+    pub unified: Option<super::UnifiedNodes>,
     /// Input point index per slot, node `i` owning the slots from its derived start
     /// (see [`topology::point_starts`]); `None` leaves the section out.
     pub point_map: Option<Vec<u32>>,
@@ -91,6 +93,7 @@ impl ArchiveParts {
             point_map,
             dp_build: None,
             up: None,
+            unified: None,
         }
     }
 
@@ -150,6 +153,14 @@ impl ArchiveParts {
             }
             topology::check_permutation(map).map_err(|m| invalid(format!("point map: {m}")))?;
         }
+        if let Some(unified) = &self.unified {
+            let nodes = self.first_child.len() as u32;
+            if let Some((n, _)) = unified.iter().find(|&(n, _)| n >= nodes) {
+                return Err(invalid(format!(
+                    "unified correlations for node {n} of a {nodes}-node tree"
+                )));
+            }
+        }
         Ok(topo)
     }
 }
@@ -182,6 +193,14 @@ pub fn write_archive(path: &Path, parts: &ArchiveParts) -> Result<u64, ArchiveEr
             section::VIEW_HINTS,
             SectionData::U32s(std::slice::from_ref(code)),
         ));
+    }
+    let unified = parts
+        .unified
+        .as_ref()
+        .filter(|u| !u.is_empty() && parts.codec.kind == ModelKind::Statistical)
+        .map(|u| u.to_bytes(parts.codec.has_color));
+    if let Some(bytes) = &unified {
+        sections.push((section::UNIFIED, SectionData::Bytes(bytes)));
     }
     let dp_codec = parts.codec.dp.map(|p| p.to_bytes());
     let dp_build = parts.dp_build.map(|b| b.to_bytes());

@@ -14,9 +14,12 @@ use serde::Serialize;
 use thiserror::Error;
 
 use super::progress::PhaseProgress;
-use crate::archive::{ArchiveError, ArchiveParts, write_archive};
+use crate::archive::{ArchiveError, ArchiveParts, UnifiedNodes, write_archive};
 use crate::import::{ImportError, ImportOptions, import_paths};
-use crate::sp::{BuildError, BuildParams, BuildPhase, build_codebooks, build_tree, quant_params};
+use crate::sp::unified::unified_nodes;
+use crate::sp::{
+    BuildError, BuildParams, BuildPhase, PcaMode, build_codebooks, build_tree, quant_params,
+};
 
 /// Arguments of `cas-server build`.
 #[derive(Args, Clone, Debug)]
@@ -64,6 +67,35 @@ pub struct BuildArgs {
     /// Differential points from patches: samples per side of each patch's (u, v) grid.
     #[arg(long, default_value_t = 70, value_name = "N")]
     pub patch_samples: u32,
+    /// Statistical points: `separate` Gaussians (§2.3), `unified` (every inner node also keeps
+    /// the correlations of its normals and colours with position, §2.3.1) or `hybrid:L`
+    /// (unified above depth L, separate from L down). Unified nodes whose correlations are
+    /// all below 0.2 stay separate. Clients do not draw them yet; `eval` measures them.
+    #[arg(long, value_parser = parse_pca, default_value = "separate", value_name = "MODE")]
+    pub pca: PcaMode,
+}
+
+/// Parses `separate`, `unified` or `hybrid:L`.
+pub fn parse_pca(text: &str) -> Result<PcaMode, String> {
+    match text.trim() {
+        "separate" => Ok(PcaMode::Separate),
+        "unified" => Ok(PcaMode::Unified),
+        t => {
+            let level = t
+                .strip_prefix("hybrid:")
+                .ok_or_else(|| format!("{t:?}: expected separate, unified or hybrid:LEVEL"))?;
+            let below_depth = level
+                .parse::<u32>()
+                .map_err(|e| format!("hybrid level {level:?}: {e}"))?;
+            if below_depth == 0 || below_depth > cas_protocol::node_id::MAX_DEPTH {
+                return Err(format!(
+                    "hybrid level {below_depth} must be 1..={}",
+                    cas_protocol::node_id::MAX_DEPTH
+                ));
+            }
+            Ok(PcaMode::Hybrid { below_depth })
+        }
+    }
 }
 
 /// `--hierarchy`.
@@ -123,6 +155,7 @@ impl From<&BuildArgs> for BuildOptions {
                     HierarchyArg::TwoMeans => crate::sp::Hierarchy::TwoMeans,
                     HierarchyArg::Octree => crate::sp::Hierarchy::Octree,
                 },
+                pca: args.pca,
             },
             import: ImportOptions::default(),
             point_map: !args.no_point_map,
@@ -140,6 +173,8 @@ pub enum PipelineError {
     Archive(#[from] ArchiveError),
     #[error("differential points: {0}")]
     Dp(#[from] crate::dp::DpError),
+    #[error("--pca applies to statistical points; differential points have no Gaussians to unify")]
+    PcaForDifferential,
 }
 
 /// Seconds spent in one phase.
@@ -161,6 +196,8 @@ pub struct BuildSummary {
     /// sampled).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dp_kept: Option<u64>,
+    /// Nodes stored unified (`--pca`).
+    pub unified_nodes: usize,
 }
 
 /// Runs a phase, timing it and telling `progress`.
@@ -192,6 +229,9 @@ pub fn run_build(
             &args.output,
             progress,
         ),
+        SampleKind::Differential if args.pca != PcaMode::Separate => {
+            Err(PipelineError::PcaForDifferential)
+        }
         SampleKind::Differential => super::build_dp::build_dp_archive(
             &args.inputs,
             &args.dp_params(),
@@ -261,10 +301,21 @@ pub fn build_archive(
         has_color,
     };
     let input_points = cloud.positions.len() as u64;
-    drop(cloud); // the largest allocation; not needed past quantization
     let records = phase("encode", progress, &mut times, || {
         encode_nodes(&tree.nodes, &codec)
     });
+    let unified = (opts.params.pca != PcaMode::Separate).then(|| {
+        phase("unified correlations", progress, &mut times, || {
+            UnifiedNodes::new(unified_nodes(
+                &tree,
+                &records,
+                &codec,
+                &cloud,
+                opts.params.pca,
+            ))
+        })
+    });
+    drop(cloud); // the largest allocation; not needed past here
     let mut parts = ArchiveParts::from_sp_tree(
         &tree,
         codec,
@@ -273,6 +324,8 @@ pub fn build_archive(
         opts.point_map,
     );
     parts.up = up_from_inputs(inputs);
+    let unified_nodes = unified.as_ref().map_or(0, UnifiedNodes::len);
+    parts.unified = unified;
     let nodes = tree.len();
     drop(tree);
     let archive_bytes = phase("write", progress, &mut times, || {
@@ -285,6 +338,7 @@ pub fn build_archive(
         archive_bytes,
         phases: times,
         dp_kept: None,
+        unified_nodes,
     })
 }
 
@@ -334,8 +388,13 @@ pub fn describe(summary: &BuildSummary, output: &Path) -> String {
             phases.join(", "),
         );
     }
+    let unified = if summary.unified_nodes > 0 {
+        format!(" ({} unified)", summary.unified_nodes)
+    } else {
+        String::new()
+    };
     format!(
-        "wrote {} ({} bytes): {} input points, {} nodes, {} colour\nphases: {} (total {total:.1} s)\n",
+        "wrote {} ({} bytes): {} input points, {} nodes{unified}, {} colour\nphases: {} (total {total:.1} s)\n",
         output.display(),
         summary.archive_bytes,
         summary.input_points,

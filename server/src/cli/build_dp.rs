@@ -90,5 +90,6 @@ pub fn build_dp_archive(
         archive_bytes,
         phases: times,
         dp_kept: Some(stats.simplified as u64),
+        unified_nodes: 0,
     })
 }

@@ -37,10 +37,11 @@ pub struct EvalArgs {
     /// `thickness` (points × σ_p³², best on point-to-plane).
     #[arg(long, value_enum, default_value = "size")]
     pub priority: PriorityArg,
-    /// How cut nodes generate normals and colours: `separate` (as stored) or `unified`
-    /// (conditioned on position, with correlations estimated from each node's own points;
-    /// needs the archive's point map).
-    #[arg(long, value_enum, default_value = "separate")]
+    /// How cut nodes generate normals and colours: `as-built` (the archive's unified nodes
+    /// with their stored correlations, the rest separate), `separate` (every node), or
+    /// `unified` (every node conditioned on position, with correlations estimated from its own
+    /// points, unquantized; needs the archive's point map).
+    #[arg(long, value_enum, default_value = "as-built")]
     pub pca: PcaArg,
     /// Print JSON (one object; an array with --levels or --bpv).
     #[arg(long, conflicts_with = "csv")]
@@ -60,6 +61,7 @@ pub enum PriorityArg {
 /// `--pca`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PcaArg {
+    AsBuilt,
     Separate,
     Unified,
 }
@@ -122,6 +124,7 @@ pub fn run(args: &EvalArgs, progress: &dyn PhaseProgress) -> Result<String, Eval
     let pca = match args.pca {
         PcaArg::Separate => Pca::Separate,
         PcaArg::Unified => Pca::Unified,
+        PcaArg::AsBuilt => Pca::AsBuilt,
     };
     let reports = evaluate_cuts_with(&archive, &cloud, &cuts, pca, &on_phase)?;
     progress.end();
@@ -183,6 +186,7 @@ fn pca_name(p: Pca) -> &'static str {
     match p {
         Pca::Separate => "separate",
         Pca::Unified => "unified",
+        Pca::AsBuilt => "as_built",
     }
 }
 

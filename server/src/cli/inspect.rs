@@ -119,6 +119,16 @@ fn describe(archive: &Archive, s: &ArchiveStats) -> String {
             s.codebook_sigma_p, s.codebook_sigma_n, s.codebook_sigma_c, s.codebook_bytes
         ),
     );
+    if s.unified_nodes > 0 {
+        line(
+            "unified nodes",
+            format!(
+                "{} of {} (normal and colour correlated with position; clients draw them \
+                 separate for now)",
+                s.unified_nodes, s.nodes
+            ),
+        );
+    }
     line("archive bytes", s.archive_bytes.to_string());
     for section in &s.sections {
         line(

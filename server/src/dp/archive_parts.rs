@@ -36,6 +36,7 @@ pub fn archive_parts(
         records,
         record_len: 0,
         point_map: None,
+        unified: None,
         up,
         dp_build: Some(DpBuildSummary {
             sampled: count(stats.sampled),

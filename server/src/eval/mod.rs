@@ -76,8 +76,11 @@ pub enum Pca {
     #[default]
     Separate,
     /// Normal and colour conditioned on position (the unified Gaussian of §2.3.1), with
-    /// correlations from the node's own points, unquantized.
+    /// correlations from the node's own points, unquantized, for every cut node.
     Unified,
+    /// As the archive was built (`build --pca`): its unified nodes with their stored
+    /// correlations, the rest separate. Reported as `Separate` for an archive without any.
+    AsBuilt,
 }
 
 /// Which original points the thesis measure matches against.
@@ -266,6 +269,10 @@ pub fn evaluate_cuts_with(
     }
     phase("reading point map");
     let point_map = archive.read_point_map()?;
+    let pca = match (pca, archive.unified()) {
+        (Pca::AsBuilt, None) => Pca::Separate,
+        (pca, _) => pca,
+    };
     if pca == Pca::Unified && point_map.is_none() {
         return Err(EvalError::UnifiedNeedsPointMap {
             path: archive.path().display().to_string(),
@@ -427,18 +434,22 @@ impl CutContext<'_> {
             &map[start..start + out.len()]
         });
         buf.clear();
-        match (self.pca, own_points) {
-            (Pca::Unified, Some(own)) => {
-                let coeffs = crate::sp::unified::unified_coeffs(
-                    &node,
-                    own,
-                    self.positions,
-                    self.normals,
-                    self.colors,
-                );
-                generate_unified_points(&node, &coeffs, out.len() as u32, SampleMode::Quasi, buf);
-            }
-            _ => generate_points(&node, out.len() as u32, SampleMode::Quasi, buf),
+        let stored = self.archive.unified().and_then(|u| u.get(index as u32));
+        let coeffs = match (self.pca, own_points) {
+            (Pca::Unified, Some(own)) => Some(crate::sp::unified::unified_coeffs(
+                &node,
+                own,
+                self.positions,
+                self.normals,
+                self.colors,
+            )),
+            (Pca::AsBuilt, _) => stored.copied(),
+            _ => None,
+        };
+        let count = out.len() as u32;
+        match coeffs {
+            Some(k) => generate_unified_points(&node, &k, count, SampleMode::Quasi, buf),
+            None => generate_points(&node, count, SampleMode::Quasi, buf),
         }
         for (o, g) in out.iter_mut().zip(buf.iter()) {
             *o = g.position.to_array();

@@ -66,6 +66,15 @@ impl ModelEntry {
             .ok_or_else(|| LoadError::BadName(path.to_path_buf()))?
             .to_owned();
         let archive = Archive::open(path)?;
+        if let Some(unified) = archive.unified() {
+            // Approximate until the wire carries the correlations: clients get the separate
+            // Gaussians of every node.
+            tracing::info!(
+                model = name,
+                unified_nodes = unified.len(),
+                "unified nodes are streamed as separate Gaussians"
+            );
+        }
         let served =
             ServedModel::from_archive(&name, &archive).map_err(|error| LoadError::Model {
                 path: path.to_path_buf(),

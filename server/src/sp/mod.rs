@@ -42,6 +42,22 @@ pub struct BuildParams {
     pub beta: bool,
     /// How nodes are split: the thesis' 2-means, or the octree of Table 6.3's comparison.
     pub hierarchy: Hierarchy,
+    /// Which nodes also store the correlations of their normals and colours with position
+    /// (the unified Gaussian of §2.3.1, `unified`).
+    pub pca: PcaMode,
+}
+
+/// Which nodes are unified (`cas-server build --pca`). A leaf is always separate, and so is
+/// any node whose strongest correlation is below [`unified::MIN_STORED_CORRELATION`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PcaMode {
+    /// Three independent Gaussians per node (§2.3).
+    #[default]
+    Separate,
+    /// Every inner node.
+    Unified,
+    /// Inner nodes shallower than this depth (the thesis' hybrid, §6.3).
+    Hybrid { below_depth: u32 },
 }
 
 /// The rule that splits a node.
@@ -62,6 +78,7 @@ impl Default for BuildParams {
             color: true,
             beta: true,
             hierarchy: Hierarchy::TwoMeans,
+            pca: PcaMode::Separate,
         }
     }
 }

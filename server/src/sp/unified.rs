@@ -2,9 +2,14 @@
 //! blocks of the unified 8-D Gaussian of §2.3.1, in the form `cas_protocol::generate::unified`
 //! samples), estimated from the node's own points in its (decoded) frames.
 
-use cas_protocol::SpNode;
 use cas_protocol::generate::unified::UnifiedCoeffs;
+use cas_protocol::sp::SpDecoder;
+use cas_protocol::{ModelCodec, SpNode};
 use glam::Vec3;
+use rayon::prelude::*;
+
+use super::{PcaMode, SpTree};
+use crate::import::PointCloud;
 
 /// Spreads below this (in a block's unit) carry no correlation worth keeping.
 const MIN_SPREAD: f64 = 1e-9;
@@ -80,6 +85,51 @@ pub fn unified_coeffs(
         coeffs.color = correlations(&z, &q);
     }
     coeffs
+}
+
+/// A node whose correlations are all weaker than this stays separate: it would draw nearly
+/// the same points for 4–10 more bytes.
+pub const MIN_STORED_CORRELATION: f32 = 0.2;
+
+/// The unified nodes of `tree` under `mode`, with correlations in the frames of the decoded
+/// `records` (what clients generate from), estimated from each node's input points in `cloud`.
+pub fn unified_nodes(
+    tree: &SpTree,
+    records: &[u8],
+    codec: &ModelCodec,
+    cloud: &PointCloud,
+    mode: PcaMode,
+) -> Vec<(u32, UnifiedCoeffs)> {
+    let below_depth = match mode {
+        PcaMode::Separate => return Vec::new(),
+        PcaMode::Unified => u32::MAX,
+        PcaMode::Hybrid { below_depth } => below_depth,
+    };
+    let decoder = SpDecoder::new(codec);
+    let len = decoder.record_len();
+    let depths = tree.depths();
+    let colors = cloud.colors.as_deref().filter(|_| codec.has_color);
+    (0..tree.len())
+        .into_par_iter()
+        .filter(|&i| !tree.is_leaf(i) && depths[i] < below_depth)
+        .filter_map(|i| {
+            let node = decoder.decode(records.get(i * len..(i + 1) * len)?).ok()?;
+            let k = unified_coeffs(
+                &node,
+                tree.points_of(i),
+                &cloud.positions,
+                &cloud.normals,
+                colors,
+            );
+            let strongest = k
+                .normal
+                .iter()
+                .chain(&k.color)
+                .flatten()
+                .fold(0f32, |m, v| m.max(v.abs()));
+            (strongest >= MIN_STORED_CORRELATION).then_some((i as u32, k))
+        })
+        .collect()
 }
 
 #[cfg(test)]
