@@ -161,6 +161,13 @@ impl WebApp {
     }
 
     /// Fits the camera to the open model again, keeping its up axis.
+    /// Asks for the shadow control's light, and shades from it (a light fixed to the model).
+    pub fn apply_light(&mut self) {
+        let (light, direction) = self.shadows.light(self.orbit.up);
+        self.net.stream_mut().set_light(light);
+        self.settings.shading.light_dir_model = direction;
+    }
+
     pub fn refit(&mut self) {
         if let Some(info) = self.net.stream().session().map(|s| s.info().clone()) {
             self.orbit = OrbitCamera::fit_model(&info, self.orbit.up);
@@ -292,6 +299,9 @@ impl WebApp {
         if self.path().is_none() {
             // The desktop viewer's controls: orbit, pan, zoom, WASD fly, F fit, ctrl-drag window.
             let input = input::apply(ui, &area.response, &mut self.orbit, &mut self.drag_start);
+            if self.shadows.drag(input.light_drag_px) {
+                self.apply_light();
+            }
             if input.fit_requested {
                 self.refit();
             }

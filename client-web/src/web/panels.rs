@@ -68,10 +68,12 @@ pub fn side_panel(app: &mut WebApp, ui: &mut egui::Ui) {
             ui.separator();
             settings::shading_settings(ui, &mut app.settings.shading);
             ui.separator();
-            if cas_client::ui::shadows::shadow_settings(ui, &mut app.shadows) {
-                let (light, direction) = app.shadows.light(app.orbit.up);
-                app.net.stream_mut().set_light(light);
-                app.settings.shading.light_dir_model = direction;
+            let action = cas_client::ui::shadows::shadow_settings(ui, &mut app.shadows);
+            if action.light_changed {
+                app.apply_light();
+            }
+            if action.view_from_light {
+                app.shadows.view_from_light(&mut app.orbit);
             }
         }
         ui.separator();

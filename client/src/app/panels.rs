@@ -101,11 +101,13 @@ pub fn side_panel(v: &mut Viewer, ui: &mut egui::Ui) {
             ui.separator();
             settings::shading_settings(ui, &mut v.settings.shading);
             ui.separator();
-            if crate::ui::shadows::shadow_settings(ui, &mut v.shadows) {
-                // Shadows are for a light fixed to the model: shade from it too.
-                let (light, direction) = v.shadows.light(v.orbit.up);
-                v.ctl.set_light(light);
-                v.settings.shading.light_dir_model = direction;
+            let action = crate::ui::shadows::shadow_settings(ui, &mut v.shadows);
+            if action.light_changed {
+                v.apply_light();
+            }
+            if action.view_from_light {
+                v.shadows.view_from_light(&mut v.orbit);
+                v.ctl.camera_dirty = true;
             }
         }
         ui.separator();

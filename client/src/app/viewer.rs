@@ -270,6 +270,14 @@ impl Viewer {
     }
 
     /// Whether the open model holds differential points.
+    /// Asks for the shadow control's light, and shades from it: shadows are for a light fixed
+    /// to the model.
+    pub fn apply_light(&mut self) {
+        let (light, direction) = self.shadows.light(self.orbit.up);
+        self.ctl.set_light(light);
+        self.settings.shading.light_dir_model = direction;
+    }
+
     pub fn is_differential(&self) -> bool {
         self.ctl
             .client()
@@ -340,7 +348,11 @@ impl Viewer {
             camera_moved,
             fit_requested,
             window_px,
+            light_drag_px,
         } = input::apply(ui, &area.response, &mut self.orbit, &mut self.drag_start);
+        if self.shadows.drag(light_drag_px) {
+            self.apply_light();
+        }
         if fit_requested {
             self.fit();
         }

@@ -145,6 +145,25 @@ impl OrbitCamera {
         }
     }
 
+    /// Turns about the target so that [`OrbitCamera::direction`] is `direction` (pitch within
+    /// ±89°); a zero or non-finite direction leaves the camera as it is.
+    pub fn look_from(&mut self, direction: Vec3) {
+        let d = direction.normalize_or_zero();
+        if d == Vec3::ZERO || !d.is_finite() {
+            return;
+        }
+        let (h, front, side) = Self::basis(self.up);
+        self.pitch = d
+            .dot(h)
+            .clamp(-1.0, 1.0)
+            .asin()
+            .clamp(-MAX_PITCH, MAX_PITCH);
+        self.yaw = d
+            .dot(side)
+            .atan2(d.dot(front))
+            .rem_euclid(std::f32::consts::TAU);
+    }
+
     pub fn orbit(&mut self, d_yaw: f32, d_pitch: f32) {
         self.yaw = (self.yaw + d_yaw).rem_euclid(std::f32::consts::TAU);
         self.pitch = (self.pitch + d_pitch).clamp(-MAX_PITCH, MAX_PITCH);
