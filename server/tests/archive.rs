@@ -155,6 +155,23 @@ fn unified_nodes_round_trip_and_separate_archives_have_none() {
     }
 }
 
+/// The writer runs the reader's value checks: a box a client's camera would overflow on is
+/// refused before any file is written.
+#[test]
+fn writer_refuses_values_a_client_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut parts = synthetic_parts(300, false);
+    parts.codec.quant.bbox_max = [3e38; 3];
+    let path = dir.path().join("huge.cas");
+    let err = write_archive(&path, &parts).unwrap_err().to_string();
+    assert!(err.contains("bounding box") && err.contains("beyond"), "{err}");
+    assert!(!path.exists());
+    let mut parts = synthetic_parts(300, false);
+    parts.codec.codebooks.sigma_p[3][1] = f32::NAN;
+    let err = write_archive(&path, &parts).unwrap_err().to_string();
+    assert!(err.contains("σ_p codebook"), "{err}");
+}
+
 #[test]
 fn archive_without_point_map_opens() {
     let dir = tempfile::tempdir().unwrap();
@@ -181,9 +198,8 @@ fn flipped_byte_in_any_section_is_a_checksum_error() {
             let mut bytes = good.clone();
             bytes[at as usize] ^= 0x10;
             std::fs::write(&bad_path, &bytes).unwrap();
+            // Every section is checked at open, the point map too (streamed).
             let err = match Archive::open(&bad_path) {
-                // The point map is only read on request.
-                Ok(archive) if id == 5 => archive.read_point_map().unwrap_err(),
                 Ok(_) => panic!("section {id} byte {at}: corrupt file opened"),
                 Err(e) => e,
             };

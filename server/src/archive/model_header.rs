@@ -35,6 +35,30 @@ fn kind_code(kind: ModelKind) -> u32 {
     }
 }
 
+/// Largest model-local coordinate an archive may hold: far beyond any real scan in metres,
+/// far below where f32 camera arithmetic overflows.
+const MAX_LOCAL_COORD: f32 = 1e9;
+/// Largest world offset (f64).
+const MAX_OFFSET: f64 = 1e15;
+/// Largest σ per codebook: σ_p in model units, σ_n in radians, σ_c in RGB units of [0, 1].
+const MAX_SIGMA_P: f32 = 2.0 * MAX_LOCAL_COORD;
+const MAX_SIGMA_N_RAD: f32 = 10.0;
+const MAX_SIGMA_C: f32 = 10.0;
+
+/// Every σ of a codebook is finite, not negative and at most `max`.
+fn check_book<'a>(
+    name: &str,
+    values: impl Iterator<Item = &'a f32>,
+    max: f32,
+) -> Result<(), String> {
+    for &v in values {
+        if !(v >= 0.0 && v <= max) {
+            return Err(format!("{name} codebook holds {v}, outside [0, {max:e}]"));
+        }
+    }
+    Ok(())
+}
+
 impl ModelHeader {
     pub fn to_bytes(&self) -> Vec<u8> {
         let books = &self.codec.codebooks;
@@ -82,7 +106,9 @@ impl ModelHeader {
         out
     }
 
-    /// Parses the section; the error is a message for [`super::ArchiveError::Malformed`].
+    /// Parses the section and checks every value a server would send (a client computes its
+    /// camera from the box and its bounds from the σ); the error is a message for
+    /// [`super::ArchiveError::Malformed`].
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
         let mut r = ByteReader::new(bytes);
         let short =
@@ -122,6 +148,17 @@ impl ModelHeader {
         if offset.iter().any(|v| !v.is_finite()) || bbox.iter().any(|v| !v.is_finite()) {
             return Err("offset or bounding box is not finite".into());
         }
+        if offset.iter().any(|v| v.abs() > MAX_OFFSET) {
+            return Err(format!("offset {offset:?} is beyond ±{MAX_OFFSET:e}"));
+        }
+        if bbox.iter().any(|v| v.abs() > MAX_LOCAL_COORD) {
+            return Err(format!(
+                "bounding box {bbox:?} is beyond ±{MAX_LOCAL_COORD:e} model units"
+            ));
+        }
+        if (0..3).any(|k| bbox[k] > bbox[k + 3]) {
+            return Err(format!("bounding box minimum exceeds its maximum: {bbox:?}"));
+        }
         let mut lens = [0usize; 3];
         for v in &mut lens {
             *v = r.u32().ok_or_else(|| short(&r))? as usize;
@@ -147,9 +184,12 @@ impl ModelHeader {
             ));
         }
         let mut next = || r.f32().unwrap_or(0.0);
-        let sigma_p = (0..lens[0]).map(|_| [next(), next(), next()]).collect();
-        let sigma_n = (0..lens[1]).map(|_| [next(), next()]).collect();
-        let sigma_c = (0..lens[2]).map(|_| [next(), next(), next()]).collect();
+        let sigma_p: Vec<[f32; 3]> = (0..lens[0]).map(|_| [next(), next(), next()]).collect();
+        let sigma_n: Vec<[f32; 2]> = (0..lens[1]).map(|_| [next(), next()]).collect();
+        let sigma_c: Vec<[f32; 3]> = (0..lens[2]).map(|_| [next(), next(), next()]).collect();
+        check_book("σ_p", sigma_p.iter().flatten(), MAX_SIGMA_P)?;
+        check_book("σ_n", sigma_n.iter().flatten(), MAX_SIGMA_N_RAD)?;
+        check_book("σ_c", sigma_c.iter().flatten(), MAX_SIGMA_C)?;
         Ok(Self {
             input_points,
             node_count,
@@ -173,5 +213,60 @@ impl ModelHeader {
                 has_color,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use cas_protocol::codebook::Codebooks;
+    use cas_protocol::quant::{ModelCodec, ModelKind, QuantParams};
+
+    use super::ModelHeader;
+
+    fn header() -> ModelHeader {
+        ModelHeader {
+            input_points: 10,
+            node_count: 3,
+            leaf_count: 2,
+            max_depth: 1,
+            record_len: 13,
+            leaf_size: 16,
+            codec: ModelCodec {
+                dp: None,
+                kind: ModelKind::Statistical,
+                quant: QuantParams {
+                    offset: [1.0, 2.0, 3.0],
+                    bbox_min: [-1.0; 3],
+                    bbox_max: [1.0; 3],
+                },
+                codebooks: Codebooks {
+                    sigma_p: vec![[0.5, 0.2, 0.0]],
+                    sigma_n: vec![[0.1, 0.05]],
+                    sigma_c: vec![],
+                },
+                has_color: false,
+            },
+        }
+    }
+
+    /// Values a server would hand to clients are checked where the archive is read: a box
+    /// whose size overflows a camera, an inverted box, a NaN or negative σ.
+    #[test]
+    fn implausible_values_are_refused() {
+        assert_eq!(ModelHeader::from_bytes(&header().to_bytes()), Ok(header()));
+        let cases: Vec<(Box<dyn Fn(&mut ModelHeader)>, &str)> = vec![
+            (Box::new(|h| h.codec.quant.bbox_max = [3e38; 3]), "beyond"),
+            (Box::new(|h| h.codec.quant.bbox_min = [2.0; 3]), "exceeds its maximum"),
+            (Box::new(|h| h.codec.quant.offset[1] = 1e300), "offset"),
+            (Box::new(|h| h.codec.codebooks.sigma_p[0][1] = f32::NAN), "σ_p codebook"),
+            (Box::new(|h| h.codec.codebooks.sigma_n[0][0] = -0.1), "σ_n codebook"),
+            (Box::new(|h| h.codec.codebooks.sigma_p[0][0] = f32::INFINITY), "σ_p codebook"),
+        ];
+        for (spoil, needle) in cases {
+            let mut h = header();
+            spoil(&mut h);
+            let err = ModelHeader::from_bytes(&h.to_bytes()).expect_err(needle);
+            assert!(err.contains(needle), "{err}");
+        }
     }
 }

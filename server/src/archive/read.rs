@@ -40,6 +40,36 @@ pub(super) fn read_section(
     Ok(bytes)
 }
 
+/// Checks a section's checksum without holding it in memory.
+fn check_section_crc(
+    file: &mut File,
+    path: &Path,
+    entry: &SectionEntry,
+) -> Result<(), ArchiveError> {
+    const CHUNK_BYTES: usize = 1 << 20;
+    let io = |e| ArchiveError::io(path, e);
+    file.seek(SeekFrom::Start(entry.offset)).map_err(io)?;
+    let mut hasher = crc32fast::Hasher::new();
+    let mut buf = vec![0u8; CHUNK_BYTES];
+    let mut left = entry.length;
+    while left > 0 {
+        let n = left.min(CHUNK_BYTES as u64) as usize;
+        file.read_exact(&mut buf[..n]).map_err(io)?;
+        hasher.update(&buf[..n]);
+        left -= n as u64;
+    }
+    let computed = hasher.finalize();
+    if computed != entry.crc32 {
+        return Err(ArchiveError::Checksum {
+            path: path.to_path_buf(),
+            section: entry.name(),
+            stored: entry.crc32,
+            computed,
+        });
+    }
+    Ok(())
+}
+
 /// Reads and checks the header and section table.
 fn read_frame(
     file: &mut File,
@@ -285,16 +315,18 @@ pub(super) fn open(path: &Path) -> Result<Archive, ArchiveError> {
         ArchiveKind::Statistical => None,
     };
     let point_map_entry = entries.iter().copied().find(|e| e.id == section::POINT_MAP);
-    if let Some(entry) = point_map_entry
-        && entry.length != header.input_points * 4
-    {
-        return Err(malformed(
-            "point map",
-            format!(
-                "{} bytes for {} input points",
-                entry.length, header.input_points
-            ),
-        ));
+    if let Some(entry) = point_map_entry {
+        if entry.length != header.input_points * 4 {
+            return Err(malformed(
+                "point map",
+                format!(
+                    "{} bytes for {} input points",
+                    entry.length, header.input_points
+                ),
+            ));
+        }
+        // Checked here like every other section, but streamed: only `eval` loads it.
+        check_section_crc(&mut file, path, &entry)?;
     }
     let up = match entries.iter().find(|e| e.id == section::VIEW_HINTS) {
         Some(entry) => {

@@ -178,6 +178,11 @@ pub fn write_archive(path: &Path, parts: &ArchiveParts) -> Result<u64, ArchiveEr
         codec: parts.codec.clone(),
     };
     let header_bytes = header.to_bytes();
+    // The reader's checks of every value clients will be sent.
+    ModelHeader::from_bytes(&header_bytes).map_err(|message| ArchiveError::InvalidContents {
+        path: path.to_path_buf(),
+        message: format!("model header: {message}"),
+    })?;
     let mut sections: Vec<(u32, SectionData)> = vec![
         (section::MODEL_HEADER, SectionData::Bytes(&header_bytes)),
         (section::TOPOLOGY, SectionData::U32s(&parts.first_child)),
