@@ -164,7 +164,10 @@ fn writer_refuses_values_a_client_cannot_use() {
     parts.codec.quant.bbox_max = [3e38; 3];
     let path = dir.path().join("huge.cas");
     let err = write_archive(&path, &parts).unwrap_err().to_string();
-    assert!(err.contains("bounding box") && err.contains("beyond"), "{err}");
+    assert!(
+        err.contains("bounding box") && err.contains("beyond"),
+        "{err}"
+    );
     assert!(!path.exists());
     let mut parts = synthetic_parts(300, false);
     parts.codec.codebooks.sigma_p[3][1] = f32::NAN;

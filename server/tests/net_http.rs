@@ -131,6 +131,53 @@ async fn index_is_a_placeholder_or_the_static_directory() {
     server.shutdown().await;
 }
 
+/// `--static` serves what is inside its directory, symlinks included, and nothing a symlink
+/// leads to outside it (a file, a directory, or a directory's index).
+#[cfg(unix)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn static_files_never_leave_the_root_through_a_link() {
+    use std::os::unix::fs::symlink;
+    let outside = tempfile::tempdir().expect("tempdir");
+    std::fs::write(outside.path().join("secret.txt"), "secret").expect("write");
+    std::fs::create_dir(outside.path().join("dir")).expect("mkdir");
+    std::fs::write(outside.path().join("dir/index.html"), "secret index").expect("write");
+    let root = tempfile::tempdir().expect("tempdir");
+    std::fs::write(root.path().join("app.js"), "ok").expect("write");
+    std::fs::create_dir(root.path().join("sub")).expect("mkdir");
+    symlink(root.path().join("app.js"), root.path().join("alias.js")).expect("link");
+    symlink(
+        outside.path().join("secret.txt"),
+        root.path().join("secret.txt"),
+    )
+    .expect("link");
+    symlink(outside.path().join("dir"), root.path().join("away")).expect("link");
+    symlink(
+        outside.path().join("dir/index.html"),
+        root.path().join("sub/index.html"),
+    )
+    .expect("link");
+    let server = TestServer::start_with(test_limits(), Some(root.path().to_path_buf())).await;
+    assert_eq!(get(server.http, "/app.js").await, (200, "ok".to_owned()));
+    assert_eq!(
+        get(server.http, "/alias.js").await,
+        (200, "ok".to_owned()),
+        "inside: served"
+    );
+    for path in [
+        "/secret.txt",
+        "/%73ecret.txt",
+        "/away/index.html",
+        "/away/",
+        "/sub/",
+        "/sub/index.html",
+    ] {
+        let (status, body) = get(server.http, path).await;
+        assert_eq!(status, 404, "{path}: {body}");
+        assert!(!body.contains("secret"), "{path}: {body}");
+    }
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn graceful_shutdown_says_bye_and_stops_accepting() {
     let server = TestServer::start(test_limits()).await;

@@ -157,7 +157,9 @@ impl ModelHeader {
             ));
         }
         if (0..3).any(|k| bbox[k] > bbox[k + 3]) {
-            return Err(format!("bounding box minimum exceeds its maximum: {bbox:?}"));
+            return Err(format!(
+                "bounding box minimum exceeds its maximum: {bbox:?}"
+            ));
         }
         let mut lens = [0usize; 3];
         for v in &mut lens {
@@ -256,11 +258,23 @@ mod tests {
         assert_eq!(ModelHeader::from_bytes(&header().to_bytes()), Ok(header()));
         let cases: Vec<(Box<dyn Fn(&mut ModelHeader)>, &str)> = vec![
             (Box::new(|h| h.codec.quant.bbox_max = [3e38; 3]), "beyond"),
-            (Box::new(|h| h.codec.quant.bbox_min = [2.0; 3]), "exceeds its maximum"),
+            (
+                Box::new(|h| h.codec.quant.bbox_min = [2.0; 3]),
+                "exceeds its maximum",
+            ),
             (Box::new(|h| h.codec.quant.offset[1] = 1e300), "offset"),
-            (Box::new(|h| h.codec.codebooks.sigma_p[0][1] = f32::NAN), "σ_p codebook"),
-            (Box::new(|h| h.codec.codebooks.sigma_n[0][0] = -0.1), "σ_n codebook"),
-            (Box::new(|h| h.codec.codebooks.sigma_p[0][0] = f32::INFINITY), "σ_p codebook"),
+            (
+                Box::new(|h| h.codec.codebooks.sigma_p[0][1] = f32::NAN),
+                "σ_p codebook",
+            ),
+            (
+                Box::new(|h| h.codec.codebooks.sigma_n[0][0] = -0.1),
+                "σ_n codebook",
+            ),
+            (
+                Box::new(|h| h.codec.codebooks.sigma_p[0][0] = f32::INFINITY),
+                "σ_p codebook",
+            ),
         ];
         for (spoil, needle) in cases {
             let mut h = header();

@@ -8,8 +8,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::extract::ws::WebSocketUpgrade;
-use axum::extract::{ConnectInfo, State};
-use axum::http::header;
+use axum::extract::{ConnectInfo, Request, State};
+use axum::http::{StatusCode, header};
+use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use axum::{Extension, Router};
@@ -44,10 +45,40 @@ pub(crate) fn router(server: Arc<ServerState>, shutdown: watch::Receiver<bool>) 
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics));
     let router = match static_dir {
-        Some(dir) => router.fallback_service(ServeDir::new(dir)),
+        Some(dir) => {
+            let root = Arc::new(std::fs::canonicalize(&dir).unwrap_or(dir));
+            let files = Router::new()
+                .fallback_service(ServeDir::new(root.as_path()))
+                .layer(axum::middleware::from_fn_with_state(root, inside_root));
+            router.fallback_service(files)
+        }
         None => router.route("/", get(|| async { Html(PLACEHOLDER_INDEX) })),
     };
     router.with_state(AppState { server, shutdown })
+}
+
+/// Refuses (404) a static path that resolves outside the `--static` root through a symlink.
+/// `ServeDir` already refuses `..` and absolute components; symlinks it follows.
+async fn inside_root(
+    State(root): State<Arc<std::path::PathBuf>>,
+    request: Request,
+    next: Next,
+) -> Response {
+    let decoded = percent_encoding::percent_decode_str(request.uri().path()).decode_utf8();
+    if let Ok(path) = decoded {
+        let candidate = root.join(path.trim_start_matches('/'));
+        // A directory is served as its index.html.
+        let index = candidate.join("index.html");
+        for p in [&candidate, &index] {
+            if let Ok(real) = tokio::fs::canonicalize(p).await
+                && !real.starts_with(root.as_path())
+            {
+                tracing::warn!(path = %path, "static path leaves the root through a link");
+                return StatusCode::NOT_FOUND.into_response();
+            }
+        }
+    }
+    next.run(request).await
 }
 
 /// Serves HTTP/1.1 until `shutdown` flips; upgraded WebSockets watch it themselves. Each
