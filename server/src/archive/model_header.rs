@@ -256,7 +256,8 @@ mod tests {
     #[test]
     fn implausible_values_are_refused() {
         assert_eq!(ModelHeader::from_bytes(&header().to_bytes()), Ok(header()));
-        let cases: Vec<(Box<dyn Fn(&mut ModelHeader)>, &str)> = vec![
+        type Spoil = Box<dyn Fn(&mut ModelHeader)>;
+        let cases: Vec<(Spoil, &str)> = vec![
             (Box::new(|h| h.codec.quant.bbox_max = [3e38; 3]), "beyond"),
             (
                 Box::new(|h| h.codec.quant.bbox_min = [2.0; 3]),
