@@ -156,14 +156,9 @@ pub fn parse_distances(text: &str) -> anyhow::Result<Vec<f32>> {
         .collect()
 }
 
+/// The viewer tools' `WxH` (sides 1..=16384), for the bench's commands.
 pub fn parse_size(text: &str) -> anyhow::Result<[u32; 2]> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .with_context(|| format!("size {text:?}: expected WxH"))?;
-    let w: u32 = w.trim().parse().context("size width")?;
-    let h: u32 = h.trim().parse().context("size height")?;
-    anyhow::ensure!(w > 0 && h > 0, "size {text:?} has a zero side");
-    Ok([w, h])
+    cas_client::cli::parse_size(text).map_err(anyhow::Error::msg)
 }
 
 /// The probe's camera at `distance_radii` (frame 0 of an orbit: straight on along the

@@ -154,6 +154,22 @@ fn teapot_patches_are_oriented_alike_and_outwards() {
             "{dp:?}"
         );
     }
+
+    // A sample count that would not fit in memory is refused before anything is allocated,
+    // naming the largest that would.
+    let err = build_dp_set(
+        DpInput::Patches(&teapot),
+        &DpParams {
+            patch_samples: 20_000,
+            ..DpParams::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("12800000000 points") && err.contains("--patch-samples 362 or fewer"),
+        "{err}"
+    );
 }
 
 fn square_mesh() -> (Vec<DVec3>, Vec<[u32; 3]>) {

@@ -20,6 +20,19 @@ pub enum DpError {
         value: f64,
         reason: &'static str,
     },
+    #[error(
+        "{per_side} samples per patch side would sample {samples} points from {patches} patches \
+         (about {estimated_mib} MiB to build); at most {max_samples} are allowed, i.e. \
+         --patch-samples {max_per_side} or fewer"
+    )]
+    TooManySamples {
+        per_side: u32,
+        patches: usize,
+        samples: u64,
+        estimated_mib: u64,
+        max_samples: u64,
+        max_per_side: u32,
+    },
     #[error("input has no surface to sample ({0})")]
     Empty(&'static str),
     #[error("DP codec: {0}")]

@@ -119,6 +119,12 @@ fn one_rings(count: usize, faces: &[[u32; 3]]) -> Vec<Vec<u32>> {
     rings
 }
 
+/// Most samples a patch build may take: a build holds about [`BUILD_BYTES_PER_SAMPLE`] per
+/// sample until it is simplified, so this keeps it near 2.5 GiB.
+pub const MAX_PATCH_SAMPLES: u64 = 1 << 22;
+/// Peak build memory per sample, measured on the teapot (100 MB for 156,800 samples).
+pub const BUILD_BYTES_PER_SAMPLE: u64 = 640;
+
 /// A uniform `n × n` grid per patch (u, v = i / (n − 1)); neighbours are the 24 grid
 /// neighbours in the same patch.
 pub fn sample_patches(set: &PatchSet, per_side: u32) -> Result<Samples, DpError> {
@@ -131,6 +137,17 @@ pub fn sample_patches(set: &PatchSet, per_side: u32) -> Result<Samples, DpError>
     }
     if set.patches.is_empty() {
         return Err(DpError::Empty("patch file has no patches"));
+    }
+    let samples = set.patches.len() as u64 * u64::from(per_side).pow(2);
+    if samples > MAX_PATCH_SAMPLES {
+        return Err(DpError::TooManySamples {
+            per_side,
+            patches: set.patches.len(),
+            samples,
+            estimated_mib: samples.saturating_mul(BUILD_BYTES_PER_SAMPLE) >> 20,
+            max_samples: MAX_PATCH_SAMPLES,
+            max_per_side: (MAX_PATCH_SAMPLES as f64 / set.patches.len() as f64).sqrt() as u32,
+        });
     }
     let n = per_side as usize;
     let diagonal = bbox_diagonal(
