@@ -228,6 +228,80 @@ fn ply_ascii_and_big_endian_read_the_same_mesh() {
     assert!(malformed(b"PLY?", ".ply").contains("not a PLY file"));
 }
 
+/// Headers that do not describe their bodies are errors, not garbage points.
+#[test]
+fn mis_declared_bodies_are_refused() {
+    // A PCD whose ASCII body is declared binary: far more bytes than 3 binary points take.
+    let mut ascii_as_binary = pcd_header("binary");
+    for p in &PCD_POINTS[..2] {
+        let (xyz, _, n) = p;
+        ascii_as_binary += &format!(
+            "{} {} {} 1.5e-38 {} {} {}\n",
+            xyz[0], xyz[1], xyz[2], n[0], n[1], n[2]
+        );
+    }
+    for _ in 0..4 {
+        ascii_as_binary += "0.25 0.25 0.25 0 0 0 1\n";
+    }
+    let message = malformed(ascii_as_binary.as_bytes(), ".pcd");
+    assert!(message.contains("really DATA binary"), "{message}");
+    // A trailing line break after binary records is fine.
+    let mut binary = pcd_header("binary").into_bytes();
+    for p in &PCD_POINTS {
+        binary.extend(pcd_words(p).iter().flat_map(|w| w.to_le_bytes()));
+    }
+    binary.push(b'\n');
+    check_pcd(&read(&binary, ".pcd").unwrap());
+
+    // A binary PLY whose vertex count is one too high: the first face is read as a vertex
+    // (integer bytes as floats, far below any real coordinate).
+    let mut bytes = PLY_HEADER
+        .replace("FORMAT", "binary_little_endian")
+        .replace("element vertex 4", "element vertex 5")
+        .into_bytes();
+    for v in &PLY_VERTICES {
+        bytes.extend(v[..3].iter().flat_map(|c| c.to_le_bytes()));
+        bytes.extend(v[3..].iter().flat_map(|c| (*c as f32).to_le_bytes()));
+    }
+    for _ in 0..3 {
+        bytes.extend(4u16.to_le_bytes());
+        bytes.extend([0u32, 1, 2, 3].iter().flat_map(|i| i.to_le_bytes()));
+        bytes.push(7);
+    }
+    let message = match read(&bytes, ".ply") {
+        Err(ImportError::Malformed { message, .. }) => message,
+        other => panic!("expected Malformed, got {other:?}"),
+    };
+    assert!(message.contains("out of range"), "{message}");
+    // The same on a real file, where the faces happen to realign after the misread vertex
+    // and every index stays in range: the misread vertex is caught by its coordinates.
+    let horse =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/meshes/horse.ply");
+    if let Ok(real) = std::fs::read(&horse) {
+        let header_end = real.windows(10).position(|w| w == b"end_header").unwrap();
+        let header = String::from_utf8_lossy(&real[..header_end]).into_owned();
+        let spoiled = header.replace("element vertex 48485", "element vertex 48486");
+        let mut bytes = spoiled.into_bytes();
+        bytes.extend_from_slice(&real[header_end..]);
+        let message = malformed(&bytes, ".ply");
+        assert!(
+            message.contains("point 48485") && message.contains("below any real value"),
+            "{message}"
+        );
+    }
+    // A count one too low leaves bytes after the last element.
+    let mut short = PLY_HEADER.replace("FORMAT", "ascii");
+    for v in &PLY_VERTICES {
+        short += &format!("{} {} {} {} {} {}\n", v[0], v[1], v[2], v[3], v[4], v[5]);
+    }
+    short += "4 0 1 2 3 7\n4 0 1 2 3 7\n";
+    let message = malformed(short.as_bytes(), ".ply");
+    assert!(
+        message.contains("goes on after the last element"),
+        "{message}"
+    );
+}
+
 // ---- OBJ, OFF, XYZ ------------------------------------------------------------------------
 
 #[test]

@@ -178,6 +178,35 @@ fn read_any(path: &Path) -> Result<Vec<raw::RawCloud>, ImportError> {
 
 /// Reads one file that holds a single cloud (a `.conf` may not list another `.conf`).
 fn read_single(path: &Path) -> Result<raw::RawCloud, ImportError> {
+    let raw = read_format(path)?;
+    check_plausible(path, &raw)?;
+    Ok(raw)
+}
+
+/// Refuses coordinates no scanner or modeller writes: nonzero magnitudes below f32's
+/// smallest normal value (1.2e-38). They are what integer bytes give when read as floats,
+/// the mark of a header that mis-declares its body (e.g. a PLY vertex count one too high,
+/// which reads the first face as a vertex).
+fn check_plausible(path: &Path, raw: &raw::RawCloud) -> Result<(), ImportError> {
+    let tiny = |c: f64| c != 0.0 && c.abs() < f64::from(f32::MIN_POSITIVE);
+    if let Some(index) = raw
+        .positions
+        .iter()
+        .position(|p| p.iter().any(|&c| tiny(c)))
+    {
+        return Err(text::malformed(
+            path,
+            format!(
+                "point {index} has the coordinates {:?}, below any real value: the header \
+                 probably does not describe the data (counts, types or encoding)",
+                raw.positions[index]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn read_format(path: &Path) -> Result<raw::RawCloud, ImportError> {
     match Format::from_path(path)? {
         Format::Ply => ply::read(path),
         Format::Obj => obj::read(path),

@@ -189,6 +189,18 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
                     ),
                 ));
             }
+            // A line break after the records is tolerated; more means the body is something
+            // else (an ASCII body declared binary is two to three times as long).
+            let extra = body.len() - needed;
+            if extra > 2 {
+                return Err(malformed(
+                    path,
+                    format!(
+                        "binary data of {n} points of {stride} bytes has {extra} bytes after it \
+                         (from byte {body_start}): is the body really DATA binary?"
+                    ),
+                ));
+            }
             Ok(columns.read_binary(n, |f, i| {
                 &body[i * stride + fields[f].offset..][..fields[f].size]
             }))

@@ -35,6 +35,7 @@ pub(crate) fn parse(path: &Path, data: &[u8]) -> Result<RawCloud, ImportError> {
             _ => skip_element(path, element, &mut body)?,
         }
     }
+    body.check_end(path)?;
     Ok(raw)
 }
 
@@ -92,6 +93,40 @@ impl<'a> Body<'a> {
                 Err(e) => Err(e.to_string()),
             },
         }
+    }
+
+    /// After the last element nothing but whitespace may follow: data left over means the
+    /// header's counts do not describe the body (e.g. a vertex count one too high reads the
+    /// first face as a vertex, and every face after it misaligned).
+    fn check_end(&mut self, path: &Path) -> Result<(), ImportError> {
+        let left = match self {
+            Body::Binary { data, pos, .. } => data.len().saturating_sub(*pos),
+            Body::Ascii(tokens) => {
+                let line = tokens.line_no();
+                match tokens.next_token(path)? {
+                    Some(token) => {
+                        return Err(malformed(
+                            path,
+                            format!(
+                                "data goes on after the last element (found {token:?} at line \
+                                 {line}); the header's element counts do not match the body"
+                            ),
+                        ));
+                    }
+                    None => 0,
+                }
+            }
+        };
+        if left > 0 {
+            return Err(malformed(
+                path,
+                format!(
+                    "{left} bytes follow the last element; the header's element counts do not \
+                     match the body"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Reads a list length, rejecting negative or fractional values.
