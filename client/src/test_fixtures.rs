@@ -68,3 +68,22 @@ pub fn plane_camera() -> Camera {
         far: 10.0,
     }
 }
+
+/// Every text one headless egui pass of `draw` lays out.
+pub fn drawn_texts(draw: impl FnMut(&mut egui::Ui)) -> Vec<String> {
+    fn collect(shape: &egui::Shape, out: &mut Vec<String>) {
+        match shape {
+            egui::Shape::Text(t) => out.push(t.galley.text().to_owned()),
+            egui::Shape::Vec(v) => v.iter().for_each(|s| collect(s, out)),
+            _ => {}
+        }
+    }
+    let ctx = egui::Context::default();
+    let output = ctx.run_ui(egui::RawInput::default(), draw);
+    let mut texts = Vec::new();
+    for clipped in &output.shapes {
+        collect(&clipped.shape, &mut texts);
+    }
+    output.drop_without_applying_deltas();
+    texts
+}

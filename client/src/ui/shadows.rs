@@ -235,25 +235,10 @@ mod tests {
     #[test]
     fn the_control_offers_the_view_from_the_sun() {
         fn texts(c: &mut ShadowControls) -> Vec<String> {
-            fn collect(shape: &egui::Shape, out: &mut Vec<String>) {
-                match shape {
-                    egui::Shape::Text(t) => out.push(t.galley.text().to_owned()),
-                    egui::Shape::Vec(v) => v.iter().for_each(|s| collect(s, out)),
-                    _ => {}
-                }
-            }
-            let ctx = egui::Context::default();
             let mut action = ShadowAction::default();
-            let output = ctx.run_ui(egui::RawInput::default(), |ui| {
-                action = shadow_settings(ui, c);
-            });
+            let texts = crate::test_fixtures::drawn_texts(|ui| action = shadow_settings(ui, c));
             assert_eq!(action, ShadowAction::default(), "nothing pressed");
-            let mut out = Vec::new();
-            for clipped in &output.shapes {
-                collect(&clipped.shape, &mut out);
-            }
-            output.drop_without_applying_deltas();
-            out
+            texts
         }
         let mut c = ShadowControls {
             on: true,

@@ -28,7 +28,11 @@ pub(super) fn read_section(
     file.seek(SeekFrom::Start(entry.offset)).map_err(io)?;
     let mut bytes = vec![0u8; len];
     file.read_exact(&mut bytes).map_err(io)?;
-    let computed = crc32fast::hash(&bytes);
+    check_crc(path, entry, crc32fast::hash(&bytes))?;
+    Ok(bytes)
+}
+
+fn check_crc(path: &Path, entry: &SectionEntry, computed: u32) -> Result<(), ArchiveError> {
     if computed != entry.crc32 {
         return Err(ArchiveError::Checksum {
             path: path.to_path_buf(),
@@ -37,7 +41,7 @@ pub(super) fn read_section(
             computed,
         });
     }
-    Ok(bytes)
+    Ok(())
 }
 
 /// Checks a section's checksum without holding it in memory.
@@ -58,16 +62,7 @@ fn check_section_crc(
         hasher.update(&buf[..n]);
         left -= n as u64;
     }
-    let computed = hasher.finalize();
-    if computed != entry.crc32 {
-        return Err(ArchiveError::Checksum {
-            path: path.to_path_buf(),
-            section: entry.name(),
-            stored: entry.crc32,
-            computed,
-        });
-    }
-    Ok(())
+    check_crc(path, entry, hasher.finalize())
 }
 
 /// Reads and checks the header and section table.

@@ -154,23 +154,9 @@ fn pump_until(ctl: &mut Controller, store: &mut NodeStore, done: impl Fn(&Contro
 
 /// Every text the connect bar draws, from one headless egui pass.
 fn bar_texts(ctl: &mut Controller) -> Vec<String> {
-    fn collect(shape: &egui::Shape, out: &mut Vec<String>) {
-        match shape {
-            egui::Shape::Text(t) => out.push(t.galley.text().to_owned()),
-            egui::Shape::Vec(v) => v.iter().for_each(|s| collect(s, out)),
-            _ => {}
-        }
-    }
-    let ctx = egui::Context::default();
-    let output = ctx.run_ui(egui::RawInput::default(), |ui| {
+    crate::test_fixtures::drawn_texts(|ui| {
         connect_bar(ctl, ui);
-    });
-    let mut texts = Vec::new();
-    for clipped in &output.shapes {
-        collect(&clipped.shape, &mut texts);
-    }
-    output.drop_without_applying_deltas();
-    texts
+    })
 }
 
 fn shows(ctl: &mut Controller, needle: &str) -> bool {
