@@ -45,6 +45,9 @@ pub struct ServeArgs {
     /// Seconds a new connection has to send its stream header and Hello.
     #[arg(long, default_value_t = Limits::default().handshake_timeout.as_secs())]
     pub handshake_timeout_s: u64,
+    /// Connections from one IP address that may be in their handshake at once.
+    #[arg(long, default_value_t = Limits::default().handshakes_per_ip)]
+    pub handshakes_per_ip: usize,
     /// Seconds a TCP frame may stay half-sent.
     #[arg(long, default_value_t = Limits::default().frame_timeout.as_secs())]
     pub frame_timeout_s: u64,
@@ -70,6 +73,7 @@ impl ServeArgs {
             max_frame_bytes: self.max_frame_bytes.max(1),
             idle_timeout: Duration::from_secs(self.idle_timeout_s.max(1)),
             handshake_timeout: Duration::from_secs(self.handshake_timeout_s.max(1)),
+            handshakes_per_ip: self.handshakes_per_ip.max(1),
             frame_timeout: Duration::from_secs(self.frame_timeout_s.max(1)),
             session_memory_bytes: self.session_memory_mib.saturating_mul(1 << 20),
             views_per_sec: self.views_per_sec,

@@ -120,6 +120,8 @@ async fn silent_sockets_hold_no_place_and_are_dropped_at_the_handshake_deadline(
     let limits = cas_server::net::Limits {
         max_clients: 3,
         handshake_timeout: Duration::from_millis(400),
+        // All from one address here; the per-address cap has its own test below.
+        handshakes_per_ip: 64,
         ..test_limits()
     };
     let server = TestServer::start(limits).await;
@@ -189,5 +191,74 @@ async fn idle_sessions_are_closed_with_bye() {
         assert!(started.elapsed() >= Duration::from_millis(250));
     }
     healthy.finish().await;
+    server.shutdown().await;
+}
+
+/// One address may hold only `handshakes_per_ip` connections that have not said Hello yet:
+/// more are closed at once, other addresses are not affected, and a greeted session gives its
+/// place back.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn handshakes_are_limited_per_address() {
+    let limits = cas_server::net::Limits {
+        handshakes_per_ip: 4,
+        handshake_timeout: Duration::from_secs(20),
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let mut greeted = Client::tcp(server.tcp).await;
+    greeted.hello().await;
+    let mut pending = Vec::new();
+    for _ in 0..4 {
+        pending.push(Client::tcp_raw(server.tcp).await);
+    }
+    // Wait until the server has counted the four (their tasks run concurrently).
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let mut extra = Client::tcp_raw(server.tcp).await;
+        let started = Instant::now();
+        extra.expect_closed().await;
+        if started.elapsed() < Duration::from_secs(2) {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "a fifth handshake was never refused"
+        );
+    }
+    let refused_before = server.state.metrics.handshakes_refused();
+    let started = Instant::now();
+    for _ in 0..6 {
+        Client::tcp_raw(server.tcp).await.expect_closed().await;
+    }
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "refused at once, not at the 20 s deadline: {:?}",
+        started.elapsed()
+    );
+    assert_eq!(
+        server.state.metrics.handshakes_refused(),
+        refused_before + 6
+    );
+    // Another address handshakes as usual, and the greeted session is untouched.
+    let mut other = Client::tcp_from(server.tcp, std::net::Ipv4Addr::new(127, 0, 0, 3)).await;
+    other.hello().await;
+    greeted.ping(1).await;
+    // Closing the pending four gives their places back.
+    drop(pending);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let mut again = Client::tcp_raw(server.tcp).await;
+        again.send_raw(&cas_protocol::stream_header::header()).await;
+        if again.recv_header().await.is_some() {
+            again.send(&ClientMsg::hello("again")).await;
+            assert!(matches!(
+                again.recv().await,
+                Some(ServerMsg::Welcome { .. })
+            ));
+            break;
+        }
+        assert!(Instant::now() < deadline, "the address stayed refused");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     server.shutdown().await;
 }

@@ -21,6 +21,10 @@ pub struct Limits {
     /// The stream header and Hello must arrive within this long of the connection; only a
     /// greeted client counts against `max_clients`, so silent sockets cannot lock others out.
     pub handshake_timeout: Duration,
+    /// Connections from one IP address that may be in their handshake at once; more are
+    /// closed at accept, so one address cannot hold the server's sockets and tasks. Behind a
+    /// proxy every client has the proxy's address: raise it there (`--handshakes-per-ip`).
+    pub handshakes_per_ip: usize,
     /// Writing one message may take this long before the peer counts as gone.
     pub write_timeout: Duration,
     /// Cap on the session's cut mirror (`CutMirror::memory_bytes`).
@@ -46,6 +50,7 @@ impl Default for Limits {
             frame_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(300),
             handshake_timeout: Duration::from_secs(10),
+            handshakes_per_ip: 32,
             write_timeout: Duration::from_secs(30),
             session_memory_bytes: 256 << 20,
             views_per_sec: 30.0,

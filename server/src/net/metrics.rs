@@ -20,6 +20,7 @@ pub struct Metrics {
     bytes_received: AtomicU64,
     updates: AtomicU64,
     views_coalesced: AtomicU64,
+    handshakes_refused: AtomicU64,
     errors: [AtomicU64; ErrorCode::ALL.len()],
     latency_buckets: [AtomicU64; LATENCY_BUCKETS_S.len()],
     latency_count: AtomicU64,
@@ -62,6 +63,15 @@ impl Metrics {
 
     pub fn views_coalesced(&self) -> u64 {
         self.views_coalesced.load(Ordering::Relaxed)
+    }
+
+    /// A connection closed at accept: its address had too many handshakes open.
+    pub fn handshake_refused(&self) {
+        self.handshakes_refused.fetch_add(1, Ordering::Relaxed);
+    }
+
+    pub fn handshakes_refused(&self) -> u64 {
+        self.handshakes_refused.load(Ordering::Relaxed)
     }
 
     pub fn updates(&self) -> u64 {
@@ -125,6 +135,11 @@ impl Metrics {
             "cas_views_coalesced_total",
             "Views dropped by the rate limit because a newer one arrived.",
             load(&self.views_coalesced),
+        );
+        counter(
+            "cas_handshakes_refused_total",
+            "Connections closed at accept because their address had too many handshakes open.",
+            load(&self.handshakes_refused),
         );
         let _ = writeln!(
             out,

@@ -14,7 +14,8 @@ pub mod tcp;
 mod transport;
 mod ws;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::net::IpAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -113,6 +114,28 @@ pub struct ServerState {
     models: BTreeMap<String, Arc<ModelEntry>>,
     admission: Arc<Semaphore>,
     max_clients: u32,
+    /// Connections in their handshake, per peer address (`Limits::handshakes_per_ip`).
+    handshakes: Arc<std::sync::Mutex<HashMap<IpAddr, usize>>>,
+}
+
+/// One connection's place among its address's handshakes; given back when dropped.
+#[derive(Debug)]
+pub(crate) struct HandshakeSlot {
+    ip: IpAddr,
+    handshakes: Arc<std::sync::Mutex<HashMap<IpAddr, usize>>>,
+}
+
+impl Drop for HandshakeSlot {
+    fn drop(&mut self) {
+        // A poisoned map only means a panic elsewhere while counting; count on regardless.
+        let mut map = self.handshakes.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(n) = map.get_mut(&self.ip) {
+            *n -= 1;
+            if *n == 0 {
+                map.remove(&self.ip);
+            }
+        }
+    }
 }
 
 impl ServerState {
@@ -143,6 +166,22 @@ impl ServerState {
             static_dir,
             packed_updates: true,
             models: by_name,
+            handshakes: Arc::default(),
+        })
+    }
+
+    /// A handshake place for a connection from `ip`, or `None` when that address already has
+    /// `Limits::handshakes_per_ip` connections in their handshake.
+    pub(crate) fn begin_handshake(&self, ip: IpAddr) -> Option<HandshakeSlot> {
+        let mut map = self.handshakes.lock().unwrap_or_else(|e| e.into_inner());
+        let n = map.entry(ip).or_insert(0);
+        if *n >= self.limits.handshakes_per_ip {
+            return None;
+        }
+        *n += 1;
+        Some(HandshakeSlot {
+            ip,
+            handshakes: Arc::clone(&self.handshakes),
         })
     }
 

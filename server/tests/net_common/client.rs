@@ -44,6 +44,25 @@ impl Client {
         client
     }
 
+    /// A TCP client past the stream headers whose connection comes from `source` (any
+    /// 127.x.y.z address is local on Linux): another peer address than the other clients'.
+    pub async fn tcp_from(addr: SocketAddr, source: std::net::Ipv4Addr) -> Self {
+        let socket = tokio::net::TcpSocket::new_v4().expect("socket");
+        socket
+            .bind(SocketAddr::from((source, 0)))
+            .expect("bind the source address");
+        let stream = timeout(STEP, socket.connect(addr))
+            .await
+            .expect("connect")
+            .expect("tcp");
+        let mut client = Client::Tcp {
+            stream,
+            buf: Vec::new(),
+        };
+        client.exchange_headers(stream_header::header()).await;
+        client
+    }
+
     /// A WebSocket client past the stream headers.
     pub async fn ws(addr: SocketAddr) -> Self {
         let mut client = Self::ws_raw(addr).await;

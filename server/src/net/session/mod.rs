@@ -46,6 +46,8 @@ struct Session<T> {
     pending_view: Option<View>,
     /// A place under `max_clients`, taken at Hello and held until the session ends.
     permit: Option<OwnedSemaphorePermit>,
+    /// A place among its address's handshakes, held until Hello is answered.
+    handshake: Option<super::HandshakeSlot>,
     /// The light the client asked for, and what of it was sent.
     shadows: Option<shadows::SessionShadows>,
     /// Progress of that light's computation (kept apart so `select!` can borrow it alone).
@@ -60,6 +62,12 @@ pub(crate) async fn serve_connection<T: Transport>(
     peer: SocketAddr,
     transport_name: &'static str,
 ) {
+    let Some(handshake) = state.begin_handshake(peer.ip()) else {
+        tracing::debug!(%peer, transport_name, "refused: too many handshakes from this address");
+        state.metrics.handshake_refused();
+        transport.close().await;
+        return;
+    };
     if !super::handshake::exchange_headers(&mut transport, &state, peer, transport_name).await {
         transport.close().await;
         return;
@@ -78,6 +86,7 @@ pub(crate) async fn serve_connection<T: Transport>(
         open: None,
         pending_view: None,
         permit: None,
+        handshake: Some(handshake),
         shadows: None,
         shadow_progress: None,
     };
@@ -257,6 +266,7 @@ impl<T: Transport> Session<T> {
                 self.permit = Some(permit);
                 tracing::debug!(peer = %self.peer, client_name, "hello");
                 self.greeted = true;
+                self.handshake = None;
                 self.packed_updates = packed_updates && self.state.packed_updates;
                 let welcome = ServerMsg::Welcome {
                     version: PROTOCOL_VERSION,
