@@ -193,10 +193,11 @@ fn bad_address_and_refused_connect_are_shown_then_a_good_server_works() {
         .expect("free port")
         .port();
     ctl.address = format!("127.0.0.1:{port}");
+    // A refused loopback connect may already have failed, and the link been dropped, inside
+    // `connect`'s first pump; either way the error is what shows.
     ctl.connect();
-    // A refused loopback connect may already have failed inside `connect`'s first pump.
-    assert!(matches!(ctl.conn, Conn::Live { .. }));
     pump_until(&mut ctl, &mut store, |c| !c.is_connecting());
+    assert!(!ctl.is_connected());
     let e = ctl.error.clone().expect("refused error");
     assert!(
         e.starts_with(&format!("connecting to 127.0.0.1:{port}")),
