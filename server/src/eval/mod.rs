@@ -434,7 +434,6 @@ impl CutContext<'_> {
             &map[start..start + out.len()]
         });
         buf.clear();
-        let stored = self.archive.unified().and_then(|u| u.get(index as u32));
         let coeffs = match (self.pca, own_points) {
             (Pca::Unified, Some(own)) => Some(crate::sp::unified::unified_coeffs(
                 &node,
@@ -443,7 +442,11 @@ impl CutContext<'_> {
                 self.normals,
                 self.colors,
             )),
-            (Pca::AsBuilt, _) => stored.copied(),
+            (Pca::AsBuilt, _) => self
+                .archive
+                .unified()
+                .and_then(|u| u.get(index as u32))
+                .copied(),
             _ => None,
         };
         let count = out.len() as u32;
@@ -458,37 +461,39 @@ impl CutContext<'_> {
         let originals: Option<Vec<[f32; 3]>> =
             own_points.map(|own| own.iter().map(|&p| self.positions[p as usize]).collect());
         let own_tree = own_points.zip(originals.as_deref().map(PointIndex::new));
-        let mut sums = Sums::default();
-        for g in buf.iter() {
+        let one = |g: &GeneratedPoint| {
             let at = g.position.to_array();
+            let nearest_in_model = self.whole.nearest(&at);
             let found = match &own_tree {
                 Some((own, tree)) => tree.nearest(&at).map(|(i, d2)| (own[i] as usize, d2)),
-                None => self.whole.nearest(&at),
+                None => nearest_in_model,
             };
-            let Some((q, d2)) = found else { continue };
-            sums.thesis += f64::from(d2);
+            let mut sums = Sums::default();
+            if let Some((q, _)) = nearest_in_model {
+                sums.plane = plane_dist2(self.positions, self.normals, q, &at);
+            }
+            let Some((q, d2)) = found else { return sums };
+            sums.thesis = f64::from(d2);
             if let Some(n) = self.normals.get(q) {
                 let dot = g.normal.dot(glam::Vec3::from(*n)).clamp(-1.0, 1.0);
-                sums.normal_deg += f64::from(dot).acos().to_degrees();
-                sums.normals += 1;
+                sums.normal_deg = f64::from(dot).acos().to_degrees();
+                sums.normals = 1;
             }
             if let Some(c) = self.colors.and_then(|c| c.get(q)) {
                 let want = glam::Vec3::from(c.map(|v| f32::from(v) / 255.0));
-                sums.color2 += f64::from((g.color - want).length_squared());
-                sums.colors += 1;
+                sums.color2 = f64::from((g.color - want).length_squared());
+                sums.colors = 1;
             }
-        }
-        let plane_one = |g: &[f32; 3]| {
-            self.whole.nearest(g).map_or(0.0, |(q, _)| {
-                plane_dist2(self.positions, self.normals, q, g)
-            })
+            sums
         };
-        sums.plane = if out.len() > 4096 {
-            out.par_chunks(4096)
-                .map(|c| c.iter().map(plane_one).sum::<f64>())
-                .sum()
+        let add =
+            |chunk: &[GeneratedPoint]| chunk.iter().map(one).fold(Sums::default(), |a, b| a + b);
+        let sums = if buf.len() > 4096 {
+            buf.par_chunks(4096)
+                .map(add)
+                .reduce(Sums::default, |a, b| a + b)
         } else {
-            out.iter().map(plane_one).sum()
+            add(buf)
         };
         Ok(sums)
     }
