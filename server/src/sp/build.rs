@@ -51,7 +51,7 @@ pub fn build_tree(
     let cell = Cell::bounding_cube(&cloud.positions);
     build_subtree(&mut recs, 0, 0, cell, &ctx, &mut preorder)?;
     if params.hierarchy == Hierarchy::TwoMeans {
-        preorder = split_sparse_leaves(&mut recs, preorder, &ctx)?;
+        preorder = super::sparse::split_sparse_leaves(&mut recs, preorder, &ctx)?;
     }
     let [maha, euclid, median] = ctx.kinds.each_ref().map(|k| k.load(Ordering::Relaxed));
     tracing::debug!(
@@ -179,14 +179,14 @@ fn bbox_diagonal(positions: &[[f32; 3]]) -> f64 {
 /// entries further on (0 for a leaf). Relative links let subtrees built on other threads be
 /// concatenated without fixing up indices.
 #[derive(Clone, Copy, Debug)]
-struct PreorderNode {
-    start: u32,
-    count: u32,
-    right: u32,
+pub(super) struct PreorderNode {
+    pub(super) start: u32,
+    pub(super) count: u32,
+    pub(super) right: u32,
 }
 
-struct SplitContext<'a> {
-    sigma_floor: f64,
+pub(super) struct SplitContext<'a> {
+    pub(super) sigma_floor: f64,
     leaf_size: usize,
     progress: Reporter<'a>,
     /// Splits by rule: Mahalanobis, Euclidean, median (2-means hierarchy only).
@@ -264,123 +264,6 @@ fn build_subtree(
         build_subtree(right, right_start, depth + 1, right_cell, ctx, out)?;
     }
     Ok(())
-}
-
-/// A leaf whose points are this many times further apart than the median leaf's is split
-/// on, down to single points: a few scan points strewn over empty space (foliage, spray,
-/// stray returns) would otherwise be one wide Gaussian, drawn as a block across the gap.
-/// 4 means a sampling density 16 times below the median; on the meshes of the test data a
-/// dozen leaves at most reach it.
-const SPARSE_SPACING_FACTOR: f64 = 4.0;
-
-/// Leaves with fewer points than this do not vote on the median spacing (their spread says
-/// little about the sampling).
-const SPACING_VOTE_MIN_POINTS: usize = 4;
-
-/// A node's point spacing, up to a constant: the RMS distance of its points from their mean
-/// over √n. For n points spread evenly over a patch of surface at spacing h this is about
-/// h / √(2π), whatever n is, so leaves of different sizes compare directly.
-fn spacing_measure(recs: &[PointRec]) -> f64 {
-    let n = recs.len() as f64;
-    if recs.len() < 2 {
-        return 0.0;
-    }
-    let mut mean = [0f64; 3];
-    for r in recs {
-        for (m, &c) in mean.iter_mut().zip(&r.pos) {
-            *m += f64::from(c);
-        }
-    }
-    let mean = mean.map(|m| m / n);
-    let spread2 = recs
-        .iter()
-        .map(|r| {
-            (0..3)
-                .map(|k| (f64::from(r.pos[k]) - mean[k]).powi(2))
-                .sum::<f64>()
-        })
-        .sum::<f64>()
-        / n;
-    spread2.sqrt() / n.sqrt()
-}
-
-/// The tree of `preorder` with every sparse leaf (see [`SPARSE_SPACING_FACTOR`]) split on
-/// until its parts are no sparser than the limit or hold one point. Approximate by design:
-/// "sparse" is against the median leaf of this model, not a local density estimate.
-fn split_sparse_leaves(
-    recs: &mut [PointRec],
-    preorder: Vec<PreorderNode>,
-    ctx: &SplitContext,
-) -> Result<Vec<PreorderNode>, BuildError> {
-    let mut votes: Vec<f64> = preorder
-        .iter()
-        .filter(|p| p.right == 0 && p.count as usize >= SPACING_VOTE_MIN_POINTS)
-        .map(|p| spacing_measure(&recs[p.start as usize..(p.start + p.count) as usize]))
-        .collect();
-    if votes.is_empty() {
-        return Ok(preorder);
-    }
-    let mid = votes.len() / 2;
-    let (_, &mut median, _) = votes.select_nth_unstable_by(mid, f64::total_cmp);
-    let limit = SPARSE_SPACING_FACTOR * median;
-    let sparse = |recs: &[PointRec]| recs.len() >= 2 && spacing_measure(recs) > limit;
-    let any_sparse = preorder
-        .iter()
-        .any(|p| p.right == 0 && sparse(&recs[p.start as usize..(p.start + p.count) as usize]));
-    if !any_sparse || !limit.is_finite() || limit <= 0.0 {
-        return Ok(preorder);
-    }
-    let mut out: Vec<PreorderNode> = Vec::with_capacity(preorder.len() + preorder.len() / 64);
-    // Walks the old preorder, copying it and growing each sparse leaf in place.
-    let mut stack: Vec<(usize, u32, Option<usize>)> = vec![(0, 0, None)];
-    while let Some((old, depth, parent_slot)) = stack.pop() {
-        let me = out.len();
-        if let Some(slot) = parent_slot {
-            out[slot].right = (me - slot) as u32;
-        }
-        let node = preorder[old];
-        if node.right == 0 {
-            let range = node.start as usize..(node.start + node.count) as usize;
-            split_sparse(&mut recs[range], node.start, depth, ctx, &sparse, &mut out)?;
-        } else {
-            out.push(PreorderNode { right: 0, ..node });
-            // Right child last on the stack's bottom: the left subtree is emitted first, and
-            // the right child then patches its parent's offset.
-            stack.push((old + node.right as usize, depth + 1, Some(me)));
-            stack.push((old + 1, depth + 1, None));
-        }
-    }
-    Ok(out)
-}
-
-/// Emits the subtree of a leaf's points: split (2-means) while `sparse` says so.
-fn split_sparse(
-    recs: &mut [PointRec],
-    start: u32,
-    depth: u32,
-    ctx: &SplitContext,
-    sparse: &dyn Fn(&[PointRec]) -> bool,
-    out: &mut Vec<PreorderNode>,
-) -> Result<(), BuildError> {
-    if depth > MAX_DEPTH {
-        return Err(BuildError::TooDeep { depth });
-    }
-    let me = out.len();
-    out.push(PreorderNode {
-        start,
-        count: recs.len() as u32,
-        right: 0,
-    });
-    if !sparse(recs) {
-        return Ok(());
-    }
-    let Some((k, _)) = split_points(recs, ctx.sigma_floor) else {
-        return Ok(());
-    };
-    let (left, right) = recs.split_at_mut(k);
-    split_sparse(left, start, depth + 1, ctx, sparse, out)?;
-    out[me].right = (out.len() - me) as u32;
-    split_sparse(right, start + k as u32, depth + 1, ctx, sparse, out)
 }
 
 /// Renumbers the depth-first nodes breadth-first: children are appended in pairs, so

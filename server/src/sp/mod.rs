@@ -12,6 +12,7 @@ mod moments;
 mod node_stats;
 mod octree;
 mod quant;
+mod sparse;
 mod split;
 pub mod unified;
 
