@@ -2,14 +2,49 @@
 //! both drive the same session client ([`crate::remote::RemoteSession`]), so they measure
 //! exactly the same exchange. Behind the `cli` feature (clap).
 
+use std::path::PathBuf;
+
 use crate::camera_path::CameraPath;
+use crate::connection::{Trust, TrustError};
 use cas_protocol::msg::ViewMode;
 use clap::Args;
+
+/// Whom `tls://` and `wss://` servers must prove themselves to (every command that connects).
+#[derive(Args, Debug, Clone, Default)]
+pub struct TrustArgs {
+    /// Trust only the certificates in this PEM file for tls:// and wss:// servers (a private
+    /// CA or a self-signed server); default: the system's root certificates.
+    #[arg(long, value_name = "FILE", global = true, conflicts_with = "insecure")]
+    pub ca: Option<PathBuf>,
+    /// Accept any server certificate: encrypted, but the server is not authenticated.
+    /// Development only.
+    #[arg(long, global = true)]
+    pub insecure: bool,
+}
+
+impl TrustArgs {
+    pub fn trust(&self) -> Trust {
+        match (&self.ca, self.insecure) {
+            (Some(path), _) => Trust::CaFile(path.clone()),
+            (None, true) => Trust::Insecure,
+            (None, false) => Trust::System,
+        }
+    }
+
+    /// Makes this the process's setting. Only `--ca` or `--insecure` sets anything now; the
+    /// system roots are read at the first TLS connection, so plain runs never touch them.
+    pub fn apply(&self) -> Result<(), TrustError> {
+        match self.trust() {
+            Trust::System => Ok(()),
+            trust => crate::connection::set_trust(&trust),
+        }
+    }
+}
 
 /// What to stream and how (the options `probe` and `load` share).
 #[derive(Args, Debug, Clone)]
 pub struct StreamArgs {
-    /// tcp://HOST:PORT or ws://HOST:PORT/ws
+    /// tcp://HOST:PORT or ws://HOST:PORT/ws (tls:// and wss:// in TLS)
     #[arg(long, value_name = "URL")]
     pub server: String,
     /// Model name as the server lists it (the archive's file stem).

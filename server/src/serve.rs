@@ -60,6 +60,13 @@ pub struct ServeArgs {
     /// Name sent in Welcome.
     #[arg(long, default_value = "cas-server")]
     pub name: String,
+    /// TLS certificate chain (PEM), first the server's certificate: both listeners then
+    /// speak TLS only (`tls://`, `https://`, `wss://`). Read again on SIGHUP.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM: PKCS#8, PKCS#1 or SEC1).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
     /// Send every Update plain, even to clients that read packed ones (to measure what
     /// packing saves).
     #[arg(long)]
@@ -106,6 +113,9 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         args.static_dir.clone(),
     )?;
     state.packed_updates = !args.plain_updates;
+    if let (Some(cert), Some(key)) = (&args.tls_cert, &args.tls_key) {
+        state.tls = Some(Arc::new(net::tls::TlsSource::load(cert, key)?));
+    }
     let state = Arc::new(state);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -120,14 +130,22 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
             true => None,
             false => Some(bind(args.http, "HTTP").await?),
         };
+        if let Some(tls) = &state.tls {
+            net::tls::reload_on_hangup(Arc::clone(tls));
+        }
         let names: Vec<&str> = state.models().map(|m| m.info.name.as_str()).collect();
         println!("serving {} model(s): {}", names.len(), names.join(", "));
+        let secure = state.tls.is_some();
+        let (http_scheme, ws_scheme, tcp_scheme) = match secure {
+            true => ("https", "wss", "tls"),
+            false => ("http", "ws", "tcp"),
+        };
         if let Some(l) = &http {
             let addr = l.local_addr()?;
-            println!("browser: http://{addr}/   WebSocket: ws://{addr}/ws");
+            println!("browser: {http_scheme}://{addr}/   WebSocket: {ws_scheme}://{addr}/ws");
         }
         if let Some(l) = &tcp {
-            println!("TCP clients: tcp://{}", l.local_addr()?);
+            println!("TCP clients: {tcp_scheme}://{}", l.local_addr()?);
         }
         net::run(Listeners { tcp, http }, state, net::shutdown::signal()).await;
         anyhow::Ok(())

@@ -33,7 +33,7 @@ pub fn connect_bar(ctl: &mut Controller, ui: &mut egui::Ui) -> BarActions {
         ui.label("server");
         let field = ui.add(
             egui::TextEdit::singleline(&mut ctl.address)
-                .hint_text("tcp://host:port or ws://host:port/ws")
+                .hint_text("tcp://host:port or ws://host:port/ws (tls://, wss://)")
                 .desired_width(260.0),
         );
         let entered = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));

@@ -1,6 +1,6 @@
 //! Server addresses as the probe and app accept them: `tcp://HOST:PORT` (or a bare
 //! `HOST:PORT`, what people type first) for the raw framed transport, `ws://HOST:PORT/PATH` for
-//! WebSocket. TLS (`wss://`) is not supported.
+//! WebSocket, and `tls://` and `wss://` for the same inside TLS.
 
 use super::ConnError;
 
@@ -14,6 +14,8 @@ pub enum TransportKind {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Endpoint {
     pub kind: TransportKind,
+    /// Inside TLS (`tls://`, `wss://`).
+    pub tls: bool,
     /// `HOST:PORT`.
     pub host_port: String,
     /// The full URL as given (the WebSocket request target).
@@ -23,14 +25,19 @@ pub struct Endpoint {
 impl Endpoint {
     pub fn parse(url: &str) -> Result<Self, ConnError> {
         let bad = || ConnError::BadUrl(url.to_owned());
-        let (kind, rest) = if let Some(rest) = url.strip_prefix("tcp://") {
-            (TransportKind::Tcp, rest)
-        } else if let Some(rest) = url.strip_prefix("ws://") {
-            (TransportKind::WebSocket, rest)
-        } else if !url.contains("://") {
-            (TransportKind::Tcp, url)
-        } else {
-            return Err(bad());
+        let schemes = [
+            ("tcp://", TransportKind::Tcp, false),
+            ("tls://", TransportKind::Tcp, true),
+            ("ws://", TransportKind::WebSocket, false),
+            ("wss://", TransportKind::WebSocket, true),
+        ];
+        let (kind, tls, rest) = match schemes
+            .iter()
+            .find_map(|&(scheme, kind, tls)| url.strip_prefix(scheme).map(|r| (kind, tls, r)))
+        {
+            Some(found) => found,
+            None if !url.contains("://") => (TransportKind::Tcp, false, url),
+            None => return Err(bad()),
         };
         let (host_port, path) = match rest.find('/') {
             Some(i) => rest.split_at(i),
@@ -50,6 +57,7 @@ impl Endpoint {
         };
         Ok(Self {
             kind,
+            tls,
             host_port: host_port.to_owned(),
             url,
         })
@@ -58,5 +66,14 @@ impl Endpoint {
     /// What `TcpStream::connect` takes.
     pub fn authority(&self) -> &str {
         &self.host_port
+    }
+
+    /// The host a TLS certificate must name (IPv6 without its brackets).
+    pub fn host(&self) -> &str {
+        let host = self
+            .host_port
+            .rsplit_once(':')
+            .map_or(self.host_port.as_str(), |(h, _)| h);
+        host.trim_start_matches('[').trim_end_matches(']')
     }
 }

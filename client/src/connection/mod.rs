@@ -9,6 +9,7 @@
 
 mod counting;
 mod endpoint;
+pub mod tls;
 
 #[cfg(test)]
 mod tests;
@@ -43,13 +44,17 @@ use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 
 pub use counting::ByteCounters;
 pub use endpoint::{Endpoint, TransportKind};
+pub use tls::{TlsConnectError, Trust, TrustError, set_trust};
 
 use counting::CountingStream;
+use tls::Socket;
 
 /// Why a connection failed or a message could not be exchanged.
 #[derive(Debug, Error)]
 pub enum ConnError {
-    #[error("bad server address {0:?}: expected tcp://HOST:PORT, HOST:PORT or ws://HOST:PORT/PATH")]
+    #[error(
+        "bad server address {0:?}: expected tcp://HOST:PORT, HOST:PORT, ws://HOST:PORT/PATH, or tls:// or wss:// for the same in TLS"
+    )]
     BadUrl(String),
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
@@ -67,9 +72,12 @@ pub enum ConnError {
     Closed,
     #[error("server's stream header: {0}")]
     Header(#[from] HeaderError),
+    #[error(transparent)]
+    Tls(#[from] TlsConnectError),
     #[error(
         "the server closed before sending its stream header (a server older than protocol \
-         version {PROTOCOL_VERSION}, or not a streaming server)"
+         version {PROTOCOL_VERSION}, a TLS port reached without tls:// or wss://, or not a \
+         streaming server)"
     )]
     NoHeader,
 }
@@ -86,11 +94,8 @@ impl From<tokio_tungstenite::tungstenite::Error> for ConnError {
 }
 
 enum Inner {
-    Tcp {
-        stream: CountingStream<TcpStream>,
-        buf: Vec<u8>,
-    },
-    Ws(Box<WebSocketStream<CountingStream<TcpStream>>>),
+    Tcp { stream: Socket, buf: Vec<u8> },
+    Ws(Box<WebSocketStream<Socket>>),
 }
 
 /// One connection to a server.
@@ -111,7 +116,8 @@ impl std::fmt::Debug for Connection {
 }
 
 impl Connection {
-    /// Connects to `tcp://HOST:PORT` (or `HOST:PORT`) or `ws://HOST:PORT/PATH`.
+    /// Connects to `tcp://HOST:PORT` (or `HOST:PORT`) or `ws://HOST:PORT/PATH`, or to
+    /// `tls://` and `wss://` (verified as [`set_trust`] said).
     pub async fn connect(url: &str) -> Result<Self, ConnError> {
         Self::connect_endpoint(Endpoint::parse(url)?, Arc::default()).await
     }
@@ -125,7 +131,11 @@ impl Connection {
         let tcp = TcpStream::connect(endpoint.authority()).await?;
         // Updates are latency-bound and written whole; do not let Nagle hold small Views.
         tcp.set_nodelay(true)?;
-        let stream = CountingStream::new(tcp, Arc::clone(&counters));
+        let counted = CountingStream::new(tcp, Arc::clone(&counters));
+        let stream = match endpoint.tls {
+            true => Socket::tls(counted, endpoint.host()).await?,
+            false => Socket::Plain(counted),
+        };
         let inner = match endpoint.kind {
             TransportKind::Tcp => Inner::Tcp {
                 stream,

@@ -55,6 +55,17 @@ fn endpoints_parse() {
         Endpoint::parse("ws://[::1]:80").expect("v6").url,
         "ws://[::1]:80/"
     );
+    assert!(!tcp.tls && !ws.tls && !bare.tls);
+    let tls = Endpoint::parse("tls://example.org:7443").expect("tls");
+    assert_eq!(
+        (tls.kind, tls.tls, tls.host()),
+        (TransportKind::Tcp, true, "example.org")
+    );
+    let wss = Endpoint::parse("wss://[::1]:8443/ws").expect("wss");
+    assert_eq!(
+        (wss.kind, wss.tls, wss.host(), wss.authority()),
+        (TransportKind::WebSocket, true, "::1", "[::1]:8443")
+    );
     for bad in [
         "",
         "http://x:1",
@@ -62,7 +73,8 @@ fn endpoints_parse() {
         "tcp://:80",
         "tcp://x:99999",
         "tcp://x:1/path",
-        "wss://x:1/ws",
+        "tls://x:1/path",
+        "https://x:1/ws",
         "localhost",
         "x:1/ws",
     ] {

@@ -91,7 +91,7 @@ pub(crate) async fn serve(
 ) {
     let header_timeout = server.limits.frame_timeout;
     let grace = server.limits.shutdown_grace;
-    let app = router(server, shutdown.clone());
+    let app = router(Arc::clone(&server), shutdown.clone());
     let mut stop = shutdown.clone();
     loop {
         let accepted = tokio::select! {
@@ -107,20 +107,23 @@ pub(crate) async fn serve(
             }
         };
         let service = TowerToHyperService::new(app.clone().layer(Extension(ConnectInfo(peer))));
-        let mut stop = shutdown.clone();
+        let stop = shutdown.clone();
+        let server = Arc::clone(&server);
         tokio::spawn(async move {
-            let connection = http1::Builder::new()
-                .timer(TokioTimer::new())
-                .header_read_timeout(header_timeout)
-                .serve_connection(TokioIo::new(stream), service)
-                .with_upgrades();
-            let mut connection = pin!(connection);
-            let finished = tokio::select! {
-                finished = connection.as_mut() => finished,
-                () = super::stopped(&mut stop) => {
-                    // Finish the request in flight, then close; bounded by the grace period.
-                    connection.as_mut().graceful_shutdown();
-                    tokio::time::timeout(grace, connection).await.unwrap_or(Ok(()))
+            let finished = match &server.tls {
+                None => serve_one(TokioIo::new(stream), service, stop, header_timeout, grace).await,
+                Some(tls) => {
+                    // The handshake holds a place among the address's handshakes, as a
+                    // WebSocket's stream header does.
+                    let Some(slot) = super::session::handshake_slot(&server, peer) else {
+                        return;
+                    };
+                    let Some(stream) = super::tls::accept(tls.http(), stream, &server, peer).await
+                    else {
+                        return;
+                    };
+                    drop(slot);
+                    serve_one(TokioIo::new(stream), service, stop, header_timeout, grace).await
                 }
             };
             if let Err(e) = finished {
@@ -129,6 +132,38 @@ pub(crate) async fn serve(
         });
     }
     tracing::debug!("http listener stopped");
+}
+
+/// One HTTP/1.1 connection (plain or TLS) until it ends or shutdown flips, then the request
+/// in flight is finished within the grace period.
+async fn serve_one<I, S>(
+    io: I,
+    service: S,
+    mut stop: watch::Receiver<bool>,
+    header_timeout: Duration,
+    grace: Duration,
+) -> Result<(), hyper::Error>
+where
+    I: hyper::rt::Read + hyper::rt::Write + Unpin + Send + 'static,
+    S: hyper::service::HttpService<hyper::body::Incoming> + Send,
+    S::Future: Send + 'static,
+    S::ResBody: Send + 'static,
+    <S::ResBody as hyper::body::Body>::Data: Send,
+    <S::ResBody as hyper::body::Body>::Error: Into<Box<dyn std::error::Error + Send + Sync>>,
+{
+    let connection = http1::Builder::new()
+        .timer(TokioTimer::new())
+        .header_read_timeout(header_timeout)
+        .serve_connection(io, service)
+        .with_upgrades();
+    let mut connection = pin!(connection);
+    tokio::select! {
+        finished = connection.as_mut() => finished,
+        () = super::stopped(&mut stop) => {
+            connection.as_mut().graceful_shutdown();
+            tokio::time::timeout(grace, connection).await.unwrap_or(Ok(()))
+        }
+    }
 }
 
 async fn upgrade(

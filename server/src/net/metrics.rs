@@ -21,6 +21,7 @@ pub struct Metrics {
     updates: AtomicU64,
     views_coalesced: AtomicU64,
     handshakes_refused: AtomicU64,
+    tls_handshakes_failed: AtomicU64,
     errors: [AtomicU64; ErrorCode::ALL.len()],
     latency_buckets: [AtomicU64; LATENCY_BUCKETS_S.len()],
     latency_count: AtomicU64,
@@ -68,6 +69,15 @@ impl Metrics {
     /// A connection closed at accept: its address had too many handshakes open.
     pub fn handshake_refused(&self) {
         self.handshakes_refused.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// A TLS handshake failed or stalled (plain text on a TLS port, an unknown certificate).
+    pub fn tls_handshake_failed(&self) {
+        self.tls_handshakes_failed.fetch_add(1, Ordering::Relaxed);
+    }
+
+    pub fn tls_handshakes_failed(&self) -> u64 {
+        self.tls_handshakes_failed.load(Ordering::Relaxed)
     }
 
     pub fn handshakes_refused(&self) -> u64 {
@@ -140,6 +150,11 @@ impl Metrics {
             "cas_handshakes_refused_total",
             "Connections closed at accept because their address had too many handshakes open.",
             load(&self.handshakes_refused),
+        );
+        counter(
+            "cas_tls_handshakes_failed_total",
+            "TLS handshakes that failed or timed out.",
+            load(&self.tls_handshakes_failed),
         );
         let _ = writeln!(
             out,

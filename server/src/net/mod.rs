@@ -11,6 +11,7 @@ mod metrics;
 mod session;
 pub mod shutdown;
 pub mod tcp;
+pub mod tls;
 mod transport;
 mod ws;
 
@@ -111,6 +112,8 @@ pub struct ServerState {
     pub static_dir: Option<PathBuf>,
     /// Send packed Updates to clients that ask for them (on unless `serve --plain-updates`).
     pub packed_updates: bool,
+    /// TLS on both listeners (`serve --tls-cert --tls-key`); plain when `None`.
+    pub tls: Option<Arc<tls::TlsSource>>,
     models: BTreeMap<String, Arc<ModelEntry>>,
     admission: Arc<Semaphore>,
     max_clients: u32,
@@ -165,6 +168,7 @@ impl ServerState {
             metrics: Metrics::default(),
             static_dir,
             packed_updates: true,
+            tls: None,
             models: by_name,
             handshakes: Arc::default(),
         })

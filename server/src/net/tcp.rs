@@ -1,7 +1,8 @@
 //! Raw TCP transport: length-prefixed frames (`cas_protocol::frame`) read into a growable
 //! buffer and parsed with `check`/`parse`, so an oversize prefix is refused after 4 bytes and a
 //! frame left half-sent is dropped after `Limits::frame_timeout` (slowloris). The stream
-//! header comes first, unframed.
+//! header comes first, unframed. With `serve --tls-cert` the same frames travel inside TLS
+//! (`tls://`).
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -11,7 +12,7 @@ use bytes::{Buf, BytesMut};
 use cas_protocol::frame::{self, FrameError, InvalidFrame};
 use cas_protocol::msg::{ClientMsg, ServerMsg, decode_client, encode_server};
 use cas_protocol::stream_header::HEADER_BYTES;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
 use tokio::time::{Instant, timeout, timeout_at};
@@ -27,10 +28,10 @@ const LINGER_MAX_BYTES: usize = 4 << 20;
 /// Read chunk reserved ahead of each socket read.
 const READ_CHUNK_BYTES: usize = 8 * 1024;
 
-/// One framed TCP connection.
+/// One framed connection: a TCP stream, or TLS over one.
 #[derive(Debug)]
-pub struct Connection {
-    stream: TcpStream,
+pub struct Connection<S = TcpStream> {
+    stream: S,
     buffer: BytesMut,
     max_frame_bytes: usize,
     frame_timeout: Duration,
@@ -39,8 +40,8 @@ pub struct Connection {
     partial_since: Option<Instant>,
 }
 
-impl Connection {
-    pub fn new(stream: TcpStream, limits: &super::Limits) -> Self {
+impl<S: AsyncRead + AsyncWrite + Unpin + Send> Connection<S> {
+    pub fn new(stream: S, limits: &super::Limits) -> Self {
         Self {
             stream,
             buffer: BytesMut::with_capacity(READ_CHUNK_BYTES),
@@ -107,7 +108,7 @@ impl Connection {
     }
 }
 
-impl Transport for Connection {
+impl<S: AsyncRead + AsyncWrite + Unpin + Send> Transport for Connection<S> {
     async fn recv_header(&mut self) -> Result<Option<(Vec<u8>, usize)>, RecvError> {
         while self.buffer.len() < HEADER_BYTES {
             self.buffer.reserve(READ_CHUNK_BYTES);
@@ -190,10 +191,24 @@ fn spawn_session(
     shutdown: &watch::Receiver<bool>,
 ) {
     let _ = stream.set_nodelay(true);
-    let connection = Connection::new(stream, &state.limits);
     let state = Arc::clone(state);
     let shutdown = shutdown.clone();
     tokio::spawn(async move {
-        session::serve_connection(connection, state, shutdown, peer, "tcp").await;
+        let Some(slot) = session::handshake_slot(&state, peer) else {
+            return;
+        };
+        match &state.tls {
+            None => {
+                let connection = Connection::new(stream, &state.limits);
+                session::serve_admitted(connection, slot, state, shutdown, peer, "tcp").await;
+            }
+            Some(tls) => {
+                let Some(stream) = super::tls::accept(tls.tcp(), stream, &state, peer).await else {
+                    return;
+                };
+                let connection = Connection::new(stream, &state.limits);
+                session::serve_admitted(connection, slot, state, shutdown, peer, "tls").await;
+            }
+        }
     });
 }

@@ -63,11 +63,40 @@ pub(crate) async fn serve_connection<T: Transport>(
     transport_name: &'static str,
 ) {
     let Some(handshake) = state.begin_handshake(peer.ip()) else {
-        tracing::debug!(%peer, transport_name, "refused: too many handshakes from this address");
-        state.metrics.handshake_refused();
+        refuse_handshake(&state, peer, transport_name);
         transport.close().await;
         return;
     };
+    serve_admitted(transport, handshake, state, shutdown, peer, transport_name).await;
+}
+
+/// A place among `peer`'s handshakes for a connection that has work to do before it has a
+/// transport (a TLS handshake); `None`, counted, when the address has too many.
+pub(crate) fn handshake_slot(
+    state: &ServerState,
+    peer: SocketAddr,
+) -> Option<super::HandshakeSlot> {
+    let slot = state.begin_handshake(peer.ip());
+    if slot.is_none() {
+        refuse_handshake(state, peer, "tls");
+    }
+    slot
+}
+
+fn refuse_handshake(state: &ServerState, peer: SocketAddr, transport_name: &'static str) {
+    tracing::debug!(%peer, transport_name, "refused: too many handshakes from this address");
+    state.metrics.handshake_refused();
+}
+
+/// [`serve_connection`] for a connection that already holds its handshake place.
+pub(crate) async fn serve_admitted<T: Transport>(
+    mut transport: T,
+    handshake: super::HandshakeSlot,
+    state: Arc<ServerState>,
+    shutdown: watch::Receiver<bool>,
+    peer: SocketAddr,
+    transport_name: &'static str,
+) {
     if !super::handshake::exchange_headers(&mut transport, &state, peer, transport_name).await {
         transport.close().await;
         return;

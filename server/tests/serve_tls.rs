@@ -1,0 +1,160 @@
+//! `cas-server serve --tls-cert --tls-key` as a process: it announces `tls://`, reloads its
+//! certificate on SIGHUP and keeps the old one when the new files are broken, and refuses
+//! half a pair or an unreadable file with a clear error.
+
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+fn bin() -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_cas-server"));
+    command.env("RUST_BACKTRACE", "0");
+    command
+}
+
+/// A small archive (points on a sphere), built by the binary.
+fn archive(dir: &Path) -> PathBuf {
+    let input = dir.join("sphere.xyz");
+    let mut text = String::new();
+    for i in 0..2000 {
+        let t = i as f64 * 2.399_963;
+        let z = 1.0 - 2.0 * (i as f64 + 0.5) / 2000.0;
+        let r = (1.0 - z * z).sqrt();
+        text += &format!("{} {} {}\n", r * t.cos(), r * t.sin(), z);
+    }
+    std::fs::write(&input, text).unwrap();
+    let out = dir.join("sphere.cas");
+    let status = bin()
+        .args(["-q", "build"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    out
+}
+
+fn self_signed(dir: &Path) -> (PathBuf, PathBuf) {
+    let key = rcgen::KeyPair::generate().unwrap();
+    let params = rcgen::CertificateParams::new(vec!["localhost".to_owned()]).unwrap();
+    let cert = params.self_signed(&key).unwrap();
+    let (cert_path, key_path) = (dir.join("cert.pem"), dir.join("key.pem"));
+    std::fs::write(&cert_path, cert.pem()).unwrap();
+    std::fs::write(&key_path, key.serialize_pem()).unwrap();
+    (cert_path, key_path)
+}
+
+/// Lines of a child's pipe, read on a thread.
+fn lines(pipe: impl std::io::Read + Send + 'static) -> mpsc::Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+fn wait_for(rx: &mpsc::Receiver<String>, needle: &str) -> String {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let mut seen = Vec::new();
+    while let Some(left) = deadline.checked_duration_since(std::time::Instant::now()) {
+        match rx.recv_timeout(left) {
+            Ok(line) if line.contains(needle) => return line,
+            Ok(line) => seen.push(line),
+            Err(_) => break,
+        }
+    }
+    panic!("no line with {needle:?}; saw {seen:#?}");
+}
+
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn hang_up(child: &Child) {
+    let status = Command::new("kill")
+        .args(["-HUP", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+#[test]
+fn serve_reloads_its_certificate_on_sighup() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = archive(dir.path());
+    let (cert, key) = self_signed(dir.path());
+    let mut child = bin()
+        .env("RUST_LOG", "info")
+        .arg("serve")
+        .arg(&archive)
+        .args(["--no-http", "--tcp", "127.0.0.1:0", "--tls-cert"])
+        .arg(&cert)
+        .arg("--tls-key")
+        .arg(&key)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = lines(child.stdout.take().unwrap());
+    let stderr = lines(child.stderr.take().unwrap());
+    let server = Server(child);
+    assert!(wait_for(&stdout, "TCP clients:").contains("tls://127.0.0.1:"));
+
+    self_signed(dir.path());
+    hang_up(&server.0);
+    wait_for(&stderr, "TLS certificate reloaded");
+
+    std::fs::write(&key, "not a key").unwrap();
+    hang_up(&server.0);
+    let line = wait_for(&stderr, "TLS reload failed");
+    assert!(
+        line.contains("keeping the old certificate") && line.contains("key.pem"),
+        "{line}"
+    );
+    assert!(server.0.id() > 0);
+}
+
+#[test]
+fn serve_refuses_half_a_pair_and_unreadable_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (cert, _key) = self_signed(dir.path());
+    let out = bin()
+        .args(["serve", "x.cas", "--tls-cert"])
+        .arg(&cert)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--tls-key"));
+
+    let archive = archive(dir.path());
+    let missing = dir.path().join("nowhere.pem");
+    let out = bin()
+        .arg("serve")
+        .arg(&archive)
+        .args(["--no-http", "--tcp", "127.0.0.1:0", "--tls-cert"])
+        .arg(&missing)
+        .arg("--tls-key")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("nowhere.pem") && !err.contains("panicked"),
+        "{err}"
+    );
+}
