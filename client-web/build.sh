@@ -43,7 +43,7 @@ if [ "${CAS_WEB_WASM_OPT:-0}" = 1 ] && command -v wasm-opt >/dev/null; then
   mv "$out/cas_web_bg.opt.wasm" "$out/cas_web_bg.wasm"
   echo "wasm-opt -Oz applied ($(wasm-opt --version))"
 fi
-cp client-web/index.html "$out/"
+cp client-web/index.html client-web/main.js "$out/"
 
 raw=$(stat -c %s "$out/cas_web_bg.wasm")
 gz=$(gzip -9 -c "$out/cas_web_bg.wasm" | wc -c)

@@ -50,7 +50,7 @@ server_pin=() tool_pin=()
 [ -n "${SERVER_CPUS:-}" ] && server_pin=(taskset -c "$SERVER_CPUS")
 [ -n "${TOOL_CPUS:-}" ] && tool_pin=(taskset -c "$TOOL_CPUS")
 "${server_pin[@]}" "$server" -q serve "$archive" --tcp "127.0.0.1:$port" \
-  --http "127.0.0.1:$http_port" --max-clients 1000 --handshakes-per-ip 1000 &
+  --http "127.0.0.1:$http_port" --max-clients 1000 --handshakes-per-ip 1000 --sessions-per-ip 1000 &
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT
 for _ in $(seq 100); do

@@ -86,6 +86,7 @@ async fn sweep_bytes_equal_socket_bytes() {
     let listeners = Listeners {
         tcp: Some(listener),
         http: None,
+        ..Listeners::default()
     };
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     tokio::spawn(net::run(listeners, Arc::new(state), async move {

@@ -60,6 +60,7 @@ fn serve(
     let listeners = Listeners {
         tcp: Some(listener),
         http: None,
+        ..Listeners::default()
     };
     // Serves until the process ends with the window.
     runtime.spawn(cas_server::net::run(

@@ -22,7 +22,7 @@ struct Cli {
     #[command(subcommand)]
     command: Command,
     #[command(flatten)]
-    trust: cas_client::cli::TrustArgs,
+    access: cas_client::cli::AccessArgs,
 }
 
 #[derive(Subcommand, Debug)]
@@ -40,7 +40,7 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    if let Err(e) = cli.trust.apply() {
+    if let Err(e) = cli.access.apply() {
         eprintln!("error: {e}");
         return ExitCode::FAILURE;
     }

@@ -6,6 +6,7 @@
 //! `?up=y|z` (the model's up axis for the mouse camera; guessed from its box by default),
 //! `?sun=DX,DY,DZ[,RADIANS]` or `?light=X,Y,Z[,RADIUS]` with `?shadows=hard|soft|off`
 //! (server-computed shadows from that light, model coordinates; hard by default).
+//! An access token goes in the fragment, `#token=…`, which the browser sends to no server.
 //! Pure string handling, so it is tested natively.
 
 use cas_client::camera_path::{CameraPath, PathError};
@@ -39,6 +40,11 @@ pub enum ParamError {
     BadNumber { name: &'static str, value: String },
     #[error(transparent)]
     BadPath(#[from] PathError),
+    #[error(
+        "token= belongs after # in the address (…#token=…), where the browser sends it to no \
+         server and no log"
+    )]
+    TokenInQuery,
 }
 
 /// View-dependent refinement of the whole view, or on-demand refinement of a window.
@@ -115,6 +121,15 @@ pub fn query_pairs(query: &str) -> Vec<(String, String)> {
         .collect()
 }
 
+/// The access token of `location.hash` (`#token=…`, among other `&`-separated pairs).
+pub fn token_from_fragment(fragment: &str) -> Option<String> {
+    query_pairs(fragment.trim_start_matches('#'))
+        .into_iter()
+        .find(|(name, _)| name == "token")
+        .map(|(_, value)| value.trim().to_owned())
+        .filter(|t| !t.is_empty())
+}
+
 fn truthy(value: &str) -> bool {
     matches!(value, "" | "1" | "true" | "yes" | "on")
 }
@@ -185,6 +200,7 @@ impl PageParams {
                         _ => return Err(ParamError::BadUp(value)),
                     }
                 }
+                "token" => return Err(ParamError::TokenInQuery),
                 "msaa" => {
                     p.msaa = match value.as_str() {
                         "1" => Some(1),
@@ -221,6 +237,24 @@ impl PageParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_token_comes_from_the_fragment_only() {
+        assert_eq!(
+            token_from_fragment("#token=cas1.eyJ9.ab-_"),
+            Some("cas1.eyJ9.ab-_".into())
+        );
+        assert_eq!(
+            token_from_fragment("#x=1&token=cas1.a.b"),
+            Some("cas1.a.b".into())
+        );
+        assert_eq!(token_from_fragment(""), None);
+        assert_eq!(token_from_fragment("#token="), None);
+        assert_eq!(
+            PageParams::parse("?model=bunny&token=cas1.a.b"),
+            Err(ParamError::TokenInQuery)
+        );
+    }
     use cas_client::camera_path::PathKind;
 
     #[test]

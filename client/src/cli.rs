@@ -9,9 +9,10 @@ use crate::connection::{Trust, TrustError};
 use cas_protocol::msg::ViewMode;
 use clap::Args;
 
-/// Whom `tls://` and `wss://` servers must prove themselves to (every command that connects).
+/// Whom `tls://` and `wss://` servers must prove themselves to, and the access token, for
+/// every command that connects.
 #[derive(Args, Debug, Clone, Default)]
-pub struct TrustArgs {
+pub struct AccessArgs {
     /// Trust only the certificates in this PEM file for tls:// and wss:// servers (a private
     /// CA or a self-signed server); default: the system's root certificates.
     #[arg(long, value_name = "FILE", global = true, conflicts_with = "insecure")]
@@ -20,9 +21,19 @@ pub struct TrustArgs {
     /// Development only.
     #[arg(long, global = true)]
     pub insecure: bool,
+    /// Access token for a server that needs one (`cas-server token` mints them); sent in
+    /// Hello, never in a URL. Default: the CAS_TOKEN environment variable.
+    #[arg(
+        long,
+        value_name = "TOKEN",
+        global = true,
+        env = "CAS_TOKEN",
+        hide_env_values = true
+    )]
+    pub token: Option<String>,
 }
 
-impl TrustArgs {
+impl AccessArgs {
     pub fn trust(&self) -> Trust {
         match (&self.ca, self.insecure) {
             (Some(path), _) => Trust::CaFile(path.clone()),
@@ -31,9 +42,11 @@ impl TrustArgs {
         }
     }
 
-    /// Makes this the process's setting. Only `--ca` or `--insecure` sets anything now; the
-    /// system roots are read at the first TLS connection, so plain runs never touch them.
+    /// Makes these the process's settings. Of the trust, only `--ca` or `--insecure` sets
+    /// anything now; the system roots are read at the first TLS connection, so plain runs
+    /// never touch them.
     pub fn apply(&self) -> Result<(), TrustError> {
+        crate::live::set_default_token(self.token.clone());
         match self.trust() {
             Trust::System => Ok(()),
             trust => crate::connection::set_trust(&trust),

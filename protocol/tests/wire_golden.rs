@@ -84,6 +84,10 @@ fn client_cases() -> Vec<(ClientMsg, &'static str)> {
             },
             GOLDEN_CLIENT[7],
         ),
+        (
+            ClientMsg::hello_with_token("golden", Some("cas1.x.y".into())),
+            GOLDEN_CLIENT[8],
+        ),
     ]
 }
 
@@ -222,11 +226,18 @@ fn server_cases() -> Vec<(ServerMsg, &'static str)> {
             }),
             GOLDEN_SERVER[7],
         ),
+        (
+            ServerMsg::Error {
+                code: ErrorCode::Unauthorized,
+                message: "time".into(),
+            },
+            GOLDEN_SERVER[8],
+        ),
     ]
 }
 
-const GOLDEN_CLIENT: [&str; 8] = [
-    "000506676f6c64656e01",
+const GOLDEN_CLIENT: [&str; 9] = [
+    "000606676f6c64656e0100",
     "010562756e6e79",
     "02fb2c01000000000000003f00000040000000000000000000000000000000000000803f000000000000403f0ad7233c00002041fb0004fb0003010000402001fc00000100",
     "030562756e6e7903020401",
@@ -234,9 +245,10 @@ const GOLDEN_CLIENT: [&str; 8] = [
     "05",
     "06030101000000000000803f0000003f0000803e01",
     "060400",
+    "000606676f6c64656e010108636173312e782e79",
 ];
-const GOLDEN_SERVER: [&str; 8] = [
-    "00000503636173010562756e6e7900fba71afb6b8c01",
+const GOLDEN_SERVER: [&str; 9] = [
+    "00000603636173010562756e6e7900fba71afb6b8c01",
     "00010562756e6e79000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f0c0163646438ce7802089345000000fba71a0ffb6b8c0101",
     "0001036f6c64000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f1900636464983573a6ddd9333e407cc6968181c19e81a1c10e00000001000100",
     "000204fb2c0103020c01031a1f202122232425262728292a2b3e3f404142434445464748494a01021a9b9c9d9e9fa0a1a2a3a4a5a6a7babbbcbdbebfc0c1c2c3c4c5c628fdefcdab896745230101",
@@ -244,6 +256,7 @@ const GOLDEN_SERVER: [&str; 8] = [
     "000409",
     "0005",
     "000603040401a7020300c8ff01",
+    "00030c0474696d65",
 ];
 const GOLDEN_PACKED_UPDATE: &str = concat!(
     "01fb77020101a5924d48545114c7dfbbefbdfbfece4c2926317de16d1a6ca0164316ba109c86c926b516d562760d2a11",
@@ -264,14 +277,14 @@ const GOLDEN_PACKED_UPDATE: &str = concat!(
 
 #[test]
 fn protocol_version_matches_the_golden_bytes() {
-    assert_eq!(PROTOCOL_VERSION, 5, "a new version needs new golden bytes");
+    assert_eq!(PROTOCOL_VERSION, 6, "a new version needs new golden bytes");
 }
 
 #[test]
 fn the_stream_header_is_pinned() {
     // "CASS", then the version as u32 little-endian: what each end sends before any message.
-    assert_eq!(hex(&stream_header::header()), "4341535305000000");
-    assert_eq!(stream_header::check(&unhex("4341535305000000")), Ok(5));
+    assert_eq!(hex(&stream_header::header()), "4341535306000000");
+    assert_eq!(stream_header::check(&unhex("4341535306000000")), Ok(6));
 }
 
 #[test]

@@ -37,7 +37,9 @@ enum Command {
     /// Hierarchical hard and soft shadows of an archive from a light (Table 7.1's figures).
     Shadows(cas_server::cli::shadows::ShadowsArgs),
     /// Stream archives to TCP/WebSocket clients and serve the web client over HTTP.
-    Serve(cas_server::serve::ServeArgs),
+    Serve(Box<cas_server::serve::ServeArgs>),
+    /// Mint an access token for a server started with --token-key.
+    Token(cas_server::cli::token::TokenArgs),
 }
 
 fn init_logging(cli: &Cli) {
@@ -106,9 +108,10 @@ fn main() -> anyhow::Result<()> {
                 .with_context(|| format!("shadows of {}", args.archive.display()))?;
             print(&text)
         }
+        Command::Token(args) => print(&cas_server::cli::token::run(args)?),
         Command::Serve(args) => {
             release_large_blocks();
-            cas_server::serve::run_serve(args.clone())
+            cas_server::serve::run_serve((**args).clone())
         }
     }
 }

@@ -30,6 +30,14 @@ pub struct ServeArgs {
     /// Do not open the HTTP listener.
     #[arg(long)]
     pub no_http: bool,
+    /// Serve `/metrics` (and `/healthz`) on this address only, plain HTTP, for the scraper;
+    /// the main HTTP port then answers `/metrics` with 404.
+    #[arg(long, value_name = "ADDR")]
+    pub metrics_http: Option<SocketAddr>,
+    /// Origins whose pages may open the WebSocket, e.g. https://viewer.example.org
+    /// (repeatable; default: any). Clients that send no Origin (non-browser) are not affected.
+    #[arg(long = "allow-origin", value_name = "ORIGIN")]
+    pub allow_origins: Vec<String>,
     /// Directory with the web client's files (placeholder page when absent).
     #[arg(long = "static", value_name = "DIR")]
     pub static_dir: Option<PathBuf>,
@@ -48,6 +56,10 @@ pub struct ServeArgs {
     /// Connections from one IP address that may be in their handshake at once.
     #[arg(long, default_value_t = Limits::default().handshakes_per_ip)]
     pub handshakes_per_ip: usize,
+    /// Sessions one IP address may hold (raise it behind a proxy, where every client has the
+    /// proxy's address).
+    #[arg(long, default_value_t = Limits::default().sessions_per_ip)]
+    pub sessions_per_ip: usize,
     /// Seconds a TCP frame may stay half-sent.
     #[arg(long, default_value_t = Limits::default().frame_timeout.as_secs())]
     pub frame_timeout_s: u64,
@@ -67,6 +79,10 @@ pub struct ServeArgs {
     /// The certificate's private key (PEM: PKCS#8, PKCS#1 or SEC1).
     #[arg(long, value_name = "FILE", requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+    /// Require an access token in every Hello, signed with this key file (at least 32
+    /// secret bytes; `cas-server token --key FILE` mints them). Off when absent.
+    #[arg(long, value_name = "FILE")]
+    pub token_key: Option<PathBuf>,
     /// Send every Update plain, even to clients that read packed ones (to measure what
     /// packing saves).
     #[arg(long)]
@@ -81,6 +97,7 @@ impl ServeArgs {
             idle_timeout: Duration::from_secs(self.idle_timeout_s.max(1)),
             handshake_timeout: Duration::from_secs(self.handshake_timeout_s.max(1)),
             handshakes_per_ip: self.handshakes_per_ip.max(1),
+            sessions_per_ip: self.sessions_per_ip.max(1),
             frame_timeout: Duration::from_secs(self.frame_timeout_s.max(1)),
             session_memory_bytes: self.session_memory_mib.saturating_mul(1 << 20),
             views_per_sec: self.views_per_sec,
@@ -113,6 +130,10 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         args.static_dir.clone(),
     )?;
     state.packed_updates = !args.plain_updates;
+    state.allowed_origins = args.allow_origins.clone();
+    if let Some(path) = &args.token_key {
+        state.tokens = Some(net::token::TokenKey::load(path)?);
+    }
     if let (Some(cert), Some(key)) = (&args.tls_cert, &args.tls_key) {
         state.tls = Some(Arc::new(net::tls::TlsSource::load(cert, key)?));
     }
@@ -135,6 +156,9 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         }
         let names: Vec<&str> = state.models().map(|m| m.info.name.as_str()).collect();
         println!("serving {} model(s): {}", names.len(), names.join(", "));
+        if state.tokens.is_some() {
+            println!("access tokens required (cas-server token --key FILE --model NAME)");
+        }
         let secure = state.tls.is_some();
         let (http_scheme, ws_scheme, tcp_scheme) = match secure {
             true => ("https", "wss", "tls"),
@@ -147,7 +171,15 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         if let Some(l) = &tcp {
             println!("TCP clients: {tcp_scheme}://{}", l.local_addr()?);
         }
-        net::run(Listeners { tcp, http }, state, net::shutdown::signal()).await;
+        let metrics = match args.metrics_http {
+            Some(addr) => Some(bind(addr, "metrics").await?),
+            None => None,
+        };
+        if let Some(l) = &metrics {
+            println!("metrics: http://{}/metrics", l.local_addr()?);
+        }
+        let listeners = Listeners { tcp, http, metrics };
+        net::run(listeners, state, net::shutdown::signal()).await;
         anyhow::Ok(())
     })
 }

@@ -26,6 +26,7 @@ async fn wrong_protocol_version_and_missing_hello_are_refused() {
                 version: 99,
                 client_name: "future".into(),
                 packed_updates: true,
+                token: None,
             })
             .await;
         client.expect_error(ErrorCode::BadVersion).await;
@@ -68,6 +69,7 @@ async fn stream_headers_of_other_versions_and_protocols_are_refused_by_name() {
                 version: 3,
                 client_name: "old".into(),
                 packed_updates: true,
+                token: None,
             })
             .await;
         match client.recv().await {

@@ -262,3 +262,92 @@ async fn handshakes_are_limited_per_address() {
     }
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sessions_are_limited_per_address() {
+    let limits = cas_server::net::Limits {
+        sessions_per_ip: 2,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let local = std::net::Ipv4Addr::new(127, 0, 0, 2);
+    let mut first = Client::tcp_from(server.tcp, local).await;
+    first.hello().await;
+    let mut second = Client::tcp_from(server.tcp, local).await;
+    second.hello().await;
+    let mut third = Client::tcp_from(server.tcp, local).await;
+    third.send(&ClientMsg::hello("third")).await;
+    third.expect_error(ErrorCode::TooManyClients).await;
+    third.expect_closed().await;
+    // Another address is not affected, and a place comes back when a session ends.
+    let mut other = Client::tcp_from(server.tcp, std::net::Ipv4Addr::new(127, 0, 0, 3)).await;
+    other.hello().await;
+    second.send(&ClientMsg::Bye).await;
+    second.expect_closed().await;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let mut again = Client::tcp_from(server.tcp, local).await;
+        again.send(&ClientMsg::hello("again")).await;
+        match again.recv().await {
+            Some(ServerMsg::Welcome { .. }) => break,
+            Some(ServerMsg::Error {
+                code: ErrorCode::TooManyClients,
+                ..
+            }) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+        assert!(Instant::now() < deadline, "the place never came back");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    first.ping(1).await;
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reopening_a_model_in_a_loop_is_rate_limited_not_served() {
+    let limits = cas_server::net::Limits {
+        opens_per_sec: 0.01,
+        open_burst: 2.0,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    for kind in [Kind::Tcp, Kind::Ws] {
+        let mut client = Client::connect(&server, kind).await;
+        client.open().await;
+        // Opens that fail send no model and cost nothing from the rate.
+        for _ in 0..5 {
+            client
+                .send(&ClientMsg::OpenModel {
+                    name: "nope".into(),
+                })
+                .await;
+            client.expect_error(ErrorCode::UnknownModel).await;
+        }
+        // The second of the burst: a reopen is served.
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        assert!(matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))));
+        client.expect_update().await;
+        let sent_before = server.state.metrics.updates();
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        client.expect_error(ErrorCode::RateLimited).await;
+        client
+            .send(&ClientMsg::Resume {
+                model: MODEL.into(),
+                cut: vec![cas_protocol::NodeId(1)],
+            })
+            .await;
+        client.expect_error(ErrorCode::RateLimited).await;
+        assert_eq!(
+            server.state.metrics.updates(),
+            sent_before,
+            "no Update for a refused open"
+        );
+        // The session goes on with the model it has.
+        client.ping(7).await;
+    }
+    server.shutdown().await;
+}

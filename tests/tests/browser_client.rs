@@ -179,6 +179,27 @@ fn webgl2_page_falls_back_to_cpu_generation() {
     check_holes(&r, &shot);
 }
 
+/// A server that needs tokens: the page sends the one in its address fragment (never in the
+/// query, so no server or log sees it) in Hello, and streams.
+#[test]
+fn a_page_with_a_token_in_its_fragment_streams_from_a_server_that_needs_one() {
+    let Some((env, archive)) = setup() else {
+        return;
+    };
+    let _one = browser_support::one_browser();
+    let secret = [5u8; 32];
+    let key = cas_server::net::token::TokenKey::from_bytes(&secret).expect("key");
+    let token = key.mint(
+        "bunny",
+        std::time::SystemTime::now() + std::time::Duration::from_secs(600),
+    );
+    let server = WebServer::start_with_tokens(&archive, &env.dist, key);
+    let url = server.page_url(&format!("?model=bunny#token={token}"));
+    let summary = browser_support::run_driver(&env, &url, "webgl", "load", None, |_, _| {});
+    check_clean_run(&summary, "WebGL2", "cpu");
+    assert_eq!(server.metric("cas_errors_total{code=\"unauthorized\"}"), 0);
+}
+
 /// `?sun=`: the page asks the server for shadows and shades with them (thesis ch. 7).
 #[test]
 fn the_page_shades_with_the_shadows_the_server_streams() {

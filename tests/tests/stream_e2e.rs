@@ -53,6 +53,7 @@ impl Server {
         let listeners = Listeners {
             tcp: Some(tcp),
             http: Some(http),
+            ..Listeners::default()
         };
         tokio::spawn(net::run(listeners, state, async move {
             let _ = stopped.await;

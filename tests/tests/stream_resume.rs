@@ -62,6 +62,7 @@ impl Server {
         let listeners = Listeners {
             tcp: Some(tcp),
             http: Some(http),
+            ..Listeners::default()
         };
         let task = tokio::spawn(net::run(listeners, state, async move {
             let _ = stopped.await;

@@ -113,6 +113,7 @@ async fn start(model: &Arc<ServedModel>, tls: TlsSource) -> Server {
     let listeners = Listeners {
         tcp: Some(tcp),
         http: Some(http),
+        ..Listeners::default()
     };
     tokio::spawn(net::run(listeners, Arc::clone(&state), async move {
         let _ = stopped.await;
@@ -234,6 +235,52 @@ async fn the_bunny_streams_over_tls_and_wss_and_only_to_trusting_clients() {
             .render()
             .contains("cas_tls_handshakes_failed_total")
     );
+}
+
+/// A GET over TLS to the HTTP port, trusting the test CA; the raw response.
+async fn https_get(server: &Server, path: &str) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut roots = rustls::RootCertStore::empty();
+    use rustls::pki_types::pem::PemObject;
+    let ca =
+        rustls::pki_types::CertificateDer::from_pem_slice(pki().trusted.pem.as_bytes()).unwrap();
+    roots.add(ca).unwrap();
+    #[allow(deprecated)] // ring's provider, as the server and client use
+    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .unwrap()
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    let connector = tokio_rustls::TlsConnector::from(Arc::new(config));
+    let tcp = tokio::net::TcpStream::connect(server.http).await.unwrap();
+    let name = rustls::pki_types::ServerName::try_from("localhost").unwrap();
+    let mut tls = connector.connect(name, tcp).await.unwrap();
+    let head = format!("GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n");
+    tls.write_all(head.as_bytes()).await.unwrap();
+    let mut response = Vec::new();
+    // A peer that closes without close_notify is an error to rustls; the bytes are in.
+    let _ = timeout(STEP, tls.read_to_end(&mut response)).await.unwrap();
+    String::from_utf8(response).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn https_serves_the_page_with_hsts() {
+    let Some(served) = served(&BUNNY) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (cert, key) = write_pair(dir.path(), pki().trusted.server_cert(&["localhost"]));
+    let server = start(&served, TlsSource::load(&cert, &key).unwrap()).await;
+    let response = https_get(&server, "/healthz").await;
+    assert!(response.starts_with("HTTP/1.1 200"), "{response}");
+    assert!(response.contains("\r\n\r\nok\n"), "{response}");
+    let lower = response.to_ascii_lowercase();
+    assert!(
+        lower.contains("strict-transport-security: max-age=31536000"),
+        "{response}"
+    );
+    assert!(lower.contains("content-security-policy:"), "{response}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -41,7 +41,7 @@ pub struct LoadArgs {
     #[command(flatten)]
     pub stream: StreamArgs,
     #[command(flatten)]
-    pub trust: cas_client::cli::TrustArgs,
+    pub access: cas_client::cli::AccessArgs,
     /// Concurrent sessions (at most 1000).
     #[arg(long, default_value_t = 200)]
     pub clients: usize,
@@ -223,7 +223,7 @@ pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 pub async fn run(args: LoadArgs) -> anyhow::Result<()> {
     ensure_loopback(&args.stream.server)?;
-    args.trust.apply()?;
+    args.access.apply()?;
     if let Some(url) = &args.metrics {
         scrape::check_url(url)?;
     }

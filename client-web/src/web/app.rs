@@ -61,10 +61,17 @@ pub struct WebApp {
     app_ready_ms: f64,
     first_frame_ms: Option<f64>,
     status_shown: String,
+    /// The token prompt was shown (once per page load).
+    token_asked: bool,
 }
 
 impl WebApp {
-    pub fn new(cc: &eframe::CreationContext<'_>, params: PageParams, url: String) -> Self {
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        params: PageParams,
+        url: String,
+        token: Option<String>,
+    ) -> Self {
         let painter = ViewPainter::new(cc, params.generation, params.msaa);
         let mut settings = RenderSettings::default();
         if !painter.is_gpu() {
@@ -77,6 +84,7 @@ impl WebApp {
         };
         let net = Net::new(&url, params.model.clone(), cc.egui_ctx.clone());
         net.stream_mut().set_light(params.light);
+        net.stream_mut().set_token(token);
         WebApp {
             net,
             params,
@@ -104,6 +112,7 @@ impl WebApp {
             app_ready_ms: dom::now_ms(),
             first_frame_ms: None,
             status_shown: String::new(),
+            token_asked: false,
         }
     }
 
@@ -341,6 +350,19 @@ impl WebApp {
         self.report.view_rect_css = [rect.min.x, rect.min.y, rect.width(), rect.height()];
     }
 
+    /// A server that refused the page's token (or its lack of one) gets one prompt.
+    fn ask_token_if_refused(&mut self) {
+        let refused = self.net.stream().refused();
+        if refused == Some(cas_protocol::msg::ErrorCode::Unauthorized) && !self.token_asked {
+            self.token_asked = true;
+            let why = match self.net.stream().status() {
+                Status::Failed(why) => why.clone(),
+                _ => String::new(),
+            };
+            dom::ask_token_and_reload(&why);
+        }
+    }
+
     /// Status line, stats JSON and the RESULT line when the view has just settled.
     fn publish(&mut self, now_ms: f64) {
         let settled = self.view_settled() && self.path_done();
@@ -388,6 +410,7 @@ impl eframe::App for WebApp {
         panels::side_panel(self, ui);
         egui::CentralPanel::no_frame().show(ui, |ui| self.view_panel(ui, now_ms));
         self.publish(now_ms);
+        self.ask_token_if_refused();
         let ctx = ui.ctx();
         // Socket events repaint by themselves; time-driven work needs a timer.
         let settled = self.view_settled();

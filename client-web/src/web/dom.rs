@@ -29,6 +29,32 @@ pub fn location() -> (String, String, String) {
     )
 }
 
+/// `location.hash` (with its `#`), where the page's access token is.
+pub fn fragment() -> String {
+    web_sys::window()
+        .and_then(|w| w.location().hash().ok())
+        .unwrap_or_default()
+}
+
+/// Asks for an access token; with one, puts it in the fragment and loads the page again (a
+/// fragment change alone does not reload). Returns whether it reloads.
+pub fn ask_token_and_reload(why: &str) -> bool {
+    let Some(window) = web_sys::window() else {
+        return false;
+    };
+    let asked = window.prompt_with_message(&format!("{why}\n\nAccess token:"));
+    let Some(token) = asked.ok().flatten().filter(|t| !t.trim().is_empty()) else {
+        return false;
+    };
+    let location = window.location();
+    let encoded: String = token
+        .trim()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
+        .collect();
+    location.set_hash(&format!("token={encoded}")).is_ok() && location.reload().is_ok()
+}
+
 fn element(id: &str) -> Option<web_sys::Element> {
     web_sys::window()?.document()?.get_element_by_id(id)
 }

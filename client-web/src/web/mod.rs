@@ -28,6 +28,7 @@ pub fn start() {
         Err(e) => return dom::show_message(&format!("Bad URL parameter: {e}")),
     };
     let url = params.ws_url(&protocol, &host);
+    let token = crate::params::token_from_fragment(&dom::fragment());
     let Some(canvas) = dom::canvas("cas-canvas") else {
         return dom::show_message("The page has no canvas with id cas-canvas.");
     };
@@ -38,7 +39,7 @@ pub fn start() {
             .start(
                 canvas,
                 eframe::WebOptions::default(),
-                Box::new(move |cc| Ok(Box::new(app::WebApp::new(cc, params, url)))),
+                Box::new(move |cc| Ok(Box::new(app::WebApp::new(cc, params, url, token)))),
             )
             .await;
         match started {

@@ -58,6 +58,8 @@ pub struct Pumped {
 pub struct Controller {
     /// The connect dialog's address: `tcp://HOST:PORT`, `HOST:PORT` or `ws://HOST:PORT/PATH`.
     pub address: String,
+    /// The connect dialog's access token; empty: the command line's `--token`, if any.
+    pub token: String,
     /// From the last Welcome.
     pub models: Vec<ModelSummary>,
     /// The model picked in the list.
@@ -80,6 +82,7 @@ impl Controller {
     pub fn new(address: impl Into<String>) -> Self {
         Controller {
             address: address.into(),
+            token: String::new(),
             models: Vec::new(),
             model: String::new(),
             conn: Conn::Idle,
@@ -156,6 +159,9 @@ impl Controller {
             stream.wait_for_open()
         };
         stream.set_light(self.light);
+        if !self.token.trim().is_empty() {
+            stream.set_token(Some(self.token.trim().to_owned()));
+        }
         self.status = format!("connecting to {address}…");
         self.error = None;
         self.conn = Conn::Live {

@@ -36,7 +36,14 @@ pub fn connect_bar(ctl: &mut Controller, ui: &mut egui::Ui) -> BarActions {
                 .hint_text("tcp://host:port or ws://host:port/ws (tls://, wss://)")
                 .desired_width(260.0),
         );
-        let entered = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        let token = ui.add(
+            egui::TextEdit::singleline(&mut ctl.token)
+                .password(true)
+                .hint_text("token, if the server needs one")
+                .desired_width(150.0),
+        );
+        let entered = (field.lost_focus() || token.lost_focus())
+            && ui.input(|i| i.key_pressed(egui::Key::Enter));
         if let (true, Conn::Live { since, .. }) = (ctl.is_connecting(), &ctl.conn) {
             ui.spinner();
             ui.label(format!("{:.0} s", since.elapsed().as_secs_f64()));

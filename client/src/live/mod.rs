@@ -56,6 +56,10 @@ pub struct LiveStream<T: Transport> {
     /// retrying: a front end where the user typed the address wants to hear it is wrong.
     first_connect_fatal: bool,
     client_name: String,
+    /// Sent in Hello, for a server that needs one (`cas-server serve --token-key`).
+    token: Option<String>,
+    /// The server's Error that ended the stream, if one did.
+    refused: Option<ErrorCode>,
     last_view_ms: f64,
     transport: Option<T>,
     hello_sent: bool,
@@ -97,6 +101,22 @@ pub struct LiveStream<T: Transport> {
 /// SetLight messages a stream sends per second at most; the last change always goes out.
 pub const LIGHTS_PER_SECOND: f64 = 5.0;
 
+static DEFAULT_TOKEN: std::sync::RwLock<Option<String>> = std::sync::RwLock::new(None);
+
+/// The access token every stream made after this call sends in Hello (the command line's
+/// `--token`); a front end with its own source (the page's address) uses
+/// [`LiveStream::set_token`] instead.
+pub fn set_default_token(token: Option<String>) {
+    *DEFAULT_TOKEN.write().unwrap_or_else(|e| e.into_inner()) = token;
+}
+
+fn default_token() -> Option<String> {
+    DEFAULT_TOKEN
+        .read()
+        .unwrap_or_else(|e| e.into_inner())
+        .clone()
+}
+
 impl<T: Transport> LiveStream<T> {
     pub fn new(url: &str, model: Option<String>, client_name: &str) -> Self {
         LiveStream {
@@ -105,6 +125,8 @@ impl<T: Transport> LiveStream<T> {
             open_on_welcome: true,
             first_connect_fatal: false,
             client_name: client_name.to_owned(),
+            token: default_token(),
+            refused: None,
             last_view_ms: f64::NEG_INFINITY,
             transport: None,
             hello_sent: false,
@@ -133,6 +155,17 @@ impl<T: Transport> LiveStream<T> {
             light_pending: false,
             last_light_ms: f64::NEG_INFINITY,
         }
+    }
+
+    /// The code of the server Error that ended the stream (`Status::Failed`), if it was one:
+    /// a front end asks for a token on `Unauthorized`, say.
+    pub fn refused(&self) -> Option<ErrorCode> {
+        self.refused
+    }
+
+    /// The access token sent in the next Hello (every reconnect sends it again).
+    pub fn set_token(&mut self, token: Option<String>) {
+        self.token = token.filter(|t| !t.trim().is_empty());
     }
 
     /// Shadows from `light` (`None`: off): asked for on the next tick that the rate allows
@@ -382,7 +415,10 @@ impl<T: Transport> LiveStream<T> {
                 if self.status == Status::Connecting {
                     self.status = Status::Handshake;
                 }
-                self.send(&ClientMsg::hello(self.client_name.clone()));
+                self.send(&ClientMsg::hello_with_token(
+                    self.client_name.clone(),
+                    self.token.clone(),
+                ));
             }
             Some(LinkPhase::Closed(why)) => {
                 // Whatever arrived before the close is still worth applying.
@@ -619,7 +655,11 @@ impl<T: Transport> LiveStream<T> {
                 self.last_error = Some(text);
                 self.open_fresh();
             }
-            ErrorCode::BadVersion | ErrorCode::UnknownModel => self.fail(text),
+            // Retrying would be refused the same way.
+            ErrorCode::BadVersion | ErrorCode::UnknownModel | ErrorCode::Unauthorized => {
+                self.refused = Some(code);
+                self.fail(text)
+            }
             ErrorCode::TooManyClients | ErrorCode::MemoryLimit | ErrorCode::Internal => {
                 self.lost(now_ms, text)
             }

@@ -276,6 +276,30 @@ fn an_unknown_model_fails_for_good() {
 }
 
 #[test]
+fn the_token_goes_in_hello_and_a_refusal_is_final() {
+    let mut s: LiveStream<Fake> = LiveStream::new("ws://test/ws", None, "test");
+    s.set_token(Some("cas1.a.b".into()));
+    let link = Fake::new();
+    link.set(LinkPhase::Open);
+    let l = link.clone();
+    s.tick(0.0, &mut |_| Ok(l.clone()));
+    assert!(link.sent().iter().any(|m| matches!(
+        m,
+        ClientMsg::Hello { token: Some(t), .. } if t == "cas1.a.b"
+    )));
+    link.push(ServerMsg::Error {
+        code: ErrorCode::Unauthorized,
+        message: "the access token expired 5 s ago".into(),
+    });
+    s.tick(1.0, &mut |_| panic!("connected"));
+    assert!(matches!(s.status(), Status::Failed(why) if why.contains("expired")));
+    assert_eq!(s.refused(), Some(ErrorCode::Unauthorized));
+    s.tick(5000.0, &mut |_| {
+        panic!("a refused stream does not reconnect")
+    });
+}
+
+#[test]
 fn a_bad_update_drops_the_link_and_keeps_the_cut() {
     let mut links = Vec::new();
     let mut s = streaming(&mut links);

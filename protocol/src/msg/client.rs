@@ -19,6 +19,9 @@ pub enum ClientMsg {
         /// The client reads packed Updates (`crate::msg::packed`); the server then sends them
         /// whenever they are smaller.
         packed_updates: bool,
+        /// An access token (`cas-server token`), for a server that needs one. It travels
+        /// here and never in a URL, so it stays out of proxy and server logs.
+        token: Option<String>,
     },
     OpenModel {
         name: String,
@@ -45,12 +48,18 @@ pub enum ClientMsg {
 }
 
 impl ClientMsg {
-    /// The Hello of this protocol version, asking for packed Updates.
+    /// The Hello of this protocol version, asking for packed Updates, without a token.
     pub fn hello(client_name: impl Into<String>) -> Self {
+        Self::hello_with_token(client_name, None)
+    }
+
+    /// The Hello of this protocol version, asking for packed Updates.
+    pub fn hello_with_token(client_name: impl Into<String>, token: Option<String>) -> Self {
         ClientMsg::Hello {
             version: crate::msg::PROTOCOL_VERSION,
             client_name: client_name.into(),
             packed_updates: true,
+            token,
         }
     }
 }

@@ -119,6 +119,7 @@ mod tests {
                 version: 1,
                 client_name: "probe".into(),
                 packed_updates: true,
+                token: Some("cas1.e30.AAAA".into()),
             },
             ClientMsg::OpenModel {
                 name: "bunny".into(),
@@ -292,6 +293,7 @@ mod tests {
             version: 1,
             client_name: "abc".into(),
             packed_updates: false,
+            token: None,
         })
         .expect("encode");
         for cut in 0..bytes.len() {

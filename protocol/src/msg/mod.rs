@@ -27,4 +27,4 @@ pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisH
 
 /// Version both ends put in their stream header (`crate::stream_header`) and in
 /// Hello/Welcome; a mismatch in Hello is answered with [`ErrorCode::BadVersion`].
-pub const PROTOCOL_VERSION: u32 = 5;
+pub const PROTOCOL_VERSION: u32 = 6;

@@ -106,11 +106,14 @@ pub enum ErrorCode {
     /// A SetLight the server cannot use (not finite, no radius for soft shadows, a
     /// differential model).
     BadLight,
+    /// This server needs a token (Hello's `token`) and none was given, or it was not signed
+    /// by this server's key, has expired, or does not grant the model asked for.
+    Unauthorized,
 }
 
 impl ErrorCode {
     /// Every code, for metrics that report a counter per code.
-    pub const ALL: [ErrorCode; 12] = [
+    pub const ALL: [ErrorCode; 13] = [
         ErrorCode::BadVersion,
         ErrorCode::UnknownModel,
         ErrorCode::BadView,
@@ -123,6 +126,7 @@ impl ErrorCode {
         ErrorCode::Internal,
         ErrorCode::NoModelOpen,
         ErrorCode::BadLight,
+        ErrorCode::Unauthorized,
     ];
 
     /// Stable snake_case name (metric labels, logs).
@@ -140,6 +144,7 @@ impl ErrorCode {
             ErrorCode::Internal => "internal",
             ErrorCode::NoModelOpen => "no_model_open",
             ErrorCode::BadLight => "bad_light",
+            ErrorCode::Unauthorized => "unauthorized",
         }
     }
 }

@@ -8,3 +8,4 @@ pub mod eval;
 pub mod inspect;
 pub mod progress;
 pub mod shadows;
+pub mod token;

@@ -38,12 +38,21 @@ const PLACEHOLDER_INDEX: &str = "<!doctype html>\n<html><head><meta charset=\"ut
 (<code>--static DIR</code>); WebSocket clients connect to <code>/ws</code>.</p>\n\
 <p><a href=\"/healthz\">/healthz</a> · <a href=\"/metrics\">/metrics</a></p>\n</body></html>\n";
 
-pub(crate) fn router(server: Arc<ServerState>, shutdown: watch::Receiver<bool>) -> Router {
+/// The main HTTP port: `/ws`, `/healthz`, `/metrics` unless it has its own listener, and the
+/// static files, every response with the headers of [`security_headers`].
+pub(crate) fn router(
+    server: Arc<ServerState>,
+    shutdown: watch::Receiver<bool>,
+    with_metrics: bool,
+) -> Router {
     let static_dir = server.static_dir.clone();
     let router = Router::new()
         .route("/ws", get(upgrade))
-        .route("/healthz", get(healthz))
-        .route("/metrics", get(metrics));
+        .route("/healthz", get(healthz));
+    let router = match with_metrics {
+        true => router.route("/metrics", get(metrics)),
+        false => router,
+    };
     let router = match static_dir {
         Some(dir) => {
             let root = Arc::new(std::fs::canonicalize(&dir).unwrap_or(dir));
@@ -54,7 +63,49 @@ pub(crate) fn router(server: Arc<ServerState>, shutdown: watch::Receiver<bool>) 
         }
         None => router.route("/", get(|| async { Html(PLACEHOLDER_INDEX) })),
     };
-    router.with_state(AppState { server, shutdown })
+    let hsts = server.tls.is_some();
+    router
+        .layer(axum::middleware::from_fn_with_state(hsts, security_headers))
+        .with_state(AppState { server, shutdown })
+}
+
+/// The scraper's listener (`serve --metrics-http`): `/metrics` and `/healthz` only.
+pub(crate) fn metrics_router(server: Arc<ServerState>, shutdown: watch::Receiver<bool>) -> Router {
+    Router::new()
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics))
+        .with_state(AppState { server, shutdown })
+}
+
+/// What the page may load and do: its own scripts and wasm (`'wasm-unsafe-eval'` compiles the
+/// module; no `eval`), its own styles plus inline ones (egui's canvas and the page's small
+/// `<style>`), WebSockets to any server (`?server=` may name another), no frames, no forms.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self' \
+'wasm-unsafe-eval'; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; \
+connect-src 'self' ws: wss:; frame-ancestors 'none'; base-uri 'none'; form-action 'none'; \
+object-src 'none'";
+
+/// Strict headers on every HTTP response: the CSP above, no MIME sniffing, no referrer, no
+/// framing, and over TLS a year of HSTS.
+async fn security_headers(State(hsts): State<bool>, request: Request, next: Next) -> Response {
+    let mut response = next.run(request).await;
+    let headers = response.headers_mut();
+    let set = [
+        (header::CONTENT_SECURITY_POLICY, CONTENT_SECURITY_POLICY),
+        (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        (header::REFERRER_POLICY, "no-referrer"),
+        (header::X_FRAME_OPTIONS, "DENY"),
+    ];
+    for (name, value) in set {
+        headers.insert(name, header::HeaderValue::from_static(value));
+    }
+    if hsts {
+        headers.insert(
+            header::STRICT_TRANSPORT_SECURITY,
+            header::HeaderValue::from_static("max-age=31536000"),
+        );
+    }
+    response
 }
 
 /// Refuses (404) a static path that resolves outside the `--static` root through a symlink.
@@ -84,14 +135,17 @@ async fn inside_root(
 /// Serves HTTP/1.1 until `shutdown` flips; upgraded WebSockets watch it themselves. Each
 /// connection gets `Limits::frame_timeout` to send its request headers, so a half-sent request
 /// (slowloris on the HTTP port) is dropped like a half-sent TCP frame.
+/// `tls_if_configured`: the main port speaks TLS when the server has a certificate; the
+/// scraper's port is always plain.
 pub(crate) async fn serve(
     listener: TcpListener,
+    app: Router,
     server: Arc<ServerState>,
     shutdown: watch::Receiver<bool>,
+    tls_if_configured: bool,
 ) {
     let header_timeout = server.limits.frame_timeout;
     let grace = server.limits.shutdown_grace;
-    let app = router(Arc::clone(&server), shutdown.clone());
     let mut stop = shutdown.clone();
     loop {
         let accepted = tokio::select! {
@@ -110,7 +164,8 @@ pub(crate) async fn serve(
         let stop = shutdown.clone();
         let server = Arc::clone(&server);
         tokio::spawn(async move {
-            let finished = match &server.tls {
+            let tls = server.tls.as_ref().filter(|_| tls_if_configured);
+            let finished = match tls {
                 None => serve_one(TokioIo::new(stream), service, stop, header_timeout, grace).await,
                 Some(tls) => {
                     // The handshake holds a place among the address's handshakes, as a
@@ -170,7 +225,18 @@ async fn upgrade(
     ws: WebSocketUpgrade,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
     State(app): State<AppState>,
+    headers: axum::http::HeaderMap,
 ) -> Response {
+    if let Some(origin) = headers.get(header::ORIGIN)
+        && !origin_allowed(&app.server.allowed_origins, origin.to_str().unwrap_or(""))
+    {
+        tracing::info!(%peer, origin = ?origin, "refused: WebSocket from an origin not allowed");
+        return (
+            StatusCode::FORBIDDEN,
+            "this page's origin may not open the viewer's WebSocket (serve --allow-origin)\n",
+        )
+            .into_response();
+    }
     let max = app.server.limits.max_frame_bytes;
     ws.max_message_size(max)
         .max_frame_size(max)
@@ -178,6 +244,13 @@ async fn upgrade(
             let transport = WsTransport::new(socket, &app.server.limits);
             session::serve_connection(transport, app.server, app.shutdown, peer, "ws").await;
         })
+}
+
+/// Whether a page of `origin` may open the WebSocket: any when the list is empty, else an
+/// exact match (scheme, host and port; ASCII case and a trailing `/` ignored).
+pub(crate) fn origin_allowed(allowed: &[String], origin: &str) -> bool {
+    let norm = |o: &str| o.trim().trim_end_matches('/').to_ascii_lowercase();
+    allowed.is_empty() || allowed.iter().any(|a| norm(a) == norm(origin))
 }
 
 async fn healthz(State(app): State<AppState>) -> impl IntoResponse {

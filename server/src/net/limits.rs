@@ -25,6 +25,14 @@ pub struct Limits {
     /// closed at accept, so one address cannot hold the server's sockets and tasks. Behind a
     /// proxy every client has the proxy's address: raise it there (`--handshakes-per-ip`).
     pub handshakes_per_ip: usize,
+    /// Greeted sessions from one IP address; one more is answered TooManyClients, so one host
+    /// cannot take every place under `max_clients` (raise it behind a proxy too).
+    pub sessions_per_ip: usize,
+    /// OpenModel and Resume per second per session, sustained, after `open_burst`: each
+    /// sends the model's codebooks and a first Update (~12 KB on the bunny from a 7-byte
+    /// request), so reopening in a loop is refused with RateLimited instead.
+    pub opens_per_sec: f64,
+    pub open_burst: f64,
     /// Writing one message may take this long before the peer counts as gone.
     pub write_timeout: Duration,
     /// Cap on the session's cut mirror (`CutMirror::memory_bytes`).
@@ -51,6 +59,9 @@ impl Default for Limits {
             idle_timeout: Duration::from_secs(300),
             handshake_timeout: Duration::from_secs(10),
             handshakes_per_ip: 32,
+            sessions_per_ip: 64,
+            opens_per_sec: 0.5,
+            open_burst: 4.0,
             write_timeout: Duration::from_secs(30),
             session_memory_bytes: 256 << 20,
             views_per_sec: 30.0,
@@ -106,6 +117,11 @@ impl TokenBucket {
     }
 
     /// When the next token will be available (now if one is).
+    /// Gives back a token taken for work that was not done.
+    pub fn refund(&mut self) {
+        self.tokens = (self.tokens + 1.0).min(self.capacity);
+    }
+
     pub fn next_token_at(&mut self, now: Instant) -> Instant {
         self.refill(now);
         if self.tokens >= 1.0 {

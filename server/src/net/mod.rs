@@ -12,6 +12,7 @@ mod session;
 pub mod shutdown;
 pub mod tcp;
 pub mod tls;
+pub mod token;
 mod transport;
 mod ws;
 
@@ -114,24 +115,55 @@ pub struct ServerState {
     pub packed_updates: bool,
     /// TLS on both listeners (`serve --tls-cert --tls-key`); plain when `None`.
     pub tls: Option<Arc<tls::TlsSource>>,
+    /// Access tokens are required when set (`serve --token-key`).
+    pub tokens: Option<token::TokenKey>,
+    /// Origins whose pages may open the WebSocket (`serve --allow-origin`); any when empty.
+    /// Requests without an Origin header (non-browser clients) are not affected.
+    pub allowed_origins: Vec<String>,
     models: BTreeMap<String, Arc<ModelEntry>>,
     admission: Arc<Semaphore>,
     max_clients: u32,
     /// Connections in their handshake, per peer address (`Limits::handshakes_per_ip`).
-    handshakes: Arc<std::sync::Mutex<HashMap<IpAddr, usize>>>,
+    handshakes: PerAddress,
+    /// Greeted sessions per peer address (`Limits::sessions_per_ip`).
+    sessions: PerAddress,
 }
 
-/// One connection's place among its address's handshakes; given back when dropped.
-#[derive(Debug)]
-pub(crate) struct HandshakeSlot {
-    ip: IpAddr,
-    handshakes: Arc<std::sync::Mutex<HashMap<IpAddr, usize>>>,
-}
+/// Counts of something per peer address (connections in their handshake, sessions), each
+/// bounded by a limit; a place is an [`AddressSlot`], given back when dropped.
+#[derive(Debug, Default)]
+pub(crate) struct PerAddress(Arc<std::sync::Mutex<HashMap<IpAddr, usize>>>);
 
-impl Drop for HandshakeSlot {
-    fn drop(&mut self) {
+impl PerAddress {
+    /// A place for `ip`, or `None` when it already holds `limit`.
+    fn take(&self, ip: IpAddr, limit: usize) -> Option<AddressSlot> {
         // A poisoned map only means a panic elsewhere while counting; count on regardless.
-        let mut map = self.handshakes.lock().unwrap_or_else(|e| e.into_inner());
+        let mut map = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let n = map.entry(ip).or_insert(0);
+        if *n >= limit {
+            return None;
+        }
+        *n += 1;
+        Some(AddressSlot {
+            ip,
+            counts: Arc::clone(&self.0),
+        })
+    }
+}
+
+/// One place under a [`PerAddress`] limit; given back when dropped.
+#[derive(Debug)]
+pub(crate) struct AddressSlot {
+    ip: IpAddr,
+    counts: Arc<std::sync::Mutex<HashMap<IpAddr, usize>>>,
+}
+
+/// A connection's place among its address's handshakes.
+pub(crate) type HandshakeSlot = AddressSlot;
+
+impl Drop for AddressSlot {
+    fn drop(&mut self) {
+        let mut map = self.counts.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(n) = map.get_mut(&self.ip) {
             *n -= 1;
             if *n == 0 {
@@ -169,24 +201,24 @@ impl ServerState {
             static_dir,
             packed_updates: true,
             tls: None,
+            tokens: None,
+            allowed_origins: Vec::new(),
             models: by_name,
-            handshakes: Arc::default(),
+            handshakes: PerAddress::default(),
+            sessions: PerAddress::default(),
         })
     }
 
     /// A handshake place for a connection from `ip`, or `None` when that address already has
     /// `Limits::handshakes_per_ip` connections in their handshake.
     pub(crate) fn begin_handshake(&self, ip: IpAddr) -> Option<HandshakeSlot> {
-        let mut map = self.handshakes.lock().unwrap_or_else(|e| e.into_inner());
-        let n = map.entry(ip).or_insert(0);
-        if *n >= self.limits.handshakes_per_ip {
-            return None;
-        }
-        *n += 1;
-        Some(HandshakeSlot {
-            ip,
-            handshakes: Arc::clone(&self.handshakes),
-        })
+        self.handshakes.take(ip, self.limits.handshakes_per_ip)
+    }
+
+    /// A session place for `ip`, or `None` when that address already has
+    /// `Limits::sessions_per_ip` sessions.
+    pub(crate) fn begin_session(&self, ip: IpAddr) -> Option<AddressSlot> {
+        self.sessions.take(ip, self.limits.sessions_per_ip)
     }
 
     /// Models in name order.
@@ -210,11 +242,14 @@ async fn stopped(shutdown: &mut watch::Receiver<bool>) {
     let _ = shutdown.wait_for(|stop| *stop).await;
 }
 
-/// The sockets to serve on; either may be absent.
+/// The sockets to serve on; any may be absent.
 #[derive(Debug, Default)]
 pub struct Listeners {
     pub tcp: Option<TcpListener>,
     pub http: Option<TcpListener>,
+    /// `/metrics` and `/healthz` alone, plain HTTP (`serve --metrics-http`, an address for the
+    /// scraper only); when given, the main HTTP port no longer answers `/metrics`.
+    pub metrics: Option<TcpListener>,
 }
 
 /// Serves until `shutdown` resolves, then stops accepting, sends every session Bye and waits
@@ -228,9 +263,27 @@ pub async fn run(
     let tcp_task = listeners
         .tcp
         .map(|l| tokio::spawn(tcp::accept_loop(l, Arc::clone(&state), stop_rx.clone())));
-    let http_task = listeners
-        .http
-        .map(|l| tokio::spawn(http::serve(l, Arc::clone(&state), stop_rx.clone())));
+    let private_metrics = listeners.metrics.is_some();
+    let http_task = listeners.http.map(|l| {
+        let app = http::router(Arc::clone(&state), stop_rx.clone(), !private_metrics);
+        tokio::spawn(http::serve(
+            l,
+            app,
+            Arc::clone(&state),
+            stop_rx.clone(),
+            true,
+        ))
+    });
+    let metrics_task = listeners.metrics.map(|l| {
+        let app = http::metrics_router(Arc::clone(&state), stop_rx.clone());
+        tokio::spawn(http::serve(
+            l,
+            app,
+            Arc::clone(&state),
+            stop_rx.clone(),
+            false,
+        ))
+    });
     shutdown.await;
     tracing::info!("shutting down: no new clients, telling sessions to close");
     let _ = stop_tx.send(true);
@@ -248,11 +301,11 @@ pub async fn run(
             state.metrics.sessions()
         );
     }
-    if let Some(mut task) = http_task
-        && tokio::time::timeout_at(deadline, &mut task).await.is_err()
-    {
-        tracing::debug!("http listener did not drain in time");
-        task.abort();
+    for mut task in http_task.into_iter().chain(metrics_task) {
+        if tokio::time::timeout_at(deadline, &mut task).await.is_err() {
+            tracing::debug!("http listener did not drain in time");
+            task.abort();
+        }
     }
     tracing::info!("server stopped");
 }

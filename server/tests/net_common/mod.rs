@@ -2,7 +2,7 @@
 //! synthetic plane when the data is absent), an in-process server on loopback port 0, raw TCP
 //! and WebSocket test clients, a client-side cut tracker that checks every Update's length and
 //! digest, and a "healthy" client that keeps refining while a test abuses the server.
-#![allow(dead_code)]
+#![allow(dead_code, unused_imports)] // each test binary uses a part
 
 mod client;
 mod healthy;
@@ -123,6 +123,7 @@ impl TestServer {
         let listeners = Listeners {
             tcp: Some(tcp),
             http: Some(http),
+            ..Listeners::default()
         };
         let task = tokio::spawn(net::run(listeners, Arc::clone(&state), async move {
             let _ = stopped.await;

@@ -112,7 +112,7 @@ pub struct WebServer {
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
-fn state(archive: &Path, dist: &Path) -> Arc<ServerState> {
+fn state(archive: &Path, dist: &Path) -> ServerState {
     let entry = ModelEntry::load(archive).expect("load archive");
     let state = ServerState::new(
         "browser-test",
@@ -120,16 +120,27 @@ fn state(archive: &Path, dist: &Path) -> Arc<ServerState> {
         Limits::default(),
         Some(dist.into()),
     );
-    Arc::new(state.expect("server state"))
+    state.expect("server state")
 }
 
 impl WebServer {
     pub fn start(archive: &Path, dist: &Path) -> Self {
         Self::start_at(
-            state(archive, dist),
+            Arc::new(state(archive, dist)),
             "127.0.0.1:0".parse().expect("addr"),
             None,
         )
+    }
+
+    /// A server that needs access tokens signed with `key`.
+    pub fn start_with_tokens(
+        archive: &Path,
+        dist: &Path,
+        key: cas_server::net::token::TokenKey,
+    ) -> Self {
+        let mut state = state(archive, dist);
+        state.tokens = Some(key);
+        Self::start_at(Arc::new(state), "127.0.0.1:0".parse().expect("addr"), None)
     }
 
     fn start_at(state: Arc<ServerState>, http: SocketAddr, tcp: Option<SocketAddr>) -> Self {
@@ -158,6 +169,7 @@ impl WebServer {
                 let listeners = Listeners {
                     tcp: Some(tcp),
                     http: Some(http),
+                    ..Listeners::default()
                 };
                 // Never resolves: the server only stops by being killed.
                 let run = net::run(listeners, served, std::future::pending::<()>());
@@ -213,7 +225,7 @@ impl WebServer {
     /// A fresh server (fresh metrics, no sessions) on the same ports.
     pub fn restart(&mut self, archive: &Path, dist: &Path) {
         self.kill();
-        *self = Self::start_at(state(archive, dist), self.http, Some(self.tcp));
+        *self = Self::start_at(Arc::new(state(archive, dist)), self.http, Some(self.tcp));
     }
 
     /// A counter from `/metrics`.

@@ -213,6 +213,29 @@ fn bad_address_and_refused_connect_are_shown_then_a_good_server_works() {
 }
 
 #[test]
+fn the_token_field_goes_in_hello_and_a_refusal_is_shown() {
+    let (tx, rx) = mpsc::channel();
+    let (url, server) = fake_server(move |p| {
+        if let Some(ClientMsg::Hello { token, .. }) = p.recv() {
+            let _ = tx.send(token);
+        }
+        p.send(&ServerMsg::Error {
+            code: ErrorCode::Unauthorized,
+            message: "the access token expired 3 s ago".into(),
+        });
+    });
+    let mut ctl = Controller::new(url);
+    ctl.token = " cas1.a.b ".into();
+    let mut store = NodeStore::new();
+    ctl.connect();
+    pump_until(&mut ctl, &mut store, |c| !c.is_connecting());
+    assert_eq!(rx.recv_timeout(GUARD), Ok(Some("cas1.a.b".to_owned())));
+    assert!(shows(&mut ctl, "expired 3 s ago"), "{:?}", ctl.error);
+    assert!(matches!(ctl.conn, Conn::Idle));
+    server.join().expect("server");
+}
+
+#[test]
 fn a_server_error_in_the_handshake_is_shown() {
     let (url, server) = fake_server(|p| {
         p.expect_hello();

@@ -42,6 +42,11 @@ struct Session<T> {
     open: Option<OpenModel>,
     view_bucket: TokenBucket,
     message_bucket: TokenBucket,
+    open_bucket: TokenBucket,
+    /// Models opened or resumed so far (ModelInfo sent).
+    models_started: u64,
+    /// A place among its address's sessions, taken at Hello.
+    address_slot: Option<super::AddressSlot>,
     /// The newest View not yet refined (rate limit); older ones are dropped on arrival.
     pending_view: Option<View>,
     /// A place under `max_clients`, taken at Hello and held until the session ends.
@@ -52,6 +57,8 @@ struct Session<T> {
     shadows: Option<shadows::SessionShadows>,
     /// Progress of that light's computation (kept apart so `select!` can borrow it alone).
     shadow_progress: Option<watch::Receiver<usize>>,
+    /// What the client's token grants (tokens on); `None` when the server needs none.
+    grant: Option<super::token::Grant>,
 }
 
 /// Runs one client connection to its end. `transport_name` only labels logs.
@@ -107,6 +114,9 @@ pub(crate) async fn serve_admitted<T: Transport>(
     let mut session = Session {
         view_bucket: TokenBucket::new(limits.views_per_sec, limits.view_burst),
         message_bucket: TokenBucket::new(limits.messages_per_sec, limits.message_burst),
+        open_bucket: TokenBucket::new(limits.opens_per_sec, limits.open_burst),
+        models_started: 0,
+        address_slot: None,
         transport,
         state: Arc::clone(&state),
         peer,
@@ -118,6 +128,7 @@ pub(crate) async fn serve_admitted<T: Transport>(
         handshake: Some(handshake),
         shadows: None,
         shadow_progress: None,
+        grant: None,
     };
     session.run(shutdown).await;
     session.transport.close().await;
@@ -251,8 +262,28 @@ impl<T: Transport> Session<T> {
                 self.fail(ErrorCode::Malformed, "duplicate Hello", false)
                     .await
             }
-            ClientMsg::OpenModel { name } => self.open_model(&name).await,
-            ClientMsg::Resume { model, cut } => self.resume(&model, &cut).await,
+            ClientMsg::OpenModel { .. } | ClientMsg::Resume { .. }
+                if !self.open_bucket.try_take(Instant::now()) =>
+            {
+                self.fail(
+                    ErrorCode::RateLimited,
+                    "too many model opens per second; the session keeps what it has open",
+                    false,
+                )
+                .await
+            }
+            ClientMsg::OpenModel { name } => {
+                let started = self.models_started;
+                let flow = self.open_model(&name).await;
+                self.refund_failed_open(started);
+                flow
+            }
+            ClientMsg::Resume { model, cut } => {
+                let started = self.models_started;
+                let flow = self.resume(&model, &cut).await;
+                self.refund_failed_open(started);
+                flow
+            }
             ClientMsg::View(view) => self.view(view).await,
             ClientMsg::Ping { nonce } => self.reply(&ServerMsg::Pong { nonce }).await,
             ClientMsg::SetLight { seq, light } => self.set_light(seq, light).await,
@@ -276,12 +307,35 @@ impl<T: Transport> Session<T> {
                 version,
                 client_name,
                 packed_updates,
+                token,
             } => {
                 if version != PROTOCOL_VERSION {
                     let text =
                         format!("server speaks version {PROTOCOL_VERSION}, client {version}");
                     return self.fail(ErrorCode::BadVersion, text, true).await;
                 }
+                if let Some(key) = &self.state.tokens {
+                    match key.verify(token.as_deref(), std::time::SystemTime::now()) {
+                        Ok(grant) => self.grant = Some(grant),
+                        Err(e) => {
+                            tracing::info!(peer = %self.peer, client_name, "refused: {e}");
+                            return self
+                                .fail(ErrorCode::Unauthorized, e.to_string(), true)
+                                .await;
+                        }
+                    }
+                }
+                let Some(address_slot) = self.state.begin_session(self.peer.ip()) else {
+                    tracing::info!(peer = %self.peer, client_name, "refused: too many sessions from this address");
+                    return self
+                        .fail(
+                            ErrorCode::TooManyClients,
+                            "this address has as many sessions as the server allows one address",
+                            true,
+                        )
+                        .await;
+                };
+                self.address_slot = Some(address_slot);
                 let Some(permit) = self.state.try_admit() else {
                     tracing::info!(peer = %self.peer, client_name, "refused: too many clients");
                     return self
@@ -300,7 +354,12 @@ impl<T: Transport> Session<T> {
                 let welcome = ServerMsg::Welcome {
                     version: PROTOCOL_VERSION,
                     server_name: self.state.server_name.clone(),
-                    models: self.state.models().map(|m| m.summary.clone()).collect(),
+                    models: self
+                        .state
+                        .models()
+                        .filter(|m| self.grant.as_ref().is_none_or(|g| g.allows(&m.info.name)))
+                        .map(|m| m.summary.clone())
+                        .collect(),
                     packed_updates: self.packed_updates,
                 };
                 self.reply(&welcome).await
@@ -317,19 +376,42 @@ impl<T: Transport> Session<T> {
         }
     }
 
-    fn find_model(&self, name: &str) -> Option<Arc<ModelEntry>> {
-        self.state.model(name)
+    /// An open that was refused (unknown model, bad Resume, no grant) sent an Error and no
+    /// model data, so it costs nothing from the open rate.
+    fn refund_failed_open(&mut self, started_before: u64) {
+        if self.models_started == started_before {
+            self.open_bucket.refund();
+        }
     }
 
-    async fn open_model(&mut self, name: &str) -> Flow {
-        let Some(entry) = self.find_model(name) else {
-            return self
+    /// The model `name`, if this session may open it; otherwise the Error is sent. With
+    /// tokens on, a model the token does not grant is refused whether or not it exists, so
+    /// names are not probed.
+    async fn model_for(&mut self, name: &str) -> Result<Arc<ModelEntry>, Flow> {
+        if let Some(grant) = &self.grant
+            && let Err(e) = grant.check(name, std::time::SystemTime::now())
+        {
+            tracing::info!(peer = %self.peer, model = name, "refused: {e}");
+            return Err(self
+                .fail(ErrorCode::Unauthorized, e.to_string(), false)
+                .await);
+        }
+        match self.state.model(name) {
+            Some(entry) => Ok(entry),
+            None => Err(self
                 .fail(
                     ErrorCode::UnknownModel,
                     format!("no model named {name:?}"),
                     false,
                 )
-                .await;
+                .await),
+        }
+    }
+
+    async fn open_model(&mut self, name: &str) -> Flow {
+        let entry = match self.model_for(name).await {
+            Ok(entry) => entry,
+            Err(flow) => return flow,
         };
         let started = Instant::now();
         let (mirror, update) = CutMirror::new(Arc::clone(&entry.served));
@@ -337,14 +419,9 @@ impl<T: Transport> Session<T> {
     }
 
     async fn resume(&mut self, name: &str, cut: &[cas_protocol::NodeId]) -> Flow {
-        let Some(entry) = self.find_model(name) else {
-            return self
-                .fail(
-                    ErrorCode::UnknownModel,
-                    format!("no model named {name:?}"),
-                    false,
-                )
-                .await;
+        let entry = match self.model_for(name).await {
+            Ok(entry) => entry,
+            Err(flow) => return flow,
         };
         let started = Instant::now();
         match CutMirror::resume(Arc::clone(&entry.served), cut) {
@@ -369,6 +446,7 @@ impl<T: Transport> Session<T> {
         if let Flow::Close = self.check_memory(mirror.memory_bytes()).await {
             return Flow::Close;
         }
+        self.models_started += 1;
         if self
             .send(&ServerMsg::ModelInfo(entry.info.clone()))
             .await

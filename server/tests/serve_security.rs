@@ -1,6 +1,7 @@
 //! `cas-server serve --tls-cert --tls-key` as a process: it announces `tls://`, reloads its
 //! certificate on SIGHUP and keeps the old one when the new files are broken, and refuses
-//! half a pair or an unreadable file with a clear error.
+//! half a pair or an unreadable file with a clear error. `cas-server token` mints tokens the
+//! server's key verifies, and refuses a short key.
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
@@ -157,4 +158,48 @@ fn serve_refuses_half_a_pair_and_unreadable_files() {
         err.contains("nowhere.pem") && !err.contains("panicked"),
         "{err}"
     );
+}
+
+#[test]
+fn token_mints_what_the_key_verifies_and_refuses_short_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("token.key");
+    std::fs::write(&key, [9u8; 32]).unwrap();
+    let out = bin()
+        .args(["token", "--model", "bunny", "--ttl", "2h", "--key"])
+        .arg(&key)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let token = String::from_utf8(out.stdout).unwrap();
+    let verifier = cas_server::net::token::TokenKey::load(&key).unwrap();
+    let now = std::time::SystemTime::now();
+    let grant = verifier.verify(Some(token.trim()), now).unwrap();
+    assert!(grant.allows("bunny") && !grant.allows("lion"));
+    let lifetime =
+        grant.expires_unix_s - now.duration_since(std::time::UNIX_EPOCH).unwrap().as_secs();
+    assert!((7190..=7200).contains(&lifetime), "{lifetime}");
+
+    std::fs::write(&key, [9u8; 16]).unwrap();
+    let out = bin()
+        .args(["token", "--model", "bunny", "--key"])
+        .arg(&key)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("16 bytes") && err.contains("at least 32"),
+        "{err}"
+    );
+    let out = bin()
+        .args(["token", "--model", "bunny", "--ttl", "2y", "--key"])
+        .arg(&key)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
 }
