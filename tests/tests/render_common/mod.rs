@@ -33,6 +33,11 @@ pub fn bench_binary() -> Option<PathBuf> {
     workspace_binary("cas-bench")
 }
 
+/// The built `cas-server` binary, if there is one.
+pub fn server_binary() -> Option<PathBuf> {
+    workspace_binary("cas-server")
+}
+
 fn workspace_binary(name: &str) -> Option<PathBuf> {
     let exe = std::env::current_exe().ok()?;
     let bin = exe.parent()?.parent()?.join(name);
@@ -136,6 +141,7 @@ impl RenderServer {
                 let listeners = Listeners {
                     tcp: Some(tcp),
                     http: Some(http),
+                    ..Listeners::default()
                 };
                 net::run(listeners, state, async move {
                     let _ = stopped.await;

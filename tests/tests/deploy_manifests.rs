@@ -1,0 +1,175 @@
+//! The Kubernetes manifests in `deploy/k8s/`, checked offline: every document parses, the
+//! kinds the deployment needs are there, names and ports agree across them (probes, Service,
+//! Ingress, HPA and PDB all reach the Deployment), secrets are mounted read-only, and the
+//! container's arguments are flags `cas-server serve` accepts.
+
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use clap::Parser;
+use yaml_rust2::{Yaml as Value, YamlLoader};
+
+fn documents() -> Vec<(String, Value)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/k8s");
+    let mut docs = Vec::new();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    for file in files {
+        let text = std::fs::read_to_string(&file).unwrap();
+        let parsed =
+            YamlLoader::load_from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        for value in parsed {
+            let kind = value["kind"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{}: no kind", file.display()));
+            docs.push((kind.to_owned(), value));
+        }
+    }
+    docs
+}
+
+fn one<'a>(docs: &'a [(String, Value)], kind: &str) -> &'a Value {
+    let found: Vec<&Value> = docs
+        .iter()
+        .filter(|(k, _)| k == kind)
+        .map(|(_, v)| v)
+        .collect();
+    assert_eq!(found.len(), 1, "one {kind}");
+    found[0]
+}
+
+fn str_of(v: &Value) -> &str {
+    v.as_str().unwrap_or_else(|| panic!("not a string: {v:?}"))
+}
+
+/// `cas-server serve`'s arguments, as clap sees them.
+#[derive(Parser, Debug)]
+struct Serve {
+    #[command(flatten)]
+    args: cas_server::serve::ServeArgs,
+}
+
+#[test]
+fn the_manifests_fit_together() {
+    let docs = documents();
+    let deployment = one(&docs, "Deployment");
+    let name = str_of(&deployment["metadata"]["name"]);
+    let labels = &deployment["spec"]["template"]["metadata"]["labels"];
+    assert!(!labels.is_badvalue());
+    assert_eq!(&deployment["spec"]["selector"]["matchLabels"], labels);
+    let replicas = deployment["spec"]["replicas"].as_i64().unwrap();
+    assert!(replicas >= 2, "replicas that can take each other's clients");
+
+    let container = &deployment["spec"]["template"]["spec"]["containers"][0];
+    let ports: BTreeMap<&str, i64> = container["ports"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|p| (str_of(&p["name"]), p["containerPort"].as_i64().unwrap()))
+        .collect();
+    for probe in ["readinessProbe", "livenessProbe"] {
+        let port = str_of(&container[probe]["httpGet"]["port"]);
+        assert!(ports.contains_key(port), "{probe} on {port}");
+        assert_eq!(str_of(&container[probe]["httpGet"]["path"]), "/healthz");
+    }
+    assert!(
+        container["lifecycle"]["preStop"].is_hash(),
+        "a preStop drain"
+    );
+
+    // Arguments: real flags; the mounted files are where the arguments say.
+    let args: Vec<&str> = container["args"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(str_of)
+        .collect();
+    let parsed = Serve::try_parse_from(
+        ["serve", "/models/m.cas"]
+            .into_iter()
+            .chain(args.iter().copied()),
+    )
+    .unwrap_or_else(|e| panic!("{args:?}: {e}"));
+    let mounts: BTreeMap<&str, &Value> = container["volumeMounts"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|m| (str_of(&m["mountPath"]), m))
+        .collect();
+    let files = [
+        parsed.args.tls_cert.clone(),
+        parsed.args.tls_key.clone(),
+        parsed.args.token_key.clone(),
+    ];
+    for file in files {
+        let file = file.expect("TLS and tokens are on in the cluster");
+        let dir = file.parent().unwrap().to_str().unwrap();
+        let mount = mounts
+            .get(dir)
+            .unwrap_or_else(|| panic!("{} not mounted", file.display()));
+        assert_eq!(mount["readOnly"].as_bool(), Some(true), "{dir}");
+    }
+    let metrics = parsed
+        .args
+        .metrics_http
+        .expect("metrics on a port of their own");
+    assert_eq!(ports.get("metrics"), Some(&i64::from(metrics.port())));
+    let volumes: Vec<&str> = deployment["spec"]["template"]["spec"]["volumes"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|v| str_of(&v["name"]))
+        .collect();
+    for m in mounts.values() {
+        assert!(volumes.contains(&str_of(&m["name"])), "{m:?}");
+    }
+    let annotations = &deployment["spec"]["template"]["metadata"]["annotations"];
+    assert_eq!(
+        str_of(&annotations["prometheus.io/port"])
+            .parse::<u16>()
+            .ok(),
+        Some(metrics.port())
+    );
+
+    let service = one(&docs, "Service");
+    let service_name = str_of(&service["metadata"]["name"]);
+    assert_eq!(&service["spec"]["selector"], labels);
+    let service_ports: Vec<&str> = service["spec"]["ports"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            let target = str_of(&p["targetPort"]);
+            assert!(ports.contains_key(target), "Service targets {target}");
+            str_of(&p["name"])
+        })
+        .collect();
+
+    let ingress = one(&docs, "Ingress");
+    for rule in ingress["spec"]["rules"].as_vec().unwrap() {
+        for path in rule["http"]["paths"].as_vec().unwrap() {
+            let backend = &path["backend"]["service"];
+            assert_eq!(str_of(&backend["name"]), service_name);
+            assert!(service_ports.contains(&str_of(&backend["port"]["name"])));
+        }
+    }
+    let timeout =
+        &ingress["metadata"]["annotations"]["nginx.ingress.kubernetes.io/proxy-read-timeout"];
+    assert!(
+        str_of(timeout).parse::<u32>().unwrap() >= 600,
+        "streams outlive a minute"
+    );
+
+    let hpa = one(&docs, "HorizontalPodAutoscaler");
+    assert_eq!(str_of(&hpa["spec"]["scaleTargetRef"]["name"]), name);
+    assert!(hpa["spec"]["minReplicas"].as_i64().unwrap() >= 2);
+    let pdb = one(&docs, "PodDisruptionBudget");
+    assert_eq!(&pdb["spec"]["selector"]["matchLabels"], labels);
+}
