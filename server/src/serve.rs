@@ -60,6 +60,10 @@ pub struct ServeArgs {
     /// proxy's address).
     #[arg(long, default_value_t = Limits::default().sessions_per_ip)]
     pub sessions_per_ip: usize,
+    /// Models with more nodes than this are refined on the blocking pool, one refinement per
+    /// core at a time; smaller ones on the session's own task.
+    #[arg(long, default_value_t = Limits::default().inline_refine_max_nodes)]
+    pub inline_refine_max_nodes: u64,
     /// Seconds a TCP frame may stay half-sent.
     #[arg(long, default_value_t = Limits::default().frame_timeout.as_secs())]
     pub frame_timeout_s: u64,
@@ -98,6 +102,7 @@ impl ServeArgs {
             handshake_timeout: Duration::from_secs(self.handshake_timeout_s.max(1)),
             handshakes_per_ip: self.handshakes_per_ip.max(1),
             sessions_per_ip: self.sessions_per_ip.max(1),
+            inline_refine_max_nodes: self.inline_refine_max_nodes,
             frame_timeout: Duration::from_secs(self.frame_timeout_s.max(1)),
             session_memory_bytes: self.session_memory_mib.saturating_mul(1 << 20),
             views_per_sec: self.views_per_sec,

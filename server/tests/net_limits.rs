@@ -211,20 +211,15 @@ async fn handshakes_are_limited_per_address() {
     for _ in 0..4 {
         pending.push(Client::tcp_raw(server.tcp).await);
     }
-    // Wait until the server has counted the four (their tasks run concurrently).
-    let deadline = Instant::now() + Duration::from_secs(5);
-    loop {
-        let mut extra = Client::tcp_raw(server.tcp).await;
-        let started = Instant::now();
-        extra.expect_closed().await;
-        if started.elapsed() < Duration::from_secs(2) {
-            break;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "a fifth handshake was never refused"
-        );
+    // Wait until the server has counted the four: their tasks run concurrently, so a fifth
+    // connected now could take a place before the last of them.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while server.state.handshakes_in_progress() < 4 {
+        assert!(Instant::now() < deadline, "the four were never counted");
+        tokio::time::sleep(Duration::from_millis(10)).await;
     }
+    let mut extra = Client::tcp_raw(server.tcp).await;
+    extra.expect_closed().await;
     let refused_before = server.state.metrics.handshakes_refused();
     let started = Instant::now();
     for _ in 0..6 {
@@ -349,5 +344,38 @@ async fn reopening_a_model_in_a_loop_is_rate_limited_not_served() {
         // The session goes on with the model it has.
         client.ping(7).await;
     }
+    server.shutdown().await;
+}
+
+/// Large models are refined on the blocking pool (here every model is "large"): the Updates
+/// are exactly a shadow mirror's for the same Views, over both transports, while a second
+/// client refines on the same pool.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn refinement_off_the_reactor_streams_what_the_mirror_computes() {
+    let limits = cas_server::net::Limits {
+        inline_refine_max_nodes: 0,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    let served = std::sync::Arc::clone(&server.state.model(MODEL).expect("the test model").served);
+    for kind in [Kind::Tcp, Kind::Ws] {
+        let mut client = Client::connect(&server, kind).await;
+        let (info, mut tracker) = client.open().await;
+        let (mut shadow, _) = cas_server::cut::CutMirror::new(std::sync::Arc::clone(&served));
+        for step in 0..12 {
+            let view = orbit_view(&info, step + 1, step, 1.5 + step as f32 * 0.3);
+            client.send(&ClientMsg::View(view)).await;
+            let update = client.expect_update().await;
+            let expected = shadow.apply_view(&view).expect("shadow refines");
+            assert_eq!(
+                cas_protocol::msg::canonical_order(&update).ops,
+                cas_protocol::msg::canonical_order(&expected).ops,
+                "step {step}"
+            );
+            tracker.apply(&update);
+        }
+    }
+    healthy.finish().await;
     server.shutdown().await;
 }

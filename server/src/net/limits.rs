@@ -33,6 +33,11 @@ pub struct Limits {
     /// request), so reopening in a loop is refused with RateLimited instead.
     pub opens_per_sec: f64,
     pub open_burst: f64,
+    /// Models of at most this many nodes are refined on the session's own task (a View of
+    /// one costs about a millisecond or less); larger ones on the blocking pool, one per
+    /// core at a time in arrival order, so an expensive View never holds an async worker
+    /// that other sessions' messages need.
+    pub inline_refine_max_nodes: u64,
     /// Writing one message may take this long before the peer counts as gone.
     pub write_timeout: Duration,
     /// Cap on the session's cut mirror (`CutMirror::memory_bytes`).
@@ -60,6 +65,7 @@ impl Default for Limits {
             handshake_timeout: Duration::from_secs(10),
             handshakes_per_ip: 32,
             sessions_per_ip: 64,
+            inline_refine_max_nodes: 50_000,
             opens_per_sec: 0.5,
             open_burst: 4.0,
             write_timeout: Duration::from_secs(30),

@@ -123,6 +123,8 @@ pub struct ServerState {
     models: BTreeMap<String, Arc<ModelEntry>>,
     admission: Arc<Semaphore>,
     max_clients: u32,
+    /// Refinements of large models running at once on the blocking pool: one per core.
+    pub(crate) refine_slots: Arc<Semaphore>,
     /// Connections in their handshake, per peer address (`Limits::handshakes_per_ip`).
     handshakes: PerAddress,
     /// Greeted sessions per peer address (`Limits::sessions_per_ip`).
@@ -148,6 +150,14 @@ impl PerAddress {
             ip,
             counts: Arc::clone(&self.0),
         })
+    }
+
+    fn total(&self) -> usize {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+            .sum()
     }
 }
 
@@ -195,6 +205,9 @@ impl ServerState {
         Ok(Self {
             server_name: server_name.into(),
             admission: Arc::new(Semaphore::new(max_clients as usize)),
+            refine_slots: Arc::new(Semaphore::new(
+                std::thread::available_parallelism().map_or(2, std::num::NonZero::get),
+            )),
             max_clients,
             limits,
             metrics: Metrics::default(),
@@ -213,6 +226,11 @@ impl ServerState {
     /// `Limits::handshakes_per_ip` connections in their handshake.
     pub(crate) fn begin_handshake(&self, ip: IpAddr) -> Option<HandshakeSlot> {
         self.handshakes.take(ip, self.limits.handshakes_per_ip)
+    }
+
+    /// Connections in their handshake now, over all addresses.
+    pub fn handshakes_in_progress(&self) -> usize {
+        self.handshakes.total()
     }
 
     /// A session place for `ip`, or `None` when that address already has
