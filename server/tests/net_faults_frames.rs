@@ -133,6 +133,62 @@ async fn slowloris_half_sent_frame_is_dropped_after_the_frame_timeout() {
     server.shutdown().await;
 }
 
+/// The same deadline on WebSocket: a binary message whose frame is trickled a byte at a
+/// time (after a real upgrade) is dropped at the frame timeout, not the idle timeout.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn slowloris_trickled_websocket_message_is_dropped_after_the_frame_timeout() {
+    let frame_timeout = Duration::from_millis(300);
+    let limits = cas_server::net::Limits {
+        frame_timeout,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let healthy = HealthyPair::start(&server).await;
+    let mut stream = tokio::net::TcpStream::connect(server.http)
+        .await
+        .expect("connect");
+    let request = format!(
+        "GET /ws HTTP/1.1\r\nHost: {}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n",
+        server.http
+    );
+    stream.write_all(request.as_bytes()).await.expect("write");
+    let mut head = Vec::new();
+    while !head.ends_with(b"\r\n\r\n") {
+        let mut byte = [0u8; 1];
+        timeout(STEP, stream.read_exact(&mut byte))
+            .await
+            .expect("101 in time")
+            .expect("read");
+        head.push(byte[0]);
+    }
+    let head = String::from_utf8_lossy(&head);
+    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+    // RFC 6455's example key gives this accept value.
+    assert!(head.contains("s3pPLMBiTxaQ9kYGzzhZRbK+xOo="), "{head}");
+    // A masked binary frame announcing 1000 bytes, then its payload a byte every 50 ms.
+    let started = Instant::now();
+    stream
+        .write_all(&[0x82, 0x80 | 126, 0x03, 0xe8, 1, 2, 3, 4])
+        .await
+        .expect("frame header");
+    let mut closed_at = None;
+    for _ in 0..100 {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        if stream.write_all(&[0]).await.is_err() {
+            closed_at = Some(started.elapsed());
+            break;
+        }
+    }
+    let closed_at = closed_at.unwrap_or_else(|| started.elapsed());
+    assert!(
+        closed_at < Duration::from_secs(4),
+        "trickle kept the message open for {closed_at:?}"
+    );
+    healthy.finish().await;
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slowloris_half_sent_http_request_is_dropped_on_the_http_port() {
     let frame_timeout = Duration::from_millis(300);

@@ -7,7 +7,6 @@ use std::pin::pin;
 use std::sync::Arc;
 use std::time::Duration;
 
-use axum::extract::ws::WebSocketUpgrade;
 use axum::extract::{ConnectInfo, Request, State};
 use axum::http::{StatusCode, header};
 use axum::middleware::Next;
@@ -222,11 +221,11 @@ where
 }
 
 async fn upgrade(
-    ws: WebSocketUpgrade,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
     State(app): State<AppState>,
-    headers: axum::http::HeaderMap,
+    mut request: Request,
 ) -> Response {
+    let headers = request.headers();
     if let Some(origin) = headers.get(header::ORIGIN)
         && !origin_allowed(&app.server.allowed_origins, origin.to_str().unwrap_or(""))
     {
@@ -237,13 +236,31 @@ async fn upgrade(
         )
             .into_response();
     }
-    let max = app.server.limits.max_frame_bytes;
-    ws.max_message_size(max)
-        .max_frame_size(max)
-        .on_upgrade(move |socket| async move {
-            let transport = WsTransport::new(socket, &app.server.limits);
-            session::serve_connection(transport, app.server, app.shutdown, peer, "ws").await;
-        })
+    let key = match super::ws::upgrade_key(headers) {
+        Ok(key) => key,
+        Err(refusal) => return refusal,
+    };
+    let Some(on_upgrade) = request
+        .extensions_mut()
+        .remove::<hyper::upgrade::OnUpgrade>()
+    else {
+        // A connection hyper cannot hand over (not HTTP/1.1 with upgrades on).
+        return (
+            StatusCode::BAD_REQUEST,
+            "this connection cannot be upgraded\n",
+        )
+            .into_response();
+    };
+    tokio::spawn(async move {
+        match on_upgrade.await {
+            Ok(upgraded) => {
+                let transport = WsTransport::new(upgraded, &app.server.limits).await;
+                session::serve_connection(transport, app.server, app.shutdown, peer, "ws").await;
+            }
+            Err(e) => tracing::debug!(%peer, "WebSocket upgrade failed: {e}"),
+        }
+    });
+    super::ws::switching_protocols(&key)
 }
 
 /// Whether a page of `origin` may open the WebSocket: any when the list is empty, else an
