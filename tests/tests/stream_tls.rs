@@ -21,10 +21,9 @@ use cas_client::session::ClientSession;
 use cas_protocol::msg::{ClientMsg, ServerMsg, Update, ViewMode, canonical_order};
 use cas_server::cut::{CutMirror, ServedModel};
 use cas_server::net::tls::{TlsError, TlsSource};
-use cas_server::net::{self, Limits, Listeners, ModelEntry, ServerState};
+use cas_server::net::{Limits, ModelEntry, ServerState};
 use common::{BUNNY, check_update, sequence, served, view};
 use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, Issuer, KeyPair};
-use tokio::net::TcpListener;
 use tokio::sync::oneshot;
 use tokio::time::timeout;
 
@@ -106,21 +105,10 @@ async fn start(model: &Arc<ServedModel>, tls: TlsSource) -> Server {
     let mut state = ServerState::new("tls", entries, limits, None).unwrap();
     state.tls = Some(Arc::new(tls));
     let state = Arc::new(state);
-    let tcp = TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let http = TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let (tcp_addr, http_addr) = (tcp.local_addr().unwrap(), http.local_addr().unwrap());
-    let (stop, stopped) = oneshot::channel::<()>();
-    let listeners = Listeners {
-        tcp: Some(tcp),
-        http: Some(http),
-        ..Listeners::default()
-    };
-    tokio::spawn(net::run(listeners, Arc::clone(&state), async move {
-        let _ = stopped.await;
-    }));
+    let (tcp, http, stop) = common::spawn_server(Arc::clone(&state)).await;
     Server {
-        tcp: tcp_addr,
-        http: http_addr,
+        tcp,
+        http,
         state,
         _stop: stop,
     }

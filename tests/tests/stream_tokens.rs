@@ -20,9 +20,8 @@ use cas_protocol::msg::{ClientMsg, ErrorCode, ServerMsg};
 use cas_server::archive::Archive;
 use cas_server::cut::ServedModel;
 use cas_server::net::token::TokenKey;
-use cas_server::net::{self, Limits, Listeners, ModelEntry, ServerState};
+use cas_server::net::{Limits, ModelEntry, ServerState};
 use common::{BUNNY, archive_path};
-use tokio::net::TcpListener;
 use tokio::sync::oneshot;
 use tokio::time::timeout;
 
@@ -44,21 +43,10 @@ async fn start() -> Option<Server> {
         .into();
     let mut state = ServerState::new("tokens", entries, Limits::default(), None).unwrap();
     state.tokens = TokenKey::from_bytes(&SECRET);
-    let tcp = TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let http = TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let (tcp_addr, http_addr) = (tcp.local_addr().unwrap(), http.local_addr().unwrap());
-    let (stop, stopped) = oneshot::channel::<()>();
-    let listeners = Listeners {
-        tcp: Some(tcp),
-        http: Some(http),
-        ..Listeners::default()
-    };
-    tokio::spawn(net::run(listeners, Arc::new(state), async move {
-        let _ = stopped.await;
-    }));
+    let (tcp, http, stop) = common::spawn_server(Arc::new(state)).await;
     Some(Server {
-        tcp: tcp_addr,
-        http: http_addr,
+        tcp,
+        http,
         _stop: stop,
     })
 }

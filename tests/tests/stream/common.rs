@@ -269,3 +269,34 @@ pub fn assert_thresholds(mirror: &CutMirror, view: &View) {
         );
     }
 }
+
+/// Runs `state` on loopback port 0 (TCP and HTTP) until the returned sender is dropped or
+/// fires; returns the TCP and HTTP addresses.
+pub async fn spawn_server(
+    state: Arc<cas_server::net::ServerState>,
+) -> (
+    std::net::SocketAddr,
+    std::net::SocketAddr,
+    tokio::sync::oneshot::Sender<()>,
+) {
+    let tcp = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind tcp");
+    let http = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind http");
+    let addrs = (
+        tcp.local_addr().expect("addr"),
+        http.local_addr().expect("addr"),
+    );
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let listeners = cas_server::net::Listeners {
+        tcp: Some(tcp),
+        http: Some(http),
+        ..cas_server::net::Listeners::default()
+    };
+    tokio::spawn(cas_server::net::run(listeners, state, async move {
+        let _ = stopped.await;
+    }));
+    (addrs.0, addrs.1, stop)
+}

@@ -7,18 +7,18 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 use cas_protocol::msg::{
-    ClientMsg, ErrorCode, PROTOCOL_VERSION, RecordLayout, ServerMsg, Update, View, encode_server,
-    encode_update_packed,
+    ClientMsg, ErrorCode, PROTOCOL_VERSION, ServerMsg, Update, View, encode_server,
 };
 use tokio::sync::{OwnedSemaphorePermit, watch};
 use tokio::time::{Instant, sleep_until, timeout_at};
 
+mod refine;
 mod shadows;
 
 use super::limits::TokenBucket;
 use super::transport::{RecvError, SendError, Transport};
 use super::{ModelEntry, ServerState};
-use crate::cut::{CutError, CutMirror};
+use crate::cut::CutMirror;
 
 /// Whether the session goes on after handling a message.
 enum Flow {
@@ -484,112 +484,5 @@ impl<T: Transport> Session<T> {
             self.state.metrics.view_coalesced();
         }
         Flow::Continue
-    }
-
-    async fn refine(&mut self, view: &View) -> Flow {
-        let started = Instant::now();
-        let Some(mut open) = self.open.take() else {
-            return Flow::Continue;
-        };
-        if open.entry.info.nodes <= self.state.limits.inline_refine_max_nodes {
-            let result = open.mirror.apply_view(view);
-            self.open = Some(open);
-            return match result {
-                Ok(update) => self.refined(update, started).await,
-                Err(e) => self.refine_failed(e).await,
-            };
-        }
-        // A large model: refine and encode on the blocking pool, at most one refinement per
-        // core at a time, in the order sessions asked (tokio's semaphore is fair), so an
-        // expensive View delays the sessions of large models queued with it and no others.
-        let Ok(permit) = Arc::clone(&self.state.refine_slots).acquire_owned().await else {
-            return Flow::Close;
-        };
-        let view = *view;
-        let packed = self.packed_updates;
-        let work = tokio::task::spawn_blocking(move || {
-            let _permit = permit;
-            let result = open.mirror.apply_view(&view).map(|update| {
-                let memory = open.mirror.memory_bytes();
-                (encode_for_wire(&open, update, packed), memory)
-            });
-            (open, result)
-        });
-        let (open, result) = match work.await {
-            Ok(done) => done,
-            Err(e) => {
-                // The refinement panicked: the mirror went with it.
-                tracing::error!(peer = %self.peer, "refinement failed: {e}");
-                return self
-                    .fail(ErrorCode::Internal, "refinement failed", true)
-                    .await;
-            }
-        };
-        self.open = Some(open);
-        match result {
-            Ok((Ok(payload), memory)) => {
-                if let Flow::Close = self.check_memory(memory).await {
-                    return Flow::Close;
-                }
-                self.send_encoded_update(payload, started).await
-            }
-            Ok((Err(e), _)) => self.fail(ErrorCode::Internal, e.to_string(), true).await,
-            Err(e) => self.refine_failed(e).await,
-        }
-    }
-
-    async fn refined(&mut self, update: Update, started: Instant) -> Flow {
-        let used = self.open.as_ref().map_or(0, |o| o.mirror.memory_bytes());
-        if let Flow::Close = self.check_memory(used).await {
-            return Flow::Close;
-        }
-        self.send_update(update, started).await
-    }
-
-    async fn refine_failed(&mut self, e: CutError) -> Flow {
-        match e {
-            CutError::BadView(e) => self.fail(ErrorCode::BadView, e.to_string(), false).await,
-            e => self.fail(ErrorCode::Internal, e.to_string(), false).await,
-        }
-    }
-
-    async fn send_update(&mut self, update: Update, started: Instant) -> Flow {
-        let Some(open) = &self.open else {
-            return Flow::Continue;
-        };
-        tracing::trace!(
-            peer = %self.peer,
-            model = %open.entry.info.name,
-            seq = update.seq,
-            ops = update.ops.len(),
-            "update"
-        );
-        match encode_for_wire(open, update, self.packed_updates) {
-            Ok(payload) => self.send_encoded_update(payload, started).await,
-            Err(e) => self.fail(ErrorCode::Internal, e.to_string(), true).await,
-        }
-    }
-
-    async fn send_encoded_update(&mut self, payload: Vec<u8>, started: Instant) -> Flow {
-        match self.send_payload(payload).await {
-            Ok(()) => {
-                self.state.metrics.update_sent(started.elapsed());
-                // Nodes that entered the cut get their light visibility right after.
-                self.send_shadows().await
-            }
-            Err(_) => Flow::Close,
-        }
-    }
-}
-
-/// An Update as its wire payload: packed for a client that reads packed Updates, else plain.
-fn encode_for_wire(
-    open: &OpenModel,
-    update: Update,
-    packed: bool,
-) -> Result<Vec<u8>, cas_protocol::msg::EncodeError> {
-    match packed {
-        true => encode_update_packed(update, RecordLayout::of(open.entry.served.codec())),
-        false => encode_server(&ServerMsg::Update(update)),
     }
 }
