@@ -89,9 +89,13 @@ fn main() -> anyhow::Result<()> {
     init_logging(&cli);
     match &cli.command {
         Command::Build(args) => {
-            let summary = run_build(args, &Bars::new())
-                .with_context(|| format!("building {}", args.output.display()))?;
-            print(&cas_server::cli::build::describe(&summary, &args.output))
+            let what = args
+                .output
+                .as_ref()
+                .or(args.work_dir.as_ref())
+                .map_or_else(String::new, |p| format!(" {}", p.display()));
+            let text = run_build(args, &Bars::new()).with_context(|| format!("building{what}"))?;
+            print(&text)
         }
         Command::Inspect(args) => {
             let text = cas_server::cli::inspect::run(args)

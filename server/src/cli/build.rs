@@ -25,11 +25,36 @@ use crate::sp::{
 #[derive(Args, Clone, Debug)]
 pub struct BuildArgs {
     /// Input files (PLY, OBJ, OFF, PCD, LAS/LAZ/COPC, XYZ, Stanford .conf); several are merged.
-    #[arg(required = true, value_name = "INPUT")]
+    #[arg(required_unless_present_any = ["subtree", "assemble"], value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
     /// Archive to write (written to a temporary file first, then renamed).
-    #[arg(short, long, value_name = "OUT.cas")]
-    pub output: PathBuf,
+    #[arg(short, long, value_name = "OUT.cas", required_unless_present_any = ["plan", "subtree"])]
+    pub output: Option<PathBuf>,
+    /// Statistical points: build as independent subtree jobs of at most N points each
+    /// (the same archive, bit for bit). Work files go to --work-dir, or to a temporary
+    /// folder beside the output that is removed when the build ends.
+    #[arg(long, value_name = "N")]
+    pub subtree_points: Option<usize>,
+    /// Folder for a job build's work files; a rerun of the same build resumes from the
+    /// subtrees already finished there [default --subtree-points: 1048576].
+    #[arg(long, value_name = "DIR")]
+    pub work_dir: Option<PathBuf>,
+    /// Only the plan step: split the top of the tree and write one partition per subtree
+    /// job to --work-dir, then list the jobs.
+    #[arg(long, requires = "work_dir", conflicts_with_all = ["subtree", "assemble"])]
+    pub plan: bool,
+    /// Only subtree job K (0-based) of the plan in --work-dir; jobs may run in any order,
+    /// on any machine that sees the folder.
+    #[arg(
+        long,
+        value_name = "K",
+        requires = "work_dir",
+        conflicts_with = "assemble"
+    )]
+    pub subtree: Option<usize>,
+    /// Only the assembly step: join the finished subtrees in --work-dir into the archive.
+    #[arg(long, requires = "work_dir")]
+    pub assemble: bool,
     /// Nodes with fewer points than this become leaves (6..=30).
     #[arg(long, default_value_t = 16, value_name = "N")]
     pub leaf_size: usize,
@@ -175,6 +200,10 @@ pub enum PipelineError {
     Dp(#[from] crate::dp::DpError),
     #[error("--pca applies to statistical points; differential points have no Gaussians to unify")]
     PcaForDifferential,
+    #[error(transparent)]
+    Jobs(#[from] crate::sp::jobs::JobError),
+    #[error("--output is required")]
+    NoOutput,
 }
 
 /// Seconds spent in one phase.
@@ -218,26 +247,53 @@ fn phase<T>(
 }
 
 /// `cas-server build`: the statistical or the differential pipeline, as `args.kind` asks.
-pub fn run_build(
-    args: &BuildArgs,
-    progress: &dyn PhaseProgress,
-) -> Result<BuildSummary, PipelineError> {
-    match args.kind {
-        SampleKind::Statistical => build_archive(
-            &args.inputs,
-            &BuildOptions::from(args),
-            &args.output,
-            progress,
-        ),
+/// Returns what to print.
+pub fn run_build(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, PipelineError> {
+    let jobs = args.plan
+        || args.subtree.is_some()
+        || args.assemble
+        || args.subtree_points.is_some()
+        || args.work_dir.is_some();
+    if jobs {
+        if args.kind == SampleKind::Differential {
+            return Err(PipelineError::Jobs(crate::sp::jobs::JobError::Unsupported(
+                "subtree jobs build statistical points only",
+            )));
+        }
+        return super::build_jobs::run(args, progress);
+    }
+    let output = args.output.as_deref().ok_or(PipelineError::NoOutput)?;
+    let summary = match args.kind {
+        SampleKind::Statistical => {
+            build_archive(&args.inputs, &BuildOptions::from(args), output, progress)
+        }
         SampleKind::Differential if args.pca != PcaMode::Separate => {
             Err(PipelineError::PcaForDifferential)
         }
-        SampleKind::Differential => super::build_dp::build_dp_archive(
-            &args.inputs,
-            &args.dp_params(),
-            &args.output,
-            progress,
-        ),
+        SampleKind::Differential => {
+            super::build_dp::build_dp_archive(&args.inputs, &args.dp_params(), output, progress)
+        }
+    }?;
+    Ok(describe(&summary, output))
+}
+
+/// Maps the tree builder's progress reports onto phase bars.
+pub(super) fn tree_progress(
+    progress: &dyn PhaseProgress,
+) -> impl Fn(crate::sp::BuildProgress) + Sync + '_ {
+    let current = std::sync::Mutex::new(None::<BuildPhase>);
+    move |p: crate::sp::BuildProgress| {
+        if let Ok(mut cur) = current.lock()
+            && *cur != Some(p.phase)
+        {
+            *cur = Some(p.phase);
+            let name = match p.phase {
+                BuildPhase::Split => "build: split",
+                BuildPhase::Statistics => "build: statistics",
+            };
+            progress.begin(name, Some(p.total));
+        }
+        progress.update(p.done, p.total);
     }
 }
 
@@ -263,20 +319,7 @@ pub fn build_archive(
     );
 
     let started = Instant::now();
-    let current = std::sync::Mutex::new(None::<BuildPhase>);
-    let on_progress = |p: crate::sp::BuildProgress| {
-        if let Ok(mut cur) = current.lock()
-            && *cur != Some(p.phase)
-        {
-            *cur = Some(p.phase);
-            let name = match p.phase {
-                BuildPhase::Split => "build: split",
-                BuildPhase::Statistics => "build: statistics",
-            };
-            progress.begin(name, Some(p.total));
-        }
-        progress.update(p.done, p.total);
-    };
+    let on_progress = tree_progress(progress);
     let tree = build_tree(&cloud, &opts.params, &on_progress)?;
     progress.end();
     times.push(PhaseTime {
@@ -289,6 +332,32 @@ pub fn build_archive(
         "tree built"
     );
 
+    let quant = quant_params(&cloud, &tree);
+    finish_archive(
+        tree,
+        quant,
+        Some(cloud),
+        up_from_inputs(inputs),
+        opts,
+        output,
+        progress,
+        times,
+    )
+}
+
+/// The tail of a statistical build: codebooks, encoding, the unified correlations (which need
+/// the input, `cloud`) and the atomic write.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn finish_archive(
+    tree: crate::sp::SpTree,
+    quant: cas_protocol::QuantParams,
+    cloud: Option<crate::import::PointCloud>,
+    up: Option<cas_protocol::msg::UpAxisHint>,
+    opts: &BuildOptions,
+    output: &Path,
+    progress: &dyn PhaseProgress,
+    mut times: Vec<PhaseTime>,
+) -> Result<BuildSummary, PipelineError> {
     let codebooks = phase("classify", progress, &mut times, || {
         build_codebooks(&tree.nodes, opts.params.codebook_sizes_for(tree.len()))
     });
@@ -296,25 +365,25 @@ pub fn build_archive(
     let codec = ModelCodec {
         dp: None,
         kind: ModelKind::Statistical,
-        quant: quant_params(&cloud, &tree),
+        quant,
         codebooks,
         has_color,
     };
-    let input_points = cloud.positions.len() as u64;
+    let input_points = tree.point_count.first().copied().map_or(0, u64::from);
     let records = phase("encode", progress, &mut times, || {
         encode_nodes(&tree.nodes, &codec)
     });
-    let unified = (opts.params.pca != PcaMode::Separate).then(|| {
-        phase("unified correlations", progress, &mut times, || {
-            UnifiedNodes::new(unified_nodes(
-                &tree,
-                &records,
-                &codec,
-                &cloud,
-                opts.params.pca,
-            ))
-        })
-    });
+    let unified = match (&cloud, opts.params.pca) {
+        (_, PcaMode::Separate) => None,
+        (None, _) => {
+            return Err(PipelineError::Jobs(crate::sp::jobs::JobError::Unsupported(
+                "--pca needs the whole input at once",
+            )));
+        }
+        (Some(cloud), pca) => Some(phase("unified correlations", progress, &mut times, || {
+            UnifiedNodes::new(unified_nodes(&tree, &records, &codec, cloud, pca))
+        })),
+    };
     drop(cloud); // the largest allocation; not needed past here
     let mut parts = ArchiveParts::from_sp_tree(
         &tree,
@@ -323,7 +392,7 @@ pub fn build_archive(
         opts.params.leaf_size as u32,
         opts.point_map,
     );
-    parts.up = up_from_inputs(inputs);
+    parts.up = up;
     let unified_nodes = unified.as_ref().map_or(0, UnifiedNodes::len);
     parts.unified = unified;
     let nodes = tree.len();
@@ -343,7 +412,7 @@ pub fn build_archive(
 }
 
 /// LAS/LAZ/COPC are z-up by definition (geographic coordinates); other formats say nothing.
-fn up_from_inputs(inputs: &[PathBuf]) -> Option<cas_protocol::msg::UpAxisHint> {
+pub(super) fn up_from_inputs(inputs: &[PathBuf]) -> Option<cas_protocol::msg::UpAxisHint> {
     let lidar = |p: &PathBuf| {
         p.extension()
             .and_then(|e| e.to_str())

@@ -4,6 +4,7 @@
 
 pub mod build;
 pub mod build_dp;
+pub mod build_jobs;
 pub mod eval;
 pub mod inspect;
 pub mod progress;

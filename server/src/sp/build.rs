@@ -29,40 +29,21 @@ pub fn build_tree(
     params.validate()?;
     let n = cloud.positions.len();
     check_input(cloud)?;
-    let mut recs: Vec<PointRec> = cloud
-        .positions
-        .par_iter()
-        .enumerate()
-        .map(|(i, &pos)| PointRec {
-            pos,
-            index: i as u32,
-        })
-        .collect();
+    let mut recs = point_recs(&cloud.positions);
     let sigma_p_floor = sigma_p_floor(&cloud.positions);
-
-    let ctx = SplitContext {
-        sigma_floor: sigma_p_floor,
-        leaf_size: params.leaf_size,
-        progress: Reporter::new(BuildPhase::Split, n as u64, progress),
-        kinds: Default::default(),
-        hierarchy: params.hierarchy,
-    };
+    let ctx = SplitContext::new(
+        sigma_p_floor,
+        params,
+        Reporter::new(BuildPhase::Split, n as u64, progress),
+        0,
+    );
     let mut preorder = Vec::new();
     let cell = Cell::bounding_cube(&cloud.positions);
     build_subtree(&mut recs, 0, 0, cell, &ctx, &mut preorder)?;
     if params.hierarchy == Hierarchy::TwoMeans {
         preorder = super::sparse::split_sparse_leaves(&mut recs, preorder, &ctx)?;
     }
-    let [maha, euclid, median] = ctx.kinds.each_ref().map(|k| k.load(Ordering::Relaxed));
-    tracing::debug!(
-        nodes = preorder.len(),
-        maha,
-        euclid,
-        median,
-        "split finished"
-    );
-
-    let (topology, bfs_to_preorder) = breadth_first(&preorder);
+    ctx.log_kinds(preorder.len());
 
     let stats = StatsContext {
         normals: &cloud.normals,
@@ -74,31 +55,62 @@ pub fn build_tree(
         sigma_p_floor,
         beta: params.beta,
     };
-    // Depth-first order keeps a subtree's points in cache while its nodes are computed (and
-    // rayon hands each thread contiguous index ranges, i.e. whole subtrees); then the nodes
-    // are moved to breadth-first order in place.
     let reporter = Reporter::new(BuildPhase::Statistics, preorder.len() as u64, progress);
-    let mut nodes: Vec<SpNode> = preorder
+    let nodes = preorder_stats(&preorder, &recs, &stats, &reporter);
+    let point_order = recs.par_iter().map(|r| r.index).collect();
+    Ok(tree_from_preorder(&preorder, nodes, point_order))
+}
+
+/// One record per input point, indexed in input order.
+pub(super) fn point_recs(positions: &[[f32; 3]]) -> Vec<PointRec> {
+    positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, &pos)| PointRec {
+            pos,
+            index: i as u32,
+        })
+        .collect()
+}
+
+/// The Gaussians of every node of `preorder` (whose point ranges index `recs`), in preorder.
+pub(super) fn preorder_stats(
+    preorder: &[PreorderNode],
+    recs: &[PointRec],
+    stats: &StatsContext,
+    reporter: &Reporter,
+) -> Vec<SpNode> {
+    // Depth-first order keeps a subtree's points in cache while its nodes are computed (and
+    // rayon hands each thread contiguous index ranges, i.e. whole subtrees).
+    preorder
         .par_iter()
         .with_min_len(64)
         .map(|p| {
             let start = p.start as usize;
-            let node = node_stats(&recs[start..start + p.count as usize], &stats);
+            let node = node_stats(&recs[start..start + p.count as usize], stats);
             reporter.add(1);
             node
         })
-        .collect();
-    drop(preorder);
+        .collect()
+}
+
+/// The breadth-first tree of `preorder`, whose nodes are `nodes` (in preorder; moved to
+/// breadth-first order in place) and whose point ranges index `point_order`.
+pub(super) fn tree_from_preorder(
+    preorder: &[PreorderNode],
+    mut nodes: Vec<SpNode>,
+    point_order: Vec<u32>,
+) -> SpTree {
+    let (topology, bfs_to_preorder) = breadth_first(preorder);
     gather_in_place(&mut nodes, &bfs_to_preorder);
-    let point_order = recs.par_iter().map(|r| r.index).collect();
-    Ok(SpTree {
+    SpTree {
         nodes,
         point_order,
         ..topology
-    })
+    }
 }
 
-fn check_input(cloud: &PointCloud) -> Result<(), BuildError> {
+pub(super) fn check_input(cloud: &PointCloud) -> Result<(), BuildError> {
     let n = cloud.positions.len();
     if n == 0 {
         return Err(BuildError::Empty);
@@ -135,7 +147,7 @@ fn check_input(cloud: &PointCloud) -> Result<(), BuildError> {
 
 /// The absolute σ_p floor: [`SIGMA_P_FLOOR_REL`] of the bounding-box diagonal, or of the
 /// coordinates' magnitude when all points coincide; never below what f32 can hold.
-fn sigma_p_floor(positions: &[[f32; 3]]) -> f64 {
+pub(super) fn sigma_p_floor(positions: &[[f32; 3]]) -> f64 {
     let diagonal = bbox_diagonal(positions);
     let scale = if diagonal > 0.0 {
         diagonal
@@ -192,6 +204,32 @@ pub(super) struct SplitContext<'a> {
     /// Splits by rule: Mahalanobis, Euclidean, median (2-means hierarchy only).
     kinds: [AtomicU64; 3],
     hierarchy: Hierarchy,
+    /// Nodes of at most this many points are left unsplit, to be built later as subtrees of
+    /// their own (`jobs`); 0 splits everything.
+    defer_at_most: usize,
+}
+
+impl<'a> SplitContext<'a> {
+    pub(super) fn new(
+        sigma_floor: f64,
+        params: &BuildParams,
+        progress: Reporter<'a>,
+        defer_at_most: usize,
+    ) -> Self {
+        Self {
+            sigma_floor,
+            leaf_size: params.leaf_size,
+            progress,
+            kinds: Default::default(),
+            hierarchy: params.hierarchy,
+            defer_at_most,
+        }
+    }
+
+    fn log_kinds(&self, nodes: usize) {
+        let [maha, euclid, median] = self.kinds.each_ref().map(|k| k.load(Ordering::Relaxed));
+        tracing::debug!(nodes, maha, euclid, median, "split finished");
+    }
 }
 
 /// One split by the context's rule: the left side's length and both children's cells (the
@@ -216,7 +254,7 @@ fn split_node(
     }
 }
 
-fn build_subtree(
+pub(super) fn build_subtree(
     recs: &mut [PointRec],
     start: u32,
     depth: u32,
@@ -234,7 +272,7 @@ fn build_subtree(
         count: n as u32,
         right: 0,
     });
-    let split = if n >= ctx.leaf_size {
+    let split = if n >= ctx.leaf_size && n > ctx.defer_at_most {
         split_node(recs, cell, ctx)
     } else {
         None
@@ -324,7 +362,7 @@ fn gather_in_place<T: Copy>(items: &mut [T], from: &[u32]) {
 
 /// Counts work done from any thread and calls the progress callback when another
 /// 1/`PROGRESS_STEPS` of the phase is complete.
-struct Reporter<'a> {
+pub(super) struct Reporter<'a> {
     phase: BuildPhase,
     total: u64,
     done: AtomicU64,
@@ -332,7 +370,11 @@ struct Reporter<'a> {
 }
 
 impl<'a> Reporter<'a> {
-    fn new(phase: BuildPhase, total: u64, callback: &'a (dyn Fn(BuildProgress) + Sync)) -> Self {
+    pub(super) fn new(
+        phase: BuildPhase,
+        total: u64,
+        callback: &'a (dyn Fn(BuildProgress) + Sync),
+    ) -> Self {
         Self {
             phase,
             total,
@@ -341,7 +383,7 @@ impl<'a> Reporter<'a> {
         }
     }
 
-    fn add(&self, amount: u64) {
+    pub(super) fn add(&self, amount: u64) {
         let before = self.done.fetch_add(amount, Ordering::Relaxed);
         let after = before + amount;
         let step = |d: u64| d.saturating_mul(PROGRESS_STEPS) / self.total.max(1);

@@ -199,35 +199,23 @@ fn lloyd<const D: usize>(sample: &[[f32; D]], mut centres: Vec<[f32; D]>) -> Vec
     for _ in 0..LLOYD_ITERATIONS {
         let tree = KdTree::new(&centres);
         let k = centres.len();
-        let (sums, new_counts) = sample
+        // The nearest-centre search runs in parallel; the sums run in sample order, so the
+        // classes (and the archive) are the same bits on every run.
+        let nearest: Vec<Option<u32>> = sample
             .par_chunks(ASSIGN_CHUNK)
-            .fold(
-                || (vec![[0f64; D]; k], vec![0u64; k]),
-                |(mut sums, mut counts), chunk| {
-                    for s in chunk {
-                        if let Some((id, _)) = tree.nearest(s) {
-                            let id = id as usize;
-                            counts[id] += 1;
-                            for d in 0..D {
-                                sums[id][d] += f64::from(s[d]);
-                            }
-                        }
-                    }
-                    (sums, counts)
-                },
-            )
-            .reduce(
-                || (vec![[0f64; D]; k], vec![0u64; k]),
-                |(mut sa, mut ca), (sb, cb)| {
-                    for i in 0..k {
-                        ca[i] += cb[i];
-                        for d in 0..D {
-                            sa[i][d] += sb[i][d];
-                        }
-                    }
-                    (sa, ca)
-                },
-            );
+            .flat_map_iter(|chunk| chunk.iter().map(|s| tree.nearest(s).map(|(id, _)| id)))
+            .collect();
+        let mut sums = vec![[0f64; D]; k];
+        let mut new_counts = vec![0u64; k];
+        for (s, id) in sample.iter().zip(&nearest) {
+            if let Some(id) = id {
+                let id = *id as usize;
+                new_counts[id] += 1;
+                for d in 0..D {
+                    sums[id][d] += f64::from(s[d]);
+                }
+            }
+        }
         let mut max_shift = 0f32;
         for (i, centre) in centres.iter_mut().enumerate() {
             if new_counts[i] > 0 {

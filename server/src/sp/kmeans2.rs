@@ -307,10 +307,12 @@ fn run_pass<K: LaneKernel>(recs: &[PointRec], centre: [f32; 3], kernel: &K) -> (
         (m, distortion)
     };
     if recs.len() >= PARALLEL_PASS_MIN {
-        recs.par_chunks(PASS_CHUNK).map(seq).reduce(
-            || (Moments3::default(), 0.0),
-            |a, b| (a.0.merge(&b.0), a.1 + b.1),
-        )
+        // Chunk sums are added in chunk order, not in rayon's reduction tree (whose grouping
+        // depends on work stealing), so a build gives the same bits on any run.
+        let parts: Vec<(Moments3, f64)> = recs.par_chunks(PASS_CHUNK).map(seq).collect();
+        parts.iter().fold((Moments3::default(), 0.0), |a, b| {
+            (a.0.merge(&b.0), a.1 + b.1)
+        })
     } else {
         seq(recs)
     }

@@ -6,6 +6,7 @@
 mod build;
 mod codebook;
 mod eigen;
+pub mod jobs;
 mod kdtree;
 mod kmeans2;
 mod moments;
@@ -24,7 +25,7 @@ use thiserror::Error;
 pub use build::build_tree;
 pub use codebook::build_codebooks;
 pub use node_stats::{ETA0, ETA1, SIGMA_C_FLOOR, SIGMA_N_FLOOR_RAD, SIGMA_P_FLOOR_REL, beta};
-pub use quant::quant_params;
+pub use quant::{points_bbox, quant_params, quant_params_from};
 
 /// Smallest and largest accepted `leaf_size` (thesis §3.2.1: "between 6 and 30").
 pub const LEAF_SIZE_RANGE: std::ops::RangeInclusive<usize> = 6..=30;

@@ -63,52 +63,106 @@ pub struct StatsContext<'a> {
 /// The Gaussians of the points `recs` (never empty: the builder makes no empty nodes; an empty
 /// slice gives a unit-free node at the origin rather than a panic).
 pub fn node_stats(recs: &[PointRec], ctx: &StatsContext) -> SpNode {
-    // One sweep for the position moments, the normal sum and the colour moments.
-    let origin = recs.first().map_or(DVec3::ZERO, |r| to_f64(r.pos));
-    let mut positions = Moments3::default();
-    let mut colors = Moments3::default();
-    let mut normal_sum = DVec3::ZERO;
-    let mut normal_count = 0u64;
+    let mut first = FirstPass::default();
     for r in recs {
-        positions.add_f64(to_f64(r.pos) - origin);
-        if let Some(n) = unit_normal(ctx.normals, r.index) {
-            normal_sum += n;
-            normal_count += 1;
+        first.add(
+            r.pos,
+            unit_normal(ctx.normals, r.index),
+            ctx.colors
+                .and_then(|colors| colors.get(r.index as usize))
+                .copied(),
+        );
+    }
+    let mut normals = first.normal_pass();
+    for n in recs
+        .iter()
+        .filter_map(|r| unit_normal(ctx.normals, r.index))
+    {
+        normals.add(n);
+    }
+    first.finish(&normals, ctx.colors.is_some(), ctx.sigma_p_floor, ctx.beta)
+}
+
+/// The first sweep over a node's points, in the order given: the position moments, the
+/// normal sum and the colour moments. [`node_stats`] runs it over a slice; the subtree
+/// assembler (`jobs`) feeds it the points of nodes too large to hold, in the same order, so
+/// both give the same bits.
+#[derive(Clone, Debug, Default)]
+pub struct FirstPass {
+    origin: Option<DVec3>,
+    positions: Moments3,
+    colors: Moments3,
+    normal_sum: DVec3,
+    normal_count: u64,
+}
+
+impl FirstPass {
+    #[inline(always)]
+    pub fn add(&mut self, pos: [f32; 3], normal: Option<DVec3>, color: Option<[u8; 3]>) {
+        let p = to_f64(pos);
+        let origin = *self.origin.get_or_insert(p);
+        self.positions.add_f64(p - origin);
+        if let Some(n) = normal {
+            self.normal_sum += n;
+            self.normal_count += 1;
         }
-        if let Some(c) = ctx.colors.and_then(|colors| colors.get(r.index as usize)) {
-            colors.add_f64(DVec3::new(c[0].into(), c[1].into(), c[2].into()) / 255.0);
+        if let Some(c) = color {
+            self.colors
+                .add_f64(DVec3::new(c[0].into(), c[1].into(), c[2].into()) / 255.0);
         }
     }
-    let mu_p = origin + positions.mean();
-    let eigen = sym_eigen3(positions.covariance());
-    let sigma_pca = eigen.values.map(|v| v.max(0.0).sqrt());
 
-    let length = normal_sum.length();
-    let mean_normal = if normal_count > 0 && length > NORMAL_SUM_MIN_REL * normal_count as f64 {
-        normal_sum / length
-    } else {
-        eigen.vectors[2]
-    };
-    let normal = normal_gaussian(recs, ctx.normals, mean_normal);
-    let frame_p = position_frame(eigen.vectors, sigma_pca, mean_normal, ctx.sigma_p_floor);
+    fn position_eigen(&self) -> super::eigen::Eigen3 {
+        sym_eigen3(self.positions.covariance())
+    }
 
-    let scale = if ctx.beta { beta(normal.sigma[0]) } else { 1.0 };
-    let sigma_p = sigma_pca.map(|s| (s * scale).max(ctx.sigma_p_floor));
+    /// The mean normal: the normalized sum, or the position PCA's f³ where the normals cancel.
+    fn mean_normal(&self) -> DVec3 {
+        let length = self.normal_sum.length();
+        if self.normal_count > 0 && length > NORMAL_SUM_MIN_REL * self.normal_count as f64 {
+            self.normal_sum / length
+        } else {
+            self.position_eigen().vectors[2]
+        }
+    }
 
-    SpNode {
-        mu_p: mu_p.as_vec3(),
-        frame_p: frame_p.map(|f| f.as_vec3()),
-        sigma_p: Vec3::from_array(sigma_p.map(|s| s as f32)),
-        frame_n: normal.frame.map(|f| f.as_vec3()),
-        sigma_n: Vec2::new(normal.sigma[0] as f32, normal.sigma[1] as f32),
-        color: ctx.colors.map(|_| color_gaussian(&colors)),
+    /// The second sweep's accumulator, about this node's mean normal.
+    pub fn normal_pass(&self) -> NormalPass {
+        NormalPass::about(self.mean_normal())
+    }
+
+    /// The node, from both sweeps. `has_color` says whether the build keeps colour (a node
+    /// then has a colour Gaussian even when none of its points had one).
+    pub fn finish(
+        &self,
+        normals: &NormalPass,
+        has_color: bool,
+        sigma_p_floor: f64,
+        beta_on: bool,
+    ) -> SpNode {
+        let origin = self.origin.unwrap_or(DVec3::ZERO);
+        let mu_p = origin + self.positions.mean();
+        let eigen = self.position_eigen();
+        let sigma_pca = eigen.values.map(|v| v.max(0.0).sqrt());
+        let normal = normals.finish();
+        let frame_p = position_frame(eigen.vectors, sigma_pca, normals.mean, sigma_p_floor);
+        let scale = if beta_on { beta(normal.sigma[0]) } else { 1.0 };
+        let sigma_p = sigma_pca.map(|s| (s * scale).max(sigma_p_floor));
+        SpNode {
+            mu_p: mu_p.as_vec3(),
+            frame_p: frame_p.map(|f| f.as_vec3()),
+            sigma_p: Vec3::from_array(sigma_p.map(|s| s as f32)),
+            frame_n: normal.frame.map(|f| f.as_vec3()),
+            sigma_n: Vec2::new(normal.sigma[0] as f32, normal.sigma[1] as f32),
+            color: has_color.then(|| color_gaussian(&self.colors)),
+        }
     }
 }
 
 /// The normal of input point `index` as a unit f64 vector; `None` when missing, non-finite or
 /// degenerate. Importers deliver unit normals, so renormalizing is rarely needed.
 #[inline(always)]
-fn unit_normal(normals: &[[f32; 3]], index: u32) -> Option<DVec3> {
+pub(crate) fn unit_normal(normals: &[[f32; 3]], index: u32) -> Option<DVec3> {
     let n = to_f64(*normals.get(index as usize)?);
     let len2 = n.length_squared();
     if (len2 - 1.0).abs() < 1e-5 {
@@ -188,13 +242,34 @@ struct NormalGaussian {
 /// thesis writes the coordinates as (θ sin φ, θ cos φ), i.e. the same map with the azimuth φ
 /// measured from the other tangent axis; the ellipse axes come out the same. The second moments
 /// are taken about the pole, where the generator centres its Gaussian.
-fn normal_gaussian(recs: &[PointRec], normals: &[[f32; 3]], mean: DVec3) -> NormalGaussian {
-    let [e1, e2] = tangent_basis(mean);
-    let (mut suu, mut suv, mut svv) = (0.0, 0.0, 0.0);
-    let mut count = 0u64;
-    for n in recs.iter().filter_map(|r| unit_normal(normals, r.index)) {
-        let cos = n.dot(mean);
-        let tangent = n - mean * cos;
+#[derive(Clone, Debug)]
+pub struct NormalPass {
+    mean: DVec3,
+    basis: [DVec3; 2],
+    suu: f64,
+    suv: f64,
+    svv: f64,
+    count: u64,
+}
+
+impl NormalPass {
+    fn about(mean: DVec3) -> Self {
+        Self {
+            mean,
+            basis: tangent_basis(mean),
+            suu: 0.0,
+            suv: 0.0,
+            svv: 0.0,
+            count: 0,
+        }
+    }
+
+    /// Adds one unit normal (see [`unit_normal`]).
+    #[inline(always)]
+    pub fn add(&mut self, n: DVec3) {
+        let [e1, e2] = self.basis;
+        let cos = n.dot(self.mean);
+        let tangent = n - self.mean * cos;
         let sin = tangent.length();
         let (u, v) = if sin > 1e-300 {
             let w = tangent * (angle_fast(sin, cos) / sin);
@@ -203,18 +278,22 @@ fn normal_gaussian(recs: &[PointRec], normals: &[[f32; 3]], mean: DVec3) -> Norm
             // On the pole, or exactly opposite it (direction undefined: put it along e1).
             (if cos < 0.0 { std::f64::consts::PI } else { 0.0 }, 0.0)
         };
-        suu += u * u;
-        suv += u * v;
-        svv += v * v;
-        count += 1;
+        self.suu += u * u;
+        self.suv += u * v;
+        self.svv += v * v;
+        self.count += 1;
     }
-    let count = count.max(1) as f64;
-    let (variance, axis) = sym_eigen2(suu / count, suv / count, svv / count);
-    let f1 = (e1 * axis.x + e2 * axis.y).normalize_or(e1);
-    let sigma = variance.map(|v| v.max(0.0).sqrt().max(SIGMA_N_FLOOR_RAD));
-    NormalGaussian {
-        frame: [f1, mean.cross(f1), mean],
-        sigma,
+
+    fn finish(&self) -> NormalGaussian {
+        let [e1, e2] = self.basis;
+        let count = self.count.max(1) as f64;
+        let (variance, axis) = sym_eigen2(self.suu / count, self.suv / count, self.svv / count);
+        let f1 = (e1 * axis.x + e2 * axis.y).normalize_or(e1);
+        let sigma = variance.map(|v| v.max(0.0).sqrt().max(SIGMA_N_FLOOR_RAD));
+        NormalGaussian {
+            frame: [f1, self.mean.cross(f1), self.mean],
+            sigma,
+        }
     }
 }
 

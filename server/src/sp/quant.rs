@@ -10,16 +10,18 @@ use crate::import::PointCloud;
 /// inside its points' hull, but f32 rounding may put it one ulp outside; covering both keeps
 /// every quantized coordinate in range). An empty input gives an empty box at the origin.
 pub fn quant_params(cloud: &PointCloud, tree: &SpTree) -> QuantParams {
-    let mut bbox_min = [f32::INFINITY; 3];
-    let mut bbox_max = [f32::NEG_INFINITY; 3];
-    let means = tree.nodes.iter().map(|n| n.mu_p.to_array());
-    for p in cloud.positions.iter().copied().chain(means) {
-        for k in 0..3 {
-            if p[k].is_finite() {
-                bbox_min[k] = bbox_min[k].min(p[k]);
-                bbox_max[k] = bbox_max[k].max(p[k]);
-            }
-        }
+    quant_params_from(cloud.offset, points_bbox(&cloud.positions), tree)
+}
+
+/// [`quant_params`] from the points' box alone (a build that no longer holds its points).
+pub fn quant_params_from(
+    offset: [f64; 3],
+    points_bbox: [[f32; 3]; 2],
+    tree: &SpTree,
+) -> QuantParams {
+    let [mut bbox_min, mut bbox_max] = points_bbox;
+    for p in tree.nodes.iter().map(|n| n.mu_p.to_array()) {
+        grow(&mut bbox_min, &mut bbox_max, p);
     }
     for k in 0..3 {
         if bbox_min[k] > bbox_max[k] {
@@ -28,8 +30,27 @@ pub fn quant_params(cloud: &PointCloud, tree: &SpTree) -> QuantParams {
         }
     }
     QuantParams {
-        offset: cloud.offset,
+        offset,
         bbox_min,
         bbox_max,
+    }
+}
+
+/// The box of the finite coordinates of `points` (min > max where there are none).
+pub fn points_bbox(points: &[[f32; 3]]) -> [[f32; 3]; 2] {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for &p in points {
+        grow(&mut lo, &mut hi, p);
+    }
+    [lo, hi]
+}
+
+fn grow(lo: &mut [f32; 3], hi: &mut [f32; 3], p: [f32; 3]) {
+    for k in 0..3 {
+        if p[k].is_finite() {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
     }
 }

@@ -54,23 +54,47 @@ pub(super) fn split_sparse_leaves(
     preorder: Vec<PreorderNode>,
     ctx: &SplitContext,
 ) -> Result<Vec<PreorderNode>, BuildError> {
-    let mut votes: Vec<f64> = preorder
+    let votes = leaf_votes(&preorder, recs);
+    match sparse_limit(votes) {
+        Some(limit) => regrow_sparse(recs, &preorder, 0, limit, ctx),
+        None => Ok(preorder),
+    }
+}
+
+/// The spacing of every leaf that votes on the median (in preorder). A tree built as
+/// separate subtrees gathers the votes of all of them before any is regrown.
+pub(super) fn leaf_votes(preorder: &[PreorderNode], recs: &[PointRec]) -> Vec<f64> {
+    preorder
         .iter()
         .filter(|p| p.right == 0 && p.count as usize >= SPACING_VOTE_MIN_POINTS)
         .map(|p| spacing_measure(&recs[p.start as usize..(p.start + p.count) as usize]))
-        .collect();
+        .collect()
+}
+
+/// The spacing above which a leaf is sparse: [`SPARSE_SPACING_FACTOR`] times the median
+/// vote; `None` when nothing voted or the median is zero.
+pub(super) fn sparse_limit(mut votes: Vec<f64>) -> Option<f64> {
     if votes.is_empty() {
-        return Ok(preorder);
+        return None;
     }
     let mid = votes.len() / 2;
     let (_, &mut median, _) = votes.select_nth_unstable_by(mid, f64::total_cmp);
     let limit = SPARSE_SPACING_FACTOR * median;
-    if !limit.is_finite() || limit <= 0.0 {
-        return Ok(preorder);
-    }
+    (limit.is_finite() && limit > 0.0).then_some(limit)
+}
+
+/// `preorder` (a subtree whose root is at `depth`, its records' starts relative to `recs`)
+/// with every leaf sparser than `limit` grown in place.
+pub(super) fn regrow_sparse(
+    recs: &mut [PointRec],
+    preorder: &[PreorderNode],
+    depth: u32,
+    limit: f64,
+    ctx: &SplitContext,
+) -> Result<Vec<PreorderNode>, BuildError> {
     let sparse = |recs: &[PointRec]| recs.len() >= 2 && spacing_measure(recs) > limit;
     let mut out: Vec<PreorderNode> = Vec::with_capacity(preorder.len() + preorder.len() / 64);
-    regrow(&preorder, 0, 0, recs, ctx, &sparse, &mut out)?;
+    regrow(preorder, 0, depth, recs, ctx, &sparse, &mut out)?;
     Ok(out)
 }
 

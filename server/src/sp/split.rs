@@ -116,9 +116,9 @@ fn moments(recs: &[PointRec], origin: [f32; 3]) -> Moments3 {
         m
     };
     if recs.len() >= PARALLEL_MOMENTS_MIN {
-        recs.par_chunks(1 << 14)
-            .map(seq)
-            .reduce(Moments3::default, |a, b| a.merge(&b))
+        // Summed in chunk order (see `kmeans2::run_pass`): the same bits on every run.
+        let parts: Vec<Moments3> = recs.par_chunks(1 << 14).map(seq).collect();
+        parts.iter().fold(Moments3::default(), |a, b| a.merge(b))
     } else {
         seq(recs)
     }
