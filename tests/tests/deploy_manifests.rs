@@ -173,3 +173,97 @@ fn the_manifests_fit_together() {
     let pdb = one(&docs, "PodDisruptionBudget");
     assert_eq!(&pdb["spec"]["selector"]["matchLabels"], labels);
 }
+
+/// `cas-server build`'s arguments, as clap sees them.
+#[derive(Parser, Debug)]
+struct Build {
+    #[command(flatten)]
+    args: cas_server::cli::build::BuildArgs,
+}
+
+#[test]
+fn the_build_jobs_run_the_three_steps_on_one_work_volume() {
+    let docs = documents();
+    let jobs: BTreeMap<&str, &Value> = docs
+        .iter()
+        .filter(|(k, _)| k == "Job")
+        .map(|(_, v)| (str_of(&v["metadata"]["name"]), v))
+        .collect();
+    let mut work_claims = Vec::new();
+    let mut steps = Vec::new();
+    for (name, job) in &jobs {
+        let pod = &job["spec"]["template"]["spec"];
+        assert_eq!(str_of(&pod["restartPolicy"]), "Never", "{name}");
+        let container = &pod["containers"][0];
+        let command: Vec<&str> = container["command"]
+            .as_vec()
+            .unwrap()
+            .iter()
+            .map(str_of)
+            .collect();
+        assert_eq!(command, ["cas-server"], "{name}");
+        let args: Vec<String> = container["args"]
+            .as_vec()
+            .unwrap()
+            .iter()
+            // Kubernetes puts the pod's index there; any index parses the same.
+            .map(|a| str_of(a).replace("$(JOB_COMPLETION_INDEX)", "3"))
+            .collect();
+        assert_eq!(args.first().map(String::as_str), Some("build"), "{name}");
+        let parsed = Build::try_parse_from(args.iter().map(String::as_str))
+            .unwrap_or_else(|e| panic!("{name}: {args:?}: {e}"));
+        let work = parsed.args.work_dir.clone().expect("a work folder");
+        let mounts: BTreeMap<&str, &Value> = container["volumeMounts"]
+            .as_vec()
+            .unwrap()
+            .iter()
+            .map(|m| (str_of(&m["mountPath"]), m))
+            .collect();
+        let work_mount = mounts
+            .get(work.to_str().unwrap())
+            .unwrap_or_else(|| panic!("{name}: {} not mounted", work.display()));
+        assert_ne!(work_mount["readOnly"].as_bool(), Some(true), "{name}");
+        let volumes = pod["volumes"].as_vec().unwrap();
+        let claim_of = |volume: &str| {
+            volumes
+                .iter()
+                .find(|v| str_of(&v["name"]) == volume)
+                .map(|v| str_of(&v["persistentVolumeClaim"]["claimName"]).to_owned())
+                .unwrap_or_else(|| panic!("{name}: no volume {volume}"))
+        };
+        work_claims.push(claim_of(str_of(&work_mount["name"])));
+        if parsed.args.plan {
+            steps.push("plan");
+            for input in &parsed.args.inputs {
+                let dir = input.parent().unwrap().to_str().unwrap();
+                assert!(
+                    mounts.contains_key(dir),
+                    "{name}: {} not mounted",
+                    input.display()
+                );
+            }
+        } else if parsed.args.subtree.is_some() {
+            steps.push("subtree");
+            assert_eq!(str_of(&job["spec"]["completionMode"]), "Indexed", "{name}");
+            assert!(job["spec"]["completions"].as_i64().unwrap() >= 1);
+        } else if parsed.args.assemble {
+            steps.push("assemble");
+            // The archive lands where the Deployment serves models from.
+            let output = parsed.args.output.clone().expect("an output");
+            let dir = output.parent().unwrap().to_str().unwrap();
+            let mount = mounts
+                .get(dir)
+                .unwrap_or_else(|| panic!("{name}: {dir} not mounted"));
+            assert_ne!(mount["readOnly"].as_bool(), Some(true));
+            assert_eq!(claim_of(str_of(&mount["name"])), "cas-models");
+        }
+    }
+    steps.sort_unstable();
+    assert_eq!(steps, ["assemble", "plan", "subtree"]);
+    work_claims.dedup();
+    assert_eq!(
+        work_claims.len(),
+        1,
+        "one shared work volume: {work_claims:?}"
+    );
+}
