@@ -15,3 +15,4 @@ pub mod qsplat;
 pub mod report;
 pub mod shadow;
 pub mod sweep;
+pub mod tile_scan;

@@ -45,6 +45,8 @@ enum Command {
     Load(cas_bench::load::LoadArgs),
     /// Statistical-point shadows against the mesh ray cast with exact shadow rays, per pixel.
     Shadows(cas_bench::shadow::ShadowArgs),
+    /// A large input for the out-of-core build: a real scan written many times side by side.
+    TileScan(cas_bench::tile_scan::TileScanArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -113,6 +115,10 @@ fn main() -> anyhow::Result<()> {
                 let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
                 cas_bench::curve::write_csv(&points, &mut file)?;
             }
+            Ok(())
+        }
+        Command::TileScan(args) => {
+            print!("{}", cas_bench::tile_scan::run_tile_scan(&args)?);
             Ok(())
         }
         Command::Shadows(args) => {

@@ -203,3 +203,115 @@ fn a_build_resumes_from_its_finished_subtrees() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("other inputs or settings"));
 }
+
+fn psnr_by_level(archive: &Path, input: &str) -> Vec<(String, f64)> {
+    let out = ok(
+        bin()
+            .args(["eval", archive.to_str().unwrap(), "--against", input])
+            .args(["--levels", "8,10,12,leaves", "--json"])
+            .output()
+            .unwrap(),
+        "eval",
+    );
+    let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
+    rows.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["level"].to_string(), r["psnr_db"].as_f64().unwrap()))
+        .collect()
+}
+
+#[test]
+fn a_scan_imported_in_tiles_builds_the_same_model() {
+    let Some(input) = scan() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let input = input.to_str().unwrap();
+    let build = |name: &str, extra: &[&str]| {
+        let out = tmp.path().join(name);
+        let result = bin()
+            .args(["build", input, "-o", out.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&result.stderr).into_owned();
+        ok(result, name);
+        (out, stderr)
+    };
+    let (memory, _) = build("memory.cas", &[]);
+    // One tile: the same normals, so the same archive.
+    let (one, log) = build("one-tile.cas", &["--memory-limit", "1G"]);
+    assert!(log.contains("tiles=1 "), "{log}");
+    assert_eq!(
+        std::fs::read(&memory).unwrap(),
+        std::fs::read(&one).unwrap()
+    );
+    // Many tiles: normals near tile edges come from the halo; the model is as good.
+    let (many, log) = build("tiles.cas", &["--memory-limit", "4M"]);
+    let tiles: usize = log
+        .split("tiles=")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("{log}"));
+    assert!(tiles >= 8, "{log}");
+    let reference = psnr_by_level(&memory, input);
+    let tiled = psnr_by_level(&many, input);
+    assert_eq!(reference.len(), tiled.len());
+    for ((level, a), (_, b)) in reference.iter().zip(&tiled) {
+        assert!(
+            (a - b).abs() <= 0.2,
+            "level {level}: {a} dB in memory, {b} dB in tiles"
+        );
+    }
+    // No tile or work file is left beside the output.
+    let left: Vec<String> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.ends_with(".cas"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+#[test]
+fn tiles_refuse_object_scans_and_limits_below_the_plan() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/lidar");
+    let lion = root.join("lion-takanawa.copc.laz");
+    let Some(trim) = scan() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("x.cas");
+    if lion.exists() {
+        // A statue: its normals point out of the whole model, which tiles cannot see.
+        let result = bin()
+            .args(["build", lion.to_str().unwrap(), "-o", out.to_str().unwrap()])
+            .args(["--memory-limit", "64M"])
+            .output()
+            .unwrap();
+        assert!(!result.status.success());
+        let stderr = String::from_utf8_lossy(&result.stderr);
+        assert!(
+            stderr.contains("object scan") && stderr.contains("without --memory-limit"),
+            "{stderr}"
+        );
+    }
+    let result = bin()
+        .args(["build", trim.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(["--memory-limit", "1M"])
+        .output()
+        .unwrap();
+    assert!(!result.status.success());
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains("raise --memory-limit"), "{stderr}");
+    for bad in ["0", "-3G", "12Q", "G"] {
+        let result = bin()
+            .args(["build", trim.to_str().unwrap(), "-o", out.to_str().unwrap()])
+            .arg(format!("--memory-limit={bad}"))
+            .output()
+            .unwrap();
+        assert!(!result.status.success(), "{bad}");
+        assert!(
+            String::from_utf8_lossy(&result.stderr).contains("size"),
+            "{bad}"
+        );
+    }
+    assert!(!out.exists());
+}

@@ -39,6 +39,12 @@ pub struct BuildArgs {
     /// subtrees already finished there [default --subtree-points: 1048576].
     #[arg(long, value_name = "DIR")]
     pub work_dir: Option<PathBuf>,
+    /// Statistical points: keep the build's memory near SIZE (e.g. 8G, 300M). LAS/LAZ/COPC
+    /// scans are then imported in tiles and built as subtree jobs; other inputs are read
+    /// whole. Without it a scan whose in-memory build would exceed 60 % of this machine's
+    /// memory is built that way with that much.
+    #[arg(long, value_name = "SIZE", value_parser = parse_size)]
+    pub memory_limit: Option<u64>,
     /// Only the plan step: split the top of the tree and write one partition per subtree
     /// job to --work-dir, then list the jobs.
     #[arg(long, requires = "work_dir", conflicts_with_all = ["subtree", "assemble"])]
@@ -150,6 +156,35 @@ impl BuildArgs {
     }
 }
 
+/// Parses a byte size: a number with an optional K, M, G or T suffix (powers of 1024).
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let (number, unit) = match t.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
+        Some((at, _)) => t.split_at(at),
+        None => (t, ""),
+    };
+    let scale: u64 = match unit
+        .to_ascii_uppercase()
+        .trim_end_matches("IB")
+        .trim_end_matches('B')
+    {
+        "" => 1,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        "T" => 1 << 40,
+        _ => return Err(format!("{text:?}: expected a size such as 300M or 8G")),
+    };
+    let value: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?}: expected a size such as 300M or 8G"))?;
+    if !value.is_finite() || value <= 0.0 || value * scale as f64 > u64::MAX as f64 {
+        return Err(format!("{text:?}: a size must be positive"));
+    }
+    Ok((value * scale as f64) as u64)
+}
+
 /// Parses `P,N,C`.
 pub fn parse_codebook_sizes(text: &str) -> Result<[usize; 3], String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
@@ -211,6 +246,36 @@ pub enum PipelineError {
 pub struct PhaseTime {
     pub phase: &'static str,
     pub secs: f64,
+    /// Peak resident memory during the phase (Linux; `None` elsewhere).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_rss_bytes: Option<u64>,
+}
+
+impl PhaseTime {
+    /// A phase that has just ended: its time, and the process's peak memory since the last
+    /// phase ended (the kernel's high-water mark, which this then resets).
+    pub fn ended(phase: &'static str, secs: f64) -> Self {
+        Self {
+            phase,
+            secs,
+            peak_rss_bytes: peak_rss_since_last(),
+        }
+    }
+}
+
+/// VmHWM of this process, then reset (writing 5 to clear_refs); Linux only.
+fn peak_rss_since_last() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kib: u64 = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    // Without the reset the next phase reports the same maximum; the figure is still true.
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+    Some(kib * 1024)
 }
 
 /// What a build produced.
@@ -230,7 +295,7 @@ pub struct BuildSummary {
 }
 
 /// Runs a phase, timing it and telling `progress`.
-fn phase<T>(
+pub(super) fn phase<T>(
     name: &'static str,
     progress: &dyn PhaseProgress,
     times: &mut Vec<PhaseTime>,
@@ -242,7 +307,7 @@ fn phase<T>(
     progress.end();
     let secs = started.elapsed().as_secs_f64();
     tracing::info!(phase = name, secs = format!("{secs:.2}"), "done");
-    times.push(PhaseTime { phase: name, secs });
+    times.push(PhaseTime::ended(name, secs));
     out
 }
 
@@ -253,7 +318,9 @@ pub fn run_build(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<Strin
         || args.subtree.is_some()
         || args.assemble
         || args.subtree_points.is_some()
-        || args.work_dir.is_some();
+        || args.work_dir.is_some()
+        || args.memory_limit.is_some()
+        || (args.kind == SampleKind::Statistical && super::build_jobs::too_large_for_memory(args));
     if jobs {
         if args.kind == SampleKind::Differential {
             return Err(PipelineError::Jobs(crate::sp::jobs::JobError::Unsupported(
@@ -322,10 +389,7 @@ pub fn build_archive(
     let on_progress = tree_progress(progress);
     let tree = build_tree(&cloud, &opts.params, &on_progress)?;
     progress.end();
-    times.push(PhaseTime {
-        phase: "build",
-        secs: started.elapsed().as_secs_f64(),
-    });
+    times.push(PhaseTime::ended("build", started.elapsed().as_secs_f64()));
     tracing::info!(
         nodes = tree.len(),
         secs = format!("{:.2}", started.elapsed().as_secs_f64()),
@@ -422,7 +486,7 @@ pub(super) fn up_from_inputs(inputs: &[PathBuf]) -> Option<cas_protocol::msg::Up
 }
 
 /// Classifies and encodes every node, in parallel chunks that keep breadth-first order.
-fn encode_nodes(nodes: &[cas_protocol::SpNode], codec: &ModelCodec) -> Vec<u8> {
+pub(super) fn encode_nodes(nodes: &[cas_protocol::SpNode], codec: &ModelCodec) -> Vec<u8> {
     let encoder = SpEncoder::new(codec);
     let len = encoder.record_len();
     let chunks: Vec<Vec<u8>> = nodes
@@ -444,7 +508,10 @@ pub fn describe(summary: &BuildSummary, output: &Path) -> String {
     let phases: Vec<String> = summary
         .phases
         .iter()
-        .map(|p| format!("{} {:.1} s", p.phase, p.secs))
+        .map(|p| match p.peak_rss_bytes {
+            Some(bytes) => format!("{} {:.1} s ({} MB)", p.phase, p.secs, bytes >> 20),
+            None => format!("{} {:.1} s", p.phase, p.secs),
+        })
         .collect();
     if let Some(kept) = summary.dp_kept {
         return format!(

@@ -35,10 +35,7 @@ pub fn build_dp_archive(
     let mut times = Vec::new();
     let mut timed = |phase: &'static str, started: Instant| {
         progress.end();
-        times.push(PhaseTime {
-            phase,
-            secs: started.elapsed().as_secs_f64(),
-        });
+        times.push(PhaseTime::ended(phase, started.elapsed().as_secs_f64()));
     };
     let started = Instant::now();
     progress.begin("read input", None);
@@ -65,7 +62,7 @@ pub fn build_dp_archive(
         ("simplification", stats.simplify_s),
         ("tree", stats.tree_s),
     ] {
-        times.push(PhaseTime { phase, secs });
+        times.push(PhaseTime::ended(phase, secs));
     }
     tracing::info!(
         sampled = stats.sampled,
@@ -79,10 +76,10 @@ pub fn build_dp_archive(
     let parts = archive_parts(&set, params.epsilon, up)?;
     let archive_bytes = write_archive(output, &parts)?;
     progress.end();
-    times.push(PhaseTime {
-        phase: "encode + write",
-        secs: started.elapsed().as_secs_f64(),
-    });
+    times.push(PhaseTime::ended(
+        "encode + write",
+        started.elapsed().as_secs_f64(),
+    ));
     Ok(BuildSummary {
         input_points: stats.sampled as u64,
         nodes: set.tree.nodes.len(),

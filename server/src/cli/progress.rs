@@ -63,7 +63,8 @@ impl PhaseProgress for Bars {
             Some(total) => {
                 let bar = ProgressBar::new(total);
                 let style = ProgressStyle::with_template(
-                    "{spinner} {msg:<20} [{bar:36}] {percent:>3}% {elapsed_precise} eta {eta}",
+                    "{spinner} {msg:<24} [{bar:30}] {percent:>3}% {human_pos}/{human_len} \
+                     {per_sec} {elapsed_precise} eta {eta}",
                 )
                 .map(|s| s.progress_chars("=> "))
                 .unwrap_or_else(|_| ProgressStyle::default_bar());

@@ -24,38 +24,59 @@ const BATCH_POINTS: u64 = 1 << 20;
 const FLAT_HEIGHT_RATIO: f64 = 0.25;
 
 /// Points sampled to measure a cloud's shape.
-const SHAPE_SAMPLE: usize = 100_000;
+pub(crate) const SHAPE_SAMPLE: usize = 100_000;
 
-/// Reads a LAS, LAZ or COPC file.
-pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
-    let las_error = |what: &str, e: las::Error| malformed(path, format!("{what}: {e}"));
+/// What a LAS file's header says, for the readers.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LasInfo {
+    pub total: u64,
+    pub has_color: bool,
+    /// A coordinate reference system record: georeferenced, so z is up.
+    pub has_crs: bool,
+}
+
+/// The point count a LAS, LAZ or COPC file's header claims (for sizing a build before it
+/// reads anything).
+pub(crate) fn header_points(path: &Path) -> Result<u64, ImportError> {
+    Ok(open(path)?.header().number_of_points())
+}
+
+fn open(path: &Path) -> Result<Reader, ImportError> {
     let file_bytes = std::fs::metadata(path)
         .map(|m| m.len() as usize)
         .unwrap_or(usize::MAX);
-    let mut reader = Reader::from_path(path).map_err(|e| {
-        las_error(
-            &format!("cannot open a {file_bytes}-byte file (header, VLRs or LAZ chunk table)"),
-            e,
+    Reader::from_path(path).map_err(|e| {
+        malformed(
+            path,
+            format!("cannot open a {file_bytes}-byte file (header, VLRs or LAZ chunk table): {e}"),
         )
-    })?;
+    })
+}
+
+/// Reads a LAS, LAZ or COPC file in batches: `each` gets every batch's positions (f64, scale
+/// and offset applied) and, when the format has colour, its 16-bit colours.
+pub(crate) fn read_batches(
+    path: &Path,
+    mut each: impl FnMut(&[[f64; 3]], &[[u16; 3]]) -> Result<(), ImportError>,
+) -> Result<LasInfo, ImportError> {
+    let las_error = |what: &str, e: las::Error| malformed(path, format!("{what}: {e}"));
+    let mut reader = open(path)?;
     let header = reader.header().clone();
     let total = header.number_of_points();
-    let has_color = header.point_format().has_color;
-    let capacity = usize::try_from(total)
-        .ok()
-        .filter(|&n| n <= u32::MAX as usize)
-        .ok_or_else(|| {
-            malformed(
-                path,
-                format!("header claims {total} points (more than 2^32 - 1)"),
-            )
-        })?;
-    // The header's count can lie; a file's own size bounds how many points it can hold.
-    let capacity = capacity.min(file_bytes);
-    let mut raw = RawCloud::default();
-    raw.positions.reserve(capacity);
-    let mut colors16: Vec<[u16; 3]> = Vec::with_capacity(if has_color { capacity } else { 0 });
+    let info = LasInfo {
+        total,
+        has_color: header.point_format().has_color,
+        has_crs: header.has_crs_vlrs(),
+    };
+    if usize::try_from(total).map_or(true, |n| n > u32::MAX as usize) {
+        return Err(malformed(
+            path,
+            format!("header claims {total} points (more than 2^32 - 1)"),
+        ));
+    }
     let mut batch = PointDataBuilder::new().for_header(&header).build();
+    let mut positions: Vec<[f64; 3]> = Vec::new();
+    let mut colors: Vec<[u16; 3]> = Vec::new();
     let mut read_so_far = 0u64;
     while read_so_far < total {
         let got = reader
@@ -67,37 +88,65 @@ pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
                 format!("point data ends after {read_so_far} of {total} points"),
             ));
         }
-        let before = raw.positions.len();
-        raw.positions.extend(
+        positions.clear();
+        positions.extend(
             batch
                 .x()
                 .zip(batch.y())
                 .zip(batch.z())
                 .map(|((x, y), z)| [x, y, z]),
         );
-        if raw.positions.len() - before != got as usize {
+        if positions.len() != got as usize {
             return Err(malformed(
                 path,
                 format!("point record batch at point {read_so_far} is short"),
             ));
         }
+        colors.clear();
         if let Some(rgb) = batch.rgb() {
-            colors16.extend(rgb.map(|(r, g, b)| [r, g, b]));
+            colors.extend(rgb.map(|(r, g, b)| [r, g, b]));
         }
+        each(&positions, &colors)?;
         read_so_far += got;
     }
-    if has_color {
-        let max = colors16.iter().flatten().copied().max().unwrap_or(0);
-        let to_u8 = |v: u16| {
-            if max <= 255 {
-                v as u8
-            } else {
-                ((v as u32 + 128) / 257) as u8
-            }
-        };
-        raw.colors = Some(colors16.iter().map(|c| c.map(to_u8)).collect());
+    Ok(info)
+}
+
+/// The rule for a file's 16-bit colours: used as they are if no channel exceeds 255 (8-bit
+/// values stored in 16 bits), else scaled down by 257.
+pub(crate) fn color_to_u8(max_channel: u16) -> impl Fn(u16) -> u8 {
+    move |v: u16| {
+        if max_channel <= 255 {
+            v as u8
+        } else {
+            ((v as u32 + 128) / 257) as u8
+        }
     }
-    let orientation = if header.has_crs_vlrs() || is_flat(&raw.positions) {
+}
+
+/// Reads a LAS, LAZ or COPC file.
+pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
+    let file_bytes = std::fs::metadata(path)
+        .map(|m| m.len() as usize)
+        .unwrap_or(usize::MAX);
+    // The header's count can lie; a file's own size bounds how many points it can hold.
+    let capacity = header_points(path)?
+        .min(file_bytes as u64)
+        .min(u64::from(u32::MAX)) as usize;
+    let mut raw = RawCloud::default();
+    raw.positions.reserve(capacity);
+    let mut colors16: Vec<[u16; 3]> = Vec::new();
+    let info = read_batches(path, |positions, colors| {
+        raw.positions.extend_from_slice(positions);
+        colors16.extend_from_slice(colors);
+        Ok(())
+    })?;
+    if info.has_color {
+        let max = colors16.iter().flatten().copied().max().unwrap_or(0);
+        let to_u8 = color_to_u8(max);
+        raw.colors = Some(colors16.iter().map(|c| c.map(&to_u8)).collect());
+    }
+    let orientation = if info.has_crs || is_flat(&raw.positions) {
         Orientation::Up
     } else {
         Orientation::Outward
@@ -109,7 +158,7 @@ pub(crate) fn read(path: &Path) -> Result<RawCloud, ImportError> {
 /// Whether a cloud is wide and low like an airborne LIDAR strip. Extents are taken between
 /// the 1st and 99th percentiles of a sample, so a few stray returns far above or below do not
 /// make a tile look tall.
-fn is_flat(positions: &[[f64; 3]]) -> bool {
+pub(crate) fn is_flat(positions: &[[f64; 3]]) -> bool {
     let step = (positions.len() / SHAPE_SAMPLE).max(1);
     let extent = [0, 1, 2].map(|axis| {
         let mut values: Vec<f64> = positions.iter().step_by(step).map(|p| p[axis]).collect();

@@ -19,6 +19,7 @@ mod ply;
 mod ply_header;
 mod raw;
 mod text;
+pub mod tiled;
 mod xyz;
 
 use std::path::{Path, PathBuf};

@@ -101,7 +101,7 @@ pub(super) fn tree_from_preorder(
     mut nodes: Vec<SpNode>,
     point_order: Vec<u32>,
 ) -> SpTree {
-    let (topology, bfs_to_preorder) = breadth_first(preorder);
+    let (topology, bfs_to_preorder) = breadth_first_topology(preorder);
     gather_in_place(&mut nodes, &bfs_to_preorder);
     SpTree {
         nodes,
@@ -148,21 +148,15 @@ pub(super) fn check_input(cloud: &PointCloud) -> Result<(), BuildError> {
 /// The absolute σ_p floor: [`SIGMA_P_FLOOR_REL`] of the bounding-box diagonal, or of the
 /// coordinates' magnitude when all points coincide; never below what f32 can hold.
 pub(super) fn sigma_p_floor(positions: &[[f32; 3]]) -> f64 {
-    let diagonal = bbox_diagonal(positions);
-    let scale = if diagonal > 0.0 {
-        diagonal
-    } else {
-        positions
-            .iter()
-            .flatten()
-            .fold(1.0f64, |m, &c| m.max(f64::from(c).abs()))
-    };
-    (SIGMA_P_FLOOR_REL * scale).max(1e-30)
+    sigma_p_floor_by(positions, |p| *p)
 }
 
-fn bbox_diagonal(positions: &[[f32; 3]]) -> f64 {
-    let (lo, hi) = positions
+/// [`sigma_p_floor`] of the positions `pos` gives for `items` (min and max are exact in any
+/// order, so every caller gets the same bits).
+pub(super) fn sigma_p_floor_by<T: Sync>(items: &[T], pos: impl Fn(&T) -> [f32; 3] + Sync) -> f64 {
+    let (lo, hi) = items
         .par_iter()
+        .map(&pos)
         .fold(
             || ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
             |(lo, hi), p| {
@@ -181,10 +175,19 @@ fn bbox_diagonal(positions: &[[f32; 3]]) -> f64 {
                 )
             },
         );
-    (0..3)
+    let diagonal = (0..3)
         .map(|k| (f64::from(hi[k]) - f64::from(lo[k])).powi(2))
         .sum::<f64>()
-        .sqrt()
+        .sqrt();
+    let scale = if diagonal > 0.0 {
+        diagonal
+    } else {
+        items
+            .iter()
+            .flat_map(&pos)
+            .fold(1.0f64, |m, c| m.max(f64::from(c).abs()))
+    };
+    (SIGMA_P_FLOOR_REL * scale).max(1e-30)
 }
 
 /// A node in depth-first order: its left child follows it, its right child is `right`
@@ -307,7 +310,7 @@ pub(super) fn build_subtree(
 /// Renumbers the depth-first nodes breadth-first: children are appended in pairs, so
 /// siblings are adjacent and every parent precedes its children. Also returns, for each
 /// breadth-first index, the depth-first one.
-fn breadth_first(preorder: &[PreorderNode]) -> (SpTree, Vec<u32>) {
+pub(super) fn breadth_first_topology(preorder: &[PreorderNode]) -> (SpTree, Vec<u32>) {
     let m = preorder.len();
     let mut order: Vec<u32> = Vec::with_capacity(m);
     let mut first_child = vec![0u32; m];
@@ -339,7 +342,7 @@ fn breadth_first(preorder: &[PreorderNode]) -> (SpTree, Vec<u32>) {
 
 /// `items[i] = old items[from[i]]` for a permutation `from`, following its cycles so that no
 /// second node array is ever allocated.
-fn gather_in_place<T: Copy>(items: &mut [T], from: &[u32]) {
+pub(super) fn gather_in_place<T: Copy>(items: &mut [T], from: &[u32]) {
     let mut done = vec![false; items.len()];
     for start in 0..items.len() {
         if done[start] {

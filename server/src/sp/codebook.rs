@@ -45,18 +45,33 @@ pub const COVER_LOG_ERROR: f32 = 0.0953;
 /// descending. Fewer distinct σ values than classes give a smaller, exact codebook; without
 /// colour on any node `sigma_c` is empty.
 pub fn build_codebooks(nodes: &[SpNode], sizes: [usize; 3]) -> Codebooks {
+    build_codebooks_from(
+        nodes.iter().map(|n| n.sigma_p.to_array()).collect(),
+        nodes.iter().map(|n| n.sigma_n.to_array()).collect(),
+        nodes
+            .iter()
+            .filter_map(|n| n.color.map(|c| c.sigma_c.to_array()))
+            .collect(),
+        sizes,
+    )
+}
+
+/// [`build_codebooks`] from the nodes' σ values alone (in the nodes' order: a build that
+/// does not hold its nodes).
+pub fn build_codebooks_from(
+    sigma_p: Vec<[f32; 3]>,
+    sigma_n: Vec<[f32; 2]>,
+    colors: Vec<[f32; 3]>,
+    sizes: [usize; 3],
+) -> Codebooks {
     let max = [
         MAX_SIGMA_P_CLASSES,
         MAX_SIGMA_N_CLASSES,
         MAX_SIGMA_C_CLASSES,
     ];
     let [kp, kn, kc] = [0, 1, 2].map(|i| sizes[i].clamp(1, max[i]));
-    let sigma_p = classes(nodes.iter().map(|n| n.sigma_p.to_array()).collect(), kp);
-    let sigma_n = classes(nodes.iter().map(|n| n.sigma_n.to_array()).collect(), kn);
-    let colors: Vec<[f32; 3]> = nodes
-        .iter()
-        .filter_map(|n| n.color.map(|c| c.sigma_c.to_array()))
-        .collect();
+    let sigma_p = classes(sigma_p, kp);
+    let sigma_n = classes(sigma_n, kn);
     let sigma_c = if colors.is_empty() {
         Vec::new()
     } else {

@@ -23,9 +23,10 @@ use cas_protocol::node_id::MAX_DEPTH;
 use thiserror::Error;
 
 pub use build::build_tree;
-pub use codebook::build_codebooks;
+pub use codebook::{build_codebooks, build_codebooks_from};
 pub use node_stats::{ETA0, ETA1, SIGMA_C_FLOOR, SIGMA_N_FLOOR_RAD, SIGMA_P_FLOOR_REL, beta};
-pub use quant::{points_bbox, quant_params, quant_params_from};
+pub use quant::{points_bbox, quant_params, quant_params_for, quant_params_from};
+pub(crate) use split::PointRec;
 
 /// Smallest and largest accepted `leaf_size` (thesis §3.2.1: "between 6 and 30").
 pub const LEAF_SIZE_RANGE: std::ops::RangeInclusive<usize> = 6..=30;

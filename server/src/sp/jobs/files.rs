@@ -20,16 +20,18 @@ const HEADER_BYTES: usize = 8 + 4 + 8;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FileKind {
     Plan,
-    Partition,
     Split,
+    Nodes,
+    Order,
 }
 
 impl FileKind {
     fn magic(self) -> &'static [u8; 8] {
         match self {
             FileKind::Plan => b"CASPLAN\0",
-            FileKind::Partition => b"CASPART\0",
             FileKind::Split => b"CASSPLT\0",
+            FileKind::Nodes => b"CASNODE\0",
+            FileKind::Order => b"CASORDR\0",
         }
     }
 }
@@ -74,6 +76,14 @@ impl WorkDir {
         self.root.join(format!("split-{subtree:05}.bin"))
     }
 
+    pub fn nodes_path(&self, subtree: usize) -> PathBuf {
+        self.root.join(format!("nodes-{subtree:05}.bin"))
+    }
+
+    pub fn order_path(&self, subtree: usize) -> PathBuf {
+        self.root.join(format!("order-{subtree:05}.bin"))
+    }
+
     /// Removes every work file here (plan, partitions, results, unfinished temporaries) and
     /// nothing else; then the folder itself if that left it empty.
     pub fn clear(&self) -> Result<(), JobError> {
@@ -92,7 +102,9 @@ impl WorkDir {
             let name = name.to_string_lossy();
             let ours = name == "plan.bin"
                 || name == "plan.tmp"
-                || ((name.starts_with("part-") || name.starts_with("split-"))
+                || (["part-", "split-", "nodes-", "order-"]
+                    .iter()
+                    .any(|p| name.starts_with(p))
                     && (name.ends_with(".bin") || name.ends_with(".tmp")));
             if ours {
                 fs::remove_file(entry.path()).map_err(io)?;
@@ -100,6 +112,24 @@ impl WorkDir {
         }
         let _ = fs::remove_dir(&self.root);
         Ok(())
+    }
+}
+
+/// Bytes free for an unprivileged writer on the file system holding `path` (or its nearest
+/// existing ancestor); `None` where that cannot be asked.
+pub fn free_bytes(path: &Path) -> Option<u64> {
+    let mut at = path;
+    while !at.exists() {
+        at = at.parent()?;
+    }
+    #[cfg(unix)]
+    {
+        let stat = rustix::fs::statvfs(at).ok()?;
+        Some(stat.f_bavail.saturating_mul(stat.f_frsize))
+    }
+    #[cfg(not(unix))]
+    {
+        None
     }
 }
 
