@@ -478,7 +478,11 @@ fn assemble(
         let mut preorder = Vec::new();
         tree.for_each_run(&mut |run| preorder.extend(encode_nodes(run, &codec)))?;
         let len = SpEncoder::new(&codec).record_len();
-        Ok::<_, JobError>(tree.records_to_breadth_first(&preorder, len))
+        tree.records_to_breadth_first(&preorder, len)
+            .ok_or(JobError::Corrupt {
+                path: dir.root().to_path_buf(),
+                why: "the node files hold another number of nodes than the tree".into(),
+            })
     })?;
     let mut parts = ArchiveParts::from_sp_tree(
         &tree.topology,

@@ -19,7 +19,11 @@ pub struct Assembled {
 #[derive(Clone, Copy, Debug)]
 enum Piece {
     Top(u32),
-    Subtree(u32),
+    /// Subtree `k`, of `nodes` nodes.
+    Subtree {
+        k: u32,
+        nodes: u32,
+    },
 }
 
 impl Assembled {
@@ -41,13 +45,19 @@ impl Assembled {
                         f(std::slice::from_ref(node));
                     }
                 }
-                Piece::Subtree(k) => {
+                Piece::Subtree { k, nodes: expected } => {
                     let path = self.dir.nodes_path(k as usize);
                     let nodes: Vec<SpNode> =
                         read_value(&path, FileKind::Nodes)?.ok_or(JobError::Corrupt {
-                            path,
+                            path: path.clone(),
                             why: "node file missing (run the assembly again)".into(),
                         })?;
+                    if nodes.len() != expected as usize {
+                        return Err(JobError::Corrupt {
+                            path,
+                            why: format!("{} nodes where the subtree has {expected}", nodes.len()),
+                        });
+                    }
                     f(&nodes);
                 }
             }
@@ -66,14 +76,18 @@ impl Assembled {
         values
     }
 
-    /// Fixed-size `records` (one per node, in preorder) in breadth-first order.
-    pub fn records_to_breadth_first(&self, records: &[u8], record_len: usize) -> Vec<u8> {
+    /// Fixed-size `records` (one per node, in preorder) in breadth-first order; `None` when
+    /// there is not one record per node.
+    pub fn records_to_breadth_first(&self, records: &[u8], record_len: usize) -> Option<Vec<u8>> {
+        if records.len() != self.len() * record_len {
+            return None;
+        }
         let mut out = Vec::with_capacity(records.len());
         for &from in &self.bfs_to_preorder {
             let at = from as usize * record_len;
-            out.extend_from_slice(&records[at..at + record_len]);
+            out.extend_from_slice(records.get(at..at + record_len)?);
         }
-        out
+        Some(out)
     }
 
     /// The whole tree, nodes in memory.
@@ -284,7 +298,10 @@ fn splice(
                             start: p.start + start,
                             ..*p
                         }));
-                        pieces.push(Piece::Subtree(k as u32));
+                        pieces.push(Piece::Subtree {
+                            k: k as u32,
+                            nodes: preorder.len() as u32,
+                        });
                     }
                     continue;
                 }
