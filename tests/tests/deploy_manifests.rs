@@ -11,8 +11,12 @@ use std::path::Path;
 use clap::Parser;
 use yaml_rust2::{Yaml as Value, YamlLoader};
 
-fn documents() -> Vec<(String, Value)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/k8s");
+/// The documents of the `*.yaml` files directly in `deploy/<folder>` (what `kubectl apply -f
+/// deploy/<folder>` applies).
+fn documents_in(folder: &str) -> Vec<(String, Value)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy")
+        .join(folder);
     let mut docs = Vec::new();
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -56,9 +60,15 @@ struct Serve {
     args: cas_server::serve::ServeArgs,
 }
 
+fn documents() -> Vec<(String, Value)> {
+    documents_in("k8s")
+}
+
 #[test]
 fn the_manifests_fit_together() {
     let docs = documents();
+    // Applying the serving folder starts no build.
+    assert!(docs.iter().all(|(kind, _)| kind != "Job"));
     let deployment = one(&docs, "Deployment");
     let name = str_of(&deployment["metadata"]["name"]);
     let labels = &deployment["spec"]["template"]["metadata"]["labels"];
@@ -183,7 +193,7 @@ struct Build {
 
 #[test]
 fn the_build_jobs_run_the_three_steps_on_one_work_volume() {
-    let docs = documents();
+    let docs = documents_in("k8s/build");
     let jobs: BTreeMap<&str, &Value> = docs
         .iter()
         .filter(|(k, _)| k == "Job")

@@ -1,4 +1,5 @@
-# A large build spread over the cluster as three Jobs on one shared work volume (the same
+# A large build spread over the cluster as three Jobs (apart from ../, so that `kubectl apply
+# -f deploy/k8s/` starts no build) on one shared work volume (the same
 # three steps `cas-server build` runs locally; the archive equals a one-shot build's bytes):
 #   1. cas-build-plan: imports the scan, splits the top of the tree and writes one partition
 #      per subtree job to /work; its log ends with the number of subtree jobs, N.
