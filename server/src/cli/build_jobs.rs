@@ -15,50 +15,12 @@ use super::build::{
     BuildArgs, BuildOptions, BuildSummary, PhaseTime, PipelineError, describe, encode_nodes, phase,
     tree_progress, up_from_inputs,
 };
+use super::build_sizing::Sizing;
 use super::progress::PhaseProgress;
 use crate::archive::{ArchiveParts, write_archive};
 use crate::import::{import_paths, tiled};
 use crate::sp::jobs::{self, JobError, Plan, WorkDir};
 use crate::sp::{build_codebooks_from, quant_params_for};
-
-/// Points per subtree job when only `--work-dir` is given: a subtree job then holds about
-/// 100 MB.
-pub const DEFAULT_SUBTREE_POINTS: usize = 1 << 20;
-
-/// Bytes per input point an in-memory build of a scan peaks at (import, normals and tree).
-const IN_MEMORY_BYTES_PER_POINT: u64 = 100;
-/// Share of the machine's memory a build may take when no `--memory-limit` is given.
-const DEFAULT_MEMORY_SHARE: f64 = 0.6;
-/// Bytes per point of a tile while its normals are estimated (records, positions, normals,
-/// the neighbour graph and grid, the halo).
-const TILE_BYTES_PER_POINT: u64 = 200;
-/// Bytes per point of a subtree while it is split or assembled (its partition as records and
-/// as arrays, its nodes and their statistics).
-const SUBTREE_BYTES_PER_POINT: u64 = 250;
-/// Bytes per input point the plan step holds whatever the limit (positions in input order
-/// and where each point went), and about what the assembly holds (the point order, the
-/// topology, the σ values and the records of every node).
-pub const PLAN_BYTES_PER_POINT: u64 = 20;
-
-/// This machine's memory, from /proc/meminfo (Linux).
-fn machine_memory_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
-fn default_memory_limit() -> u64 {
-    machine_memory_bytes().map_or(8 << 30, |b| (b as f64 * DEFAULT_MEMORY_SHARE) as u64)
-}
-
-/// Whether `args`' inputs are scans that an in-memory build would not fit (then `build` runs
-/// out of core by itself).
-pub fn too_large_for_memory(args: &BuildArgs) -> bool {
-    tiled::can_tile(&args.inputs)
-        && tiled::header_points(&args.inputs)
-            .is_ok_and(|n| n.saturating_mul(IN_MEMORY_BYTES_PER_POINT) > default_memory_limit())
-}
 
 /// What the assembly step needs beyond the plan, and what a resumed build must match.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,8 +40,7 @@ struct Settings {
 fn settings_of(
     args: &BuildArgs,
     opts: &BuildOptions,
-    subtree_points: usize,
-    tiled: bool,
+    sizing: &Sizing,
 ) -> Result<Settings, PipelineError> {
     let mut inputs = Vec::new();
     for path in &args.inputs {
@@ -100,8 +61,8 @@ fn settings_of(
         z_up: up_from_inputs(&args.inputs).is_some(),
         color: opts.params.color,
         inputs,
-        subtree_points,
-        tiled,
+        subtree_points: sizing.subtree_points,
+        tiled: sizing.tiled,
     })
 }
 
@@ -118,29 +79,7 @@ fn read_settings(dir: &WorkDir, plan: &Plan) -> Result<Settings, PipelineError> 
 pub fn run(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, PipelineError> {
     let opts = BuildOptions::from(args);
     opts.params.validate()?;
-    // A memory limit, given or (for a scan too large for memory) the default, sizes the
-    // tiles and subtrees.
-    let limit = args
-        .memory_limit
-        .or_else(|| too_large_for_memory(args).then(default_memory_limit));
-    let tiled = limit.is_some() && tiled::can_tile(&args.inputs);
-    // The plan and the assembly hold about PLAN_BYTES_PER_POINT for every input point
-    // whatever the limit; a subtree gets what is left.
-    let input_points = if tiled {
-        tiled::header_points(&args.inputs)?
-    } else {
-        0
-    };
-    let subtree_points = match (args.subtree_points, limit) {
-        (Some(n), _) => n,
-        (None, Some(limit)) => {
-            let spare = limit.saturating_sub(input_points.saturating_mul(PLAN_BYTES_PER_POINT));
-            ((spare / SUBTREE_BYTES_PER_POINT) as usize)
-                .clamp(jobs::MIN_SUBTREE_POINTS, DEFAULT_SUBTREE_POINTS * 16)
-        }
-        (None, None) => DEFAULT_SUBTREE_POINTS,
-    };
-    let tile_points = limit.map_or(usize::MAX, |l| (l / TILE_BYTES_PER_POINT) as usize);
+    let sizing = Sizing::of(args)?;
     if let Some(k) = args.subtree {
         let dir = work_dir(args)?;
         let plan = jobs::read_plan(&dir)?;
@@ -155,13 +94,12 @@ pub fn run(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, Pip
     }
     if args.plan {
         let dir = work_dir(args)?;
-        let settings = settings_of(args, &opts, subtree_points, tiled)?;
+        let settings = settings_of(args, &opts, &sizing)?;
         let plan = make_plan(
             args,
             &opts,
             &settings,
-            tile_points,
-            limit,
+            &sizing,
             &dir,
             progress,
             &mut Vec::new(),
@@ -206,18 +144,12 @@ pub fn run(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, Pip
             (WorkDir::open(temp.path()), false)
         }
     };
-    let settings = settings_of(args, &opts, subtree_points, tiled)?;
+    let settings = settings_of(args, &opts, &sizing)?;
     let mut times = Vec::new();
+    let mut resumed = false;
     let plan = match jobs::read_plan(&dir) {
         Ok(plan) if read_settings(&dir, &plan).ok().as_ref() == Some(&settings) => {
-            let done = (0..plan.subtrees.len())
-                .filter(|&k| jobs::is_split(&dir, k))
-                .count();
-            tracing::info!(
-                "resuming the plan in {}: {done} of {} subtrees done",
-                dir.root().display(),
-                plan.subtrees.len()
-            );
+            resumed = true;
             plan
         }
         Ok(_) => {
@@ -226,22 +158,23 @@ pub fn run(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, Pip
                 why: "a plan for other inputs or settings is here; remove the folder or pick another --work-dir".into(),
             }));
         }
-        Err(JobError::NoPlan(_)) => make_plan(
-            args,
-            &opts,
-            &settings,
-            tile_points,
-            limit,
-            &dir,
-            progress,
-            &mut times,
-        )?,
+        Err(JobError::NoPlan(_)) => {
+            make_plan(args, &opts, &settings, &sizing, &dir, progress, &mut times)?
+        }
         Err(e) => return Err(e.into()),
     };
     let started = Instant::now();
     let todo: Vec<usize> = (0..plan.subtrees.len())
         .filter(|&k| !jobs::is_split(&dir, k))
         .collect();
+    if resumed {
+        tracing::info!(
+            "resuming the plan in {}: {} of {} subtrees done",
+            dir.root().display(),
+            plan.subtrees.len() - todo.len(),
+            plan.subtrees.len()
+        );
+    }
     progress.begin("subtree jobs", Some(plan.input_points));
     let mut done_points: u64 = plan
         .subtrees
@@ -278,13 +211,11 @@ fn work_dir(args: &BuildArgs) -> Result<WorkDir, PipelineError> {
     Ok(WorkDir::create(path)?)
 }
 
-#[allow(clippy::too_many_arguments)]
 fn make_plan(
     args: &BuildArgs,
     opts: &BuildOptions,
     settings: &Settings,
-    tile_points: usize,
-    limit: Option<u64>,
+    sizing: &Sizing,
     dir: &WorkDir,
     progress: &dyn PhaseProgress,
     times: &mut Vec<PhaseTime>,
@@ -294,18 +225,9 @@ fn make_plan(
         why: format!("cannot write the settings: {e}"),
     })?;
     let on_progress = tree_progress(progress);
-    check_space(args, dir)?;
+    sizing.check_space(args, dir)?;
     if settings.tiled {
-        let n = tiled::header_points(&args.inputs)?;
-        if let Some(limit) = limit
-            && n.saturating_mul(PLAN_BYTES_PER_POINT) > limit
-        {
-            return Err(PipelineError::Jobs(JobError::MemoryLimit {
-                limit,
-                points: n,
-                need: n * PLAN_BYTES_PER_POINT,
-            }));
-        }
+        sizing.check_floor()?;
         let started = Instant::now();
         let current = std::sync::Mutex::new(String::new());
         let tile_progress = |phase: &str, done: u64, total: u64| {
@@ -320,7 +242,7 @@ fn make_plan(
         let scan = tiled::import_tiled(
             &args.inputs,
             &opts.import,
-            tile_points,
+            sizing.tile_points,
             &dir.root().join("tiles"),
             &tile_progress,
         )?;
@@ -382,34 +304,6 @@ fn make_plan(
     Ok(plan)
 }
 
-/// Work-folder bytes per input point at the most: tiles (a record each, plus halo copies)
-/// are removed as the partitions (a record each) are written, then the subtrees' nodes.
-const WORK_BYTES_PER_POINT: u64 = 48;
-
-/// Refuses to start a build whose work files would not fit where they go.
-fn check_space(args: &BuildArgs, dir: &WorkDir) -> Result<(), JobError> {
-    let points = if tiled::can_tile(&args.inputs) {
-        tiled::header_points(&args.inputs).unwrap_or(0)
-    } else {
-        // Other formats are read whole first; their files' size bounds their points.
-        args.inputs
-            .iter()
-            .filter_map(|p| std::fs::metadata(p).ok())
-            .map(|m| m.len() / 12)
-            .sum()
-    };
-    let need = points.saturating_mul(WORK_BYTES_PER_POINT);
-    match jobs::free_bytes(dir.root()) {
-        Some(free) if free < need => Err(JobError::NoSpace {
-            path: dir.root().to_path_buf(),
-            free,
-            points,
-            need,
-        }),
-        _ => Ok(()),
-    }
-}
-
 /// The assembly and the archive, holding one subtree's nodes at a time: the codebooks come
 /// from the nodes' σ values alone, the records are encoded run by run in preorder and then
 /// put in breadth-first order.
@@ -469,7 +363,7 @@ fn assemble(
     let codec = ModelCodec {
         dp: None,
         kind: ModelKind::Statistical,
-        quant: quant_params_for(plan.offset, plan.points_bbox, &means),
+        quant: quant_params_for(plan.offset, plan.points_bbox, means.iter().copied()),
         codebooks,
         has_color,
     };

@@ -3,8 +3,10 @@
 //! a process and the binary only parses, sets up logging and adds error context.
 
 pub mod build;
+pub mod build_args;
 pub mod build_dp;
 pub mod build_jobs;
+pub mod build_sizing;
 pub mod eval;
 pub mod inspect;
 pub mod progress;

@@ -69,7 +69,6 @@ struct FileScan {
     points: u64,
     has_color: bool,
     max_channel: u16,
-    up: bool,
 }
 
 /// Imports `paths` into tiles of about `tile_points` points under `dir` (created), with the
@@ -87,7 +86,11 @@ pub fn import_tiled(
         source,
     };
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-    let claimed = header_points(paths)?;
+    let per_file: Vec<u64> = paths
+        .iter()
+        .map(|p| las::header_points(p))
+        .collect::<Result<_, _>>()?;
+    let claimed: u64 = per_file.iter().sum();
     if claimed > u64::from(u32::MAX) {
         return Err(super::text::malformed(
             first_path,
@@ -102,8 +105,7 @@ pub fn import_tiled(
     let mut sample_xy: Vec<[f64; 2]> = Vec::new();
     let sample_step = (claimed / PLACEMENT_SAMPLE).max(1);
     let mut seen = 0u64;
-    for path in paths {
-        let total = las::header_points(path)?;
+    for (path, &total) in paths.iter().zip(&per_file) {
         let shape_step = (total as usize / SHAPE_SAMPLE).max(1);
         let mut shape = Vec::new();
         let mut at = 0usize;
@@ -153,7 +155,6 @@ pub fn import_tiled(
             points: info.total,
             has_color: info.has_color,
             max_channel,
-            up,
         });
     }
     let n: u64 = files.iter().map(|f| f.points).sum();
@@ -287,7 +288,6 @@ pub fn import_tiled(
         let _ = std::fs::remove_file(&halo_path);
         progress("import: normals", t as u64 + 1, tiles as u64);
     }
-    debug_assert!(files.iter().all(|f| f.up));
     Ok(TiledScan {
         dir: dir.to_path_buf(),
         tiles,

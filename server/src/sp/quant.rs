@@ -19,18 +19,21 @@ pub fn quant_params_from(
     points_bbox: [[f32; 3]; 2],
     tree: &SpTree,
 ) -> QuantParams {
-    let means: Vec<[f32; 3]> = tree.nodes.iter().map(|n| n.mu_p.to_array()).collect();
-    quant_params_for(offset, points_bbox, &means)
+    quant_params_for(
+        offset,
+        points_bbox,
+        tree.nodes.iter().map(|n| n.mu_p.to_array()),
+    )
 }
 
 /// [`quant_params_from`] given the node means alone.
 pub fn quant_params_for(
     offset: [f64; 3],
     points_bbox: [[f32; 3]; 2],
-    means: &[[f32; 3]],
+    means: impl IntoIterator<Item = [f32; 3]>,
 ) -> QuantParams {
     let [mut bbox_min, mut bbox_max] = points_bbox;
-    for &p in means {
+    for p in means {
         grow(&mut bbox_min, &mut bbox_max, p);
     }
     for k in 0..3 {
