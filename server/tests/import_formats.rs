@@ -400,3 +400,78 @@ fn unknown_extension_and_missing_file_are_clear_errors() {
         Err(ImportError::NoInput)
     ));
 }
+
+/// A LAS header found by fuzzing (`fuzz/regressions/import/`): 251 bytes that declare
+/// records of tens of kilobytes, which the reader once sized a 17 GB batch for.
+#[test]
+fn a_las_header_larger_than_its_file_is_refused_before_reading() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fuzz/regressions/import/las-huge-allocation"
+    );
+    let input = std::fs::read(path).unwrap();
+    // The import target's first byte picks the extension; the rest is the file.
+    let message = malformed(&input[1..], ".las");
+    assert!(
+        message.contains("more than the") && message.contains("file holds"),
+        "{message}"
+    );
+}
+
+/// A LAZ file found by fuzzing whose chunk table claims billions of chunks, which `laz` once
+/// allocated a 45 GB table for.
+#[test]
+fn a_laz_chunk_table_larger_than_its_file_is_refused() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fuzz/regressions/import/laz-chunk-count"
+    );
+    let input = std::fs::read(path).unwrap();
+    let message = malformed(&input[1..], ".laz");
+    assert!(message.contains("chunk table claims"), "{message}");
+}
+
+/// A LAS file found by fuzzing whose scale makes coordinates of ~1e300: finite in f64, they
+/// once became infinite model coordinates.
+#[test]
+fn coordinates_beyond_f32_are_refused() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fuzz/regressions/import/las-coordinates-beyond-f32"
+    );
+    let input = std::fs::read(path).unwrap();
+    let message = malformed(&input[1..], ".las");
+    assert!(message.contains("more than model coordinates"), "{message}");
+    // The same in a text format.
+    let message = malformed(b"0 0 0\n1e300 0 0\n", ".xyz");
+    assert!(message.contains("more than model coordinates"), "{message}");
+}
+
+/// A LAZ file found by fuzzing whose LASzip record lists no items: the `laz` crate panicked
+/// on it.
+#[test]
+fn a_laszip_record_without_items_is_refused() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fuzz/regressions/import/laz-no-items"
+    );
+    let input = std::fs::read(path).unwrap();
+    let message = malformed(&input[1..], ".laz");
+    assert!(message.contains("lists no compressed items"), "{message}");
+}
+
+/// A LAZ file found by fuzzing whose corrupt chunk made the `laz` decoder index past a
+/// table: the panic is contained and reported as the file's error.
+#[test]
+fn a_laz_decoder_panic_is_the_files_error() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fuzz/regressions/import/laz-corrupt-chunk"
+    );
+    let input = std::fs::read(path).unwrap();
+    let message = malformed(&input[1..], ".laz");
+    assert!(
+        message.contains("LAZ decoder failed on corrupt data"),
+        "{message}"
+    );
+}

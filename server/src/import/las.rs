@@ -17,6 +17,9 @@ use super::text::malformed;
 /// Points decoded per batch: large enough to amortise the call, small enough that the raw
 /// record buffer (34 bytes a point for format 3) stays a few tens of MB.
 const BATCH_POINTS: u64 = 1 << 20;
+/// Most bytes of point records one batch decodes into: a header may declare records of up to
+/// 64 KiB each, and a batch of those must not allocate gigabytes.
+const BATCH_BYTES: u64 = 64 << 20;
 
 /// Airborne LIDAR is much wider than it is tall. Such clouds, and every georeferenced one (a
 /// CRS record means z is up and the scan is of the ground, from above), have their estimated
@@ -45,12 +48,34 @@ fn open(path: &Path) -> Result<Reader, ImportError> {
     let file_bytes = std::fs::metadata(path)
         .map(|m| m.len() as usize)
         .unwrap_or(usize::MAX);
-    Reader::from_path(path).map_err(|e| {
-        malformed(
-            path,
-            format!("cannot open a {file_bytes}-byte file (header, VLRs or LAZ chunk table): {e}"),
-        )
-    })
+    super::laz_check::check(path, file_bytes as u64)?;
+    let what = format!("cannot open a {file_bytes}-byte file (header, VLRs or LAZ chunk table)");
+    contained(path, &what, || Reader::from_path(path))
+}
+
+/// Runs a call into `las`/`laz` with a panic contained: the LAZ decoder indexes its tables
+/// by values read from the file and panics on some corrupt chunks (found by fuzzing), and
+/// such a panic is this file's error, not the process's. `what` names the step.
+fn contained<T>(
+    path: &Path,
+    what: &str,
+    f: impl FnOnce() -> Result<T, las::Error>,
+) -> Result<T, ImportError> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(Ok(value)) => Ok(value),
+        Ok(Err(e)) => Err(malformed(path, format!("{what}: {e}"))),
+        Err(panic) => {
+            let detail = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("no message");
+            Err(malformed(
+                path,
+                format!("{what}: the LAZ decoder failed on corrupt data ({detail})"),
+            ))
+        }
+    }
 }
 
 /// Reads a LAS, LAZ or COPC file in batches: `each` gets every batch's positions (f64, scale
@@ -59,7 +84,6 @@ pub(crate) fn read_batches(
     path: &Path,
     mut each: impl FnMut(&[[f64; 3]], &[[u16; 3]]) -> Result<(), ImportError>,
 ) -> Result<LasInfo, ImportError> {
-    let las_error = |what: &str, e: las::Error| malformed(path, format!("{what}: {e}"));
     let mut reader = open(path)?;
     let header = reader.header().clone();
     let total = header.number_of_points();
@@ -74,14 +98,28 @@ pub(crate) fn read_batches(
             format!("header claims {total} points (more than 2^32 - 1)"),
         ));
     }
+    let record_bytes = u64::from(header.point_format().len()).max(1);
+    let file_bytes = std::fs::metadata(path).map_or(u64::MAX, |m| m.len());
+    if !header.point_format().is_compressed && total.saturating_mul(record_bytes) > file_bytes {
+        return Err(malformed(
+            path,
+            format!(
+                "header claims {total} points of {record_bytes} bytes, more than the \
+                 {file_bytes}-byte file holds"
+            ),
+        ));
+    }
+    let batch_points = BATCH_POINTS.min(BATCH_BYTES / record_bytes).max(1);
     let mut batch = PointDataBuilder::new().for_header(&header).build();
     let mut positions: Vec<[f64; 3]> = Vec::new();
     let mut colors: Vec<[u16; 3]> = Vec::new();
     let mut read_so_far = 0u64;
     while read_so_far < total {
-        let got = reader
-            .fill_points(BATCH_POINTS.min(total - read_so_far), &mut batch)
-            .map_err(|e| las_error(&format!("reading points {read_so_far}.. of {total}"), e))?;
+        let got = contained(
+            path,
+            &format!("reading points {read_so_far}.. of {total}"),
+            || reader.fill_points(batch_points.min(total - read_so_far), &mut batch),
+        )?;
         if got == 0 {
             return Err(malformed(
                 path,

@@ -12,6 +12,7 @@
 
 mod conf;
 mod las;
+mod laz_check;
 mod obj;
 mod off;
 mod pcd;

@@ -132,7 +132,27 @@ pub(crate) fn merge(
             format!("{total} points is more than 2^32 - 1"),
         ));
     }
-    let offset = bbox_centre(&raws);
+    let (lo, hi) = bbox(&raws);
+    // Half the extent is the largest local coordinate; past f32's range it would become
+    // infinite (0.5 * hi - 0.5 * lo cannot overflow where hi - lo would).
+    if let Some(axis) = (0..3).find(|&a| !(0.5 * hi[a] - 0.5 * lo[a] < f64::from(f32::MAX))) {
+        return Err(malformed(
+            first_path,
+            format!(
+                "the points span {:e} to {:e} along axis {axis}, more than model coordinates \
+                 (f32) can hold",
+                lo[axis], hi[axis]
+            ),
+        ));
+    }
+    let offset: [f64; 3] = [0, 1, 2].map(|a| {
+        let centre = 0.5 * (lo[a] + hi[a]);
+        if centre.is_finite() {
+            centre
+        } else {
+            0.5 * lo[a] + 0.5 * hi[a]
+        }
+    });
     let any_normals = raws.iter().any(|r| r.normals.is_some());
     let any_colors = raws.iter().any(|r| r.colors.is_some());
     let any_faces = raws.iter().any(|r| !r.faces.is_empty());
@@ -197,7 +217,7 @@ pub(crate) fn merge(
 }
 
 /// Centre of the f64 bounding box of all points of all inputs.
-fn bbox_centre(raws: &[RawCloud]) -> [f64; 3] {
+fn bbox(raws: &[RawCloud]) -> ([f64; 3], [f64; 3]) {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for p in raws.iter().flat_map(|r| &r.positions) {
@@ -206,7 +226,7 @@ fn bbox_centre(raws: &[RawCloud]) -> [f64; 3] {
             hi[axis] = hi[axis].max(p[axis]);
         }
     }
-    [0, 1, 2].map(|axis| 0.5 * (lo[axis] + hi[axis]))
+    (lo, hi)
 }
 
 /// Normalises a file normal; a zero, tiny or non-finite one becomes zero ("to be computed").
