@@ -3,6 +3,7 @@
 //! that compare them with our statistical points byte for byte; and `load`, many streaming
 //! sessions against a local server with the server's CPU and its own latency histogram.
 
+pub mod attack;
 pub mod copc;
 pub mod curve;
 pub mod fidelity;

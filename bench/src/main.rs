@@ -43,6 +43,9 @@ enum Command {
     /// peer encoder.
     ExportPoints(ExportArgs),
     Load(cas_bench::load::LoadArgs),
+    /// The hostile-input campaign against a local server while a legitimate client orbits:
+    /// inputs tried, how many the server handled as it must, the client's latency per case.
+    Attack(cas_bench::attack::AttackArgs),
     /// Statistical-point shadows against the mesh ray cast with exact shadow rays, per pixel.
     Shadows(cas_bench::shadow::ShadowArgs),
     /// A large input for the out-of-core build: a real scan written many times side by side.
@@ -60,6 +63,21 @@ fn main() -> anyhow::Result<()> {
                 .enable_all()
                 .build()?;
             runtime.block_on(cas_bench::load::run(args))
+        }
+        Command::Attack(args) => {
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()?;
+            let report = runtime.block_on(cas_bench::attack::run(&args))?;
+            print!("{}", cas_bench::attack::markdown(&report));
+            if report.crashes > 0 || report.legit_failures > 0 {
+                anyhow::bail!(
+                    "{} crashes, {} failed legitimate updates",
+                    report.crashes,
+                    report.legit_failures
+                );
+            }
+            Ok(())
         }
         Command::Sweep(args) => {
             let rows = run_sweep(&args)?;

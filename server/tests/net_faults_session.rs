@@ -312,3 +312,49 @@ async fn several_models_are_served_side_by_side_and_duplicates_are_refused() {
         Err(LoadError::NoModels)
     ));
 }
+
+/// Names past `MAX_NAME_BYTES` (found by the attack suite: a 1 MiB client name was taken and
+/// logged): a Hello is refused and closed, an OpenModel refused without echoing the name.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn oversize_client_and_model_names_are_refused() {
+    use cas_protocol::msg::MAX_NAME_BYTES;
+    let server = TestServer::start(test_limits()).await;
+    let healthy = HealthyPair::start(&server).await;
+    for kind in BOTH {
+        let mut client = Client::connect(&server, kind).await;
+        client
+            .send(&ClientMsg::hello("n".repeat(MAX_NAME_BYTES + 1)))
+            .await;
+        client.expect_error(ErrorCode::Malformed).await;
+        client.expect_closed().await;
+
+        let mut client = Client::connect(&server, kind).await;
+        client.hello().await;
+        client
+            .send(&ClientMsg::OpenModel {
+                name: "m".repeat(64 << 10),
+            })
+            .await;
+        match client.recv().await {
+            Some(ServerMsg::Error { code, message }) => {
+                assert_eq!(code, ErrorCode::UnknownModel);
+                assert!(
+                    message.len() < 100,
+                    "the name was echoed: {} bytes",
+                    message.len()
+                );
+            }
+            other => panic!("expected UnknownModel, got {other:?}"),
+        }
+        // The session goes on: a model of a real name still opens.
+        client
+            .send(&ClientMsg::OpenModel { name: MODEL.into() })
+            .await;
+        assert!(
+            matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))),
+            "the session did not go on"
+        );
+    }
+    healthy.finish().await;
+    server.shutdown().await;
+}

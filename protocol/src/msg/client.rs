@@ -9,6 +9,8 @@ use crate::node_id::NodeId;
 
 /// Largest viewport side accepted, in pixels.
 pub const MAX_VIEWPORT_PX: u32 = 16_384;
+/// Longest client or model name a server takes (names are logged and echoed in errors).
+pub const MAX_NAME_BYTES: usize = 256;
 
 /// Everything a client can say to the server.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

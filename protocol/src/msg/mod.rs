@@ -12,7 +12,7 @@ mod light;
 pub mod packed;
 mod server;
 
-pub use client::{Camera, ClientMsg, MAX_VIEWPORT_PX, View, ViewError, ViewMode};
+pub use client::{Camera, ClientMsg, MAX_NAME_BYTES, MAX_VIEWPORT_PX, View, ViewError, ViewMode};
 pub use codec::{
     DecodeError, EncodeError, decode_client, decode_server, encode_client, encode_server,
     encode_update_packed,

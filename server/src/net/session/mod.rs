@@ -7,7 +7,7 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 use cas_protocol::msg::{
-    ClientMsg, ErrorCode, PROTOCOL_VERSION, ServerMsg, Update, View, encode_server,
+    ClientMsg, ErrorCode, MAX_NAME_BYTES, PROTOCOL_VERSION, ServerMsg, Update, View, encode_server,
 };
 use tokio::sync::{OwnedSemaphorePermit, watch};
 use tokio::time::{Instant, sleep_until, timeout_at};
@@ -314,6 +314,14 @@ impl<T: Transport> Session<T> {
                         format!("server speaks version {PROTOCOL_VERSION}, client {version}");
                     return self.fail(ErrorCode::BadVersion, text, true).await;
                 }
+                if client_name.len() > MAX_NAME_BYTES {
+                    // Refused before it reaches a log line.
+                    let text = format!(
+                        "a client name of {} bytes (at most {MAX_NAME_BYTES})",
+                        client_name.len()
+                    );
+                    return self.fail(ErrorCode::Malformed, text, true).await;
+                }
                 if let Some(key) = &self.state.tokens {
                     match key.verify(token.as_deref(), std::time::SystemTime::now()) {
                         Ok(grant) => self.grant = Some(grant),
@@ -395,6 +403,14 @@ impl<T: Transport> Session<T> {
             return Err(self
                 .fail(ErrorCode::Unauthorized, e.to_string(), false)
                 .await);
+        }
+        if name.len() > MAX_NAME_BYTES {
+            // Not echoed: the answer must not be as large as the request.
+            let text = format!(
+                "a model name of {} bytes (at most {MAX_NAME_BYTES})",
+                name.len()
+            );
+            return Err(self.fail(ErrorCode::UnknownModel, text, false).await);
         }
         match self.state.model(name) {
             Some(entry) => Ok(entry),
