@@ -1,7 +1,9 @@
 //! `cas-server serve --tls-cert --tls-key` as a process: it announces `tls://`, reloads its
 //! certificate on SIGHUP and keeps the old one when the new files are broken, and refuses
 //! half a pair or an unreadable file with a clear error. `cas-server token` mints tokens the
-//! server's key verifies, and refuses a short key.
+//! server's key verifies, and refuses a short key. A corrupt or truncated archive is refused
+//! at start-up by name; one replaced or truncated under a running server changes nothing it
+//! serves (archives are read whole when they load).
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
@@ -202,4 +204,86 @@ fn token_mints_what_the_key_verifies_and_refuses_short_keys() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+}
+
+/// One session over raw TCP: Hello, OpenModel, and the first Update's cut length.
+fn open_session(addr: &str) -> u32 {
+    use cas_protocol::msg::{ClientMsg, ServerMsg, decode_server, encode_client};
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let mut out = cas_protocol::stream_header::header().to_vec();
+    for msg in [
+        ClientMsg::hello("fault test"),
+        ClientMsg::OpenModel {
+            name: "sphere".into(),
+        },
+    ] {
+        cas_protocol::frame::write_frame(&encode_client(&msg).unwrap(), &mut out).unwrap();
+    }
+    stream.write_all(&out).unwrap();
+    let mut data = Vec::new();
+    let mut buf = [0u8; 8192];
+    loop {
+        let n = stream.read(&mut buf).unwrap();
+        assert!(n > 0, "the server closed before the first Update");
+        data.extend_from_slice(&buf[..n]);
+        let mut rest = &data[cas_protocol::stream_header::HEADER_BYTES.min(data.len())..];
+        while let Ok((payload, used)) = cas_protocol::frame::parse(rest) {
+            if let ServerMsg::Update(update) = decode_server(payload).unwrap() {
+                return update.cut_len;
+            }
+            rest = &rest[used..];
+        }
+    }
+}
+
+#[test]
+fn corrupt_archives_are_refused_at_start_and_ignored_once_loaded() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = archive(dir.path());
+    let bytes = std::fs::read(&good).unwrap();
+    // At start-up: a flipped byte in the records and a truncated file, each named.
+    let flipped = dir.path().join("flipped.cas");
+    let mut corrupt = bytes.clone();
+    let middle = corrupt.len() / 2;
+    corrupt[middle] ^= 0x40;
+    std::fs::write(&flipped, &corrupt).unwrap();
+    let truncated = dir.path().join("truncated.cas");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
+    for bad in [&flipped, &truncated] {
+        let out = bin()
+            .arg("serve")
+            .arg(bad)
+            .args(["--no-http", "--tcp", "127.0.0.1:0"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{} was served", bad.display());
+        assert!(
+            stderr.contains(bad.file_name().unwrap().to_str().unwrap()),
+            "the error does not name the file: {stderr}"
+        );
+    }
+    // Under a running server: the file truncated, then replaced by garbage.
+    let mut child = bin()
+        .arg("serve")
+        .arg(&good)
+        .args(["--no-http", "--tcp", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = lines(child.stdout.take().unwrap());
+    let server = Server(child);
+    let line = wait_for(&stdout, "TCP clients:");
+    let addr = line.rsplit("tcp://").next().unwrap().trim().to_owned();
+    let before = open_session(&addr);
+    std::fs::write(&good, &bytes[..64]).unwrap();
+    assert_eq!(open_session(&addr), before);
+    std::fs::write(&good, vec![0xa5u8; bytes.len()]).unwrap();
+    assert_eq!(open_session(&addr), before);
+    assert!(server.0.id() > 0);
 }
