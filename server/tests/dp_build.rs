@@ -366,3 +366,33 @@ fn dp_set_round_trips_and_refuses_bad_bytes() {
     count[12] ^= 0x10;
     assert!(decode_dp_set(&count).is_err());
 }
+
+/// The teacup's rim: coarse nodes fitted over leaves almost on a line once got curvatures
+/// past f32's range (±inf), and the build stopped at encoding. Every node is finite now, and
+/// no inner node bends more than the most curved leaf.
+#[test]
+fn the_teacup_builds_with_finite_bounded_curvatures() {
+    let Some(dir) = data_dir() else { return };
+    let text = std::fs::read_to_string(dir.join("patches/teacup.bpt")).unwrap();
+    let set = parse_bpt(&text).unwrap();
+    let built = build_dp_set(DpInput::Patches(&set), &DpParams::default()).unwrap();
+    let nodes = &built.tree.nodes;
+    let most_curved_leaf = nodes
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| built.tree.first_child[*i] == 0)
+        .map(|(_, n)| n.lambda_u.abs().max(n.lambda_v.abs()))
+        .fold(0.0f32, f32::max);
+    for (i, n) in nodes.iter().enumerate() {
+        assert!(
+            n.position.is_finite() && n.lambda_u.is_finite() && n.lambda_v.is_finite(),
+            "node {i}: {n:?}"
+        );
+        assert!(
+            n.lambda_u.abs() <= most_curved_leaf * 1.0001,
+            "node {i}: {n:?}"
+        );
+    }
+    let bytes = encode_dp_set(&built).unwrap();
+    decode_dp_set(&bytes).unwrap();
+}

@@ -187,6 +187,13 @@ fn coarse_dp<'a>(leaves: impl Iterator<Item = &'a DpNode> + Clone, flat_curvatur
     };
     let principal = principal_from_tensor(e1, e2, normal, tensor, flat_curvature);
     let (dir_u, dir_v) = (principal.dir_u, principal.dir_v);
+    // A near-singular fit (leaves almost on a line, as along the teacup's rim) can give
+    // curvatures past f32's range; a coarse surface bends no more than its most curved leaf.
+    let most_curved = leaves
+        .clone()
+        .map(|l| f64::from(l.lambda_u.abs().max(l.lambda_v.abs())))
+        .fold(0.0f64, f64::max);
+    let bounded = |lambda: f64| lambda.clamp(-most_curved, most_curved);
     let mut half = [0.0f64; 2];
     for leaf in leaves {
         for corner in leaf.corners() {
@@ -199,8 +206,8 @@ fn coarse_dp<'a>(leaves: impl Iterator<Item = &'a DpNode> + Clone, flat_curvatur
         position: origin.as_vec3(),
         dir_u: dir_u.as_vec3(),
         dir_v: dir_v.as_vec3(),
-        lambda_u: principal.lambda_u as f32,
-        lambda_v: principal.lambda_v as f32,
+        lambda_u: bounded(principal.lambda_u) as f32,
+        lambda_v: bounded(principal.lambda_v) as f32,
         half_extent: half.map(|h| h as f32),
     }
 }
