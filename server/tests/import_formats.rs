@@ -401,17 +401,22 @@ fn unknown_extension_and_missing_file_are_clear_errors() {
     ));
 }
 
+/// What the importer says of an input the fuzzer found (`fuzz/regressions/import/NAME`; the
+/// import target's first byte picks the extension, the rest is the file).
+fn fuzz_finding(name: &str, suffix: &str) -> String {
+    let path = format!(
+        "{}/../fuzz/regressions/import/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let input = std::fs::read(path).unwrap();
+    malformed(&input[1..], suffix)
+}
+
 /// A LAS header found by fuzzing (`fuzz/regressions/import/`): 251 bytes that declare
 /// records of tens of kilobytes, which the reader once sized a 17 GB batch for.
 #[test]
 fn a_las_header_larger_than_its_file_is_refused_before_reading() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../fuzz/regressions/import/las-huge-allocation"
-    );
-    let input = std::fs::read(path).unwrap();
-    // The import target's first byte picks the extension; the rest is the file.
-    let message = malformed(&input[1..], ".las");
+    let message = fuzz_finding("las-huge-allocation", ".las");
     assert!(
         message.contains("more than the") && message.contains("file holds"),
         "{message}"
@@ -422,12 +427,7 @@ fn a_las_header_larger_than_its_file_is_refused_before_reading() {
 /// allocated a 45 GB table for.
 #[test]
 fn a_laz_chunk_table_larger_than_its_file_is_refused() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../fuzz/regressions/import/laz-chunk-count"
-    );
-    let input = std::fs::read(path).unwrap();
-    let message = malformed(&input[1..], ".laz");
+    let message = fuzz_finding("laz-chunk-count", ".laz");
     assert!(message.contains("chunk table claims"), "{message}");
 }
 
@@ -435,12 +435,7 @@ fn a_laz_chunk_table_larger_than_its_file_is_refused() {
 /// once became infinite model coordinates.
 #[test]
 fn coordinates_beyond_f32_are_refused() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../fuzz/regressions/import/las-coordinates-beyond-f32"
-    );
-    let input = std::fs::read(path).unwrap();
-    let message = malformed(&input[1..], ".las");
+    let message = fuzz_finding("las-coordinates-beyond-f32", ".las");
     assert!(message.contains("more than model coordinates"), "{message}");
     // The same in a text format.
     let message = malformed(b"0 0 0\n1e300 0 0\n", ".xyz");
@@ -451,12 +446,7 @@ fn coordinates_beyond_f32_are_refused() {
 /// on it.
 #[test]
 fn a_laszip_record_without_items_is_refused() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../fuzz/regressions/import/laz-no-items"
-    );
-    let input = std::fs::read(path).unwrap();
-    let message = malformed(&input[1..], ".laz");
+    let message = fuzz_finding("laz-no-items", ".laz");
     assert!(message.contains("lists no compressed items"), "{message}");
 }
 
@@ -464,12 +454,7 @@ fn a_laszip_record_without_items_is_refused() {
 /// table: the panic is contained and reported as the file's error.
 #[test]
 fn a_laz_decoder_panic_is_the_files_error() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../fuzz/regressions/import/laz-corrupt-chunk"
-    );
-    let input = std::fs::read(path).unwrap();
-    let message = malformed(&input[1..], ".laz");
+    let message = fuzz_finding("laz-corrupt-chunk", ".laz");
     assert!(
         message.contains("LAZ decoder failed on corrupt data"),
         "{message}"
