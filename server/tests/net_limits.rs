@@ -174,6 +174,34 @@ async fn session_memory_cap_closes_the_session() {
     server.shutdown().await;
 }
 
+/// The cap counts the encoded Update a session holds until its peer reads it, not only the
+/// mirror: a cap between the mirror and mirror + first Update closes the session before the
+/// Update is sent.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn session_memory_cap_counts_the_update_it_holds() {
+    let entry = net_common::model_entry();
+    let (mirror, first) = cas_server::cut::CutMirror::new(std::sync::Arc::clone(&entry.served));
+    let layout = cas_protocol::msg::RecordLayout::of(entry.served.codec());
+    let update_bytes = cas_protocol::msg::encode_update_packed(first, layout)
+        .expect("the first Update encodes")
+        .len();
+    assert!(update_bytes > 2, "{update_bytes}");
+    let limits = cas_server::net::Limits {
+        session_memory_bytes: mirror.memory_bytes() + update_bytes / 2,
+        ..test_limits()
+    };
+    let server = TestServer::start(limits).await;
+    let mut client = Client::tcp(server.tcp).await;
+    client.hello().await;
+    client
+        .send(&ClientMsg::OpenModel { name: MODEL.into() })
+        .await;
+    assert!(matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))));
+    client.expect_error(ErrorCode::MemoryLimit).await;
+    client.expect_closed().await;
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn idle_sessions_are_closed_with_bye() {
     let limits = cas_server::net::Limits {

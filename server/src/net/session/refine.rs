@@ -22,7 +22,7 @@ impl<T: Transport> Session<T> {
             let result = open.mirror.apply_view(view);
             self.open = Some(open);
             return match result {
-                Ok(update) => self.refined(update, started).await,
+                Ok(update) => self.send_update(update, started).await,
                 Err(e) => self.refine_failed(e).await,
             };
         }
@@ -55,7 +55,7 @@ impl<T: Transport> Session<T> {
         self.open = Some(open);
         match result {
             Ok((Ok(payload), memory)) => {
-                if let Flow::Close = self.check_memory(memory).await {
+                if let Flow::Close = self.check_memory(memory + payload.len()).await {
                     return Flow::Close;
                 }
                 self.send_encoded_update(payload, started).await
@@ -63,14 +63,6 @@ impl<T: Transport> Session<T> {
             Ok((Err(e), _)) => self.fail(ErrorCode::Internal, e.to_string(), true).await,
             Err(e) => self.refine_failed(e).await,
         }
-    }
-
-    async fn refined(&mut self, update: Update, started: Instant) -> Flow {
-        let used = self.open.as_ref().map_or(0, |o| o.mirror.memory_bytes());
-        if let Flow::Close = self.check_memory(used).await {
-            return Flow::Close;
-        }
-        self.send_update(update, started).await
     }
 
     async fn refine_failed(&mut self, e: CutError) -> Flow {
@@ -91,8 +83,15 @@ impl<T: Transport> Session<T> {
             ops = update.ops.len(),
             "update"
         );
+        let mirror_bytes = open.mirror.memory_bytes();
         match encode_for_wire(open, update, self.packed_updates) {
-            Ok(payload) => self.send_encoded_update(payload, started).await,
+            Ok(payload) => {
+                // The session holds the mirror and this encoded Update until the peer reads it.
+                if let Flow::Close = self.check_memory(mirror_bytes + payload.len()).await {
+                    return Flow::Close;
+                }
+                self.send_encoded_update(payload, started).await
+            }
             Err(e) => self.fail(ErrorCode::Internal, e.to_string(), true).await,
         }
     }
