@@ -408,7 +408,7 @@ fn fuzz_finding(name: &str, suffix: &str) -> String {
         "{}/../fuzz/regressions/import/{name}",
         env!("CARGO_MANIFEST_DIR")
     );
-    let input = std::fs::read(path).unwrap();
+    let input = std::fs::read(&path).expect("a fuzz finding");
     malformed(&input[1..], suffix)
 }
 
