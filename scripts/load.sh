@@ -11,7 +11,8 @@
 # Usage: scripts/load.sh [OUT_DIR]                       (default OUT_DIR: out/bandwidth, shared
 #                                                        with scripts/bandwidth.sh for the archive)
 # Env:   DATA, CLIENTS (200), DURATION (seconds, 20), FPS (10), SIZE (1024x1024), PATH_SPEC
-#        (orbit:2.5,120,axis=z), PORT (17980; PORT+1 serves /metrics), MODEL (lion-takanawa; autzen-full if built),
+#        (orbit:2.5,120,axis=z), PORT (17980; PORT+1 serves /metrics and /ws), MODEL
+#        (lion-takanawa, autzen-full or bunny), TRANSPORT (tcp, or ws for WebSocket sessions),
 #        NO_BUILD=1 to skip `cargo build --release`, SERVER_CPUS / TOOL_CPUS (taskset CPU lists,
 #        e.g. 0 and 1) to keep the server and the probe sessions off each other's cores.
 set -euo pipefail
@@ -33,6 +34,7 @@ if [ ! -f "$archive" ]; then
   case "$model" in
     lion-takanawa) input="$data/lidar/lion-takanawa.copc.laz" ;;
     autzen-full) input="$data/lidar/autzen-full.laz" ;;
+    bunny) input="$data/meshes/bunny.obj" ;;
     *) echo "unknown model $model" >&2; exit 1 ;;
   esac
   "$server" -q build "$input" -o "$archive" --no-point-map
@@ -58,7 +60,12 @@ for _ in $(seq 100); do
   sleep 0.1
 done
 
-"${tool_pin[@]}" "$tool" load --server "tcp://127.0.0.1:$port" --model "$model" \
+case "${TRANSPORT:-tcp}" in
+  tcp) url="tcp://127.0.0.1:$port" ;;
+  ws) url="ws://127.0.0.1:$http_port/ws" ;;
+  *) echo "TRANSPORT must be tcp or ws" >&2; exit 1 ;;
+esac
+"${tool_pin[@]}" "$tool" load --server "$url" --model "$model" \
   --path "${PATH_SPEC:-orbit:2.5,120,axis=z}" --size "${SIZE:-1024x1024}" \
   --clients "${CLIENTS:-200}" --seconds "${DURATION:-20}" --fps "${FPS:-10}" \
   --server-pid "$server_pid" --metrics "http://127.0.0.1:$http_port/metrics" \

@@ -277,3 +277,68 @@ fn the_build_jobs_run_the_three_steps_on_one_work_volume() {
         "one shared work volume: {work_claims:?}"
     );
 }
+
+/// `docker compose --profile replicas`: two replicas of the same image and models behind the
+/// balancer, which mounts `deploy/haproxy.cfg`; the configuration names both replicas in each
+/// backend and is valid to HAProxy itself when it is installed (CI installs it). The failover
+/// test runs the same file with real replicas.
+#[test]
+fn the_compose_replicas_sit_behind_the_shipped_balancer() {
+    let deploy = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy");
+    let compose = std::fs::read_to_string(deploy.join("compose.yaml")).unwrap();
+    let doc = &YamlLoader::load_from_str(&compose).unwrap()[0];
+    let services = &doc["services"];
+    let single = &services["cas-server"];
+    for name in ["cas-a", "cas-b"] {
+        let replica = &services[name];
+        assert_eq!(
+            replica["build"], single["build"],
+            "{name} builds another image"
+        );
+        assert_eq!(
+            replica["volumes"], single["volumes"],
+            "{name} serves other models"
+        );
+        assert_eq!(str_of(&replica["profiles"][0]), "replicas");
+    }
+    let balancer = &services["balancer"];
+    assert_eq!(str_of(&balancer["profiles"][0]), "replicas");
+    let mounts: Vec<&str> = balancer["volumes"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(str_of)
+        .collect();
+    assert!(
+        mounts.iter().any(|m| m.starts_with("./haproxy.cfg:")),
+        "{mounts:?}"
+    );
+    let cfg = std::fs::read_to_string(deploy.join("haproxy.cfg")).unwrap();
+    for backend in ["\nbackend replicas_tcp", "\nbackend replicas_http"] {
+        let body = cfg.split(backend).nth(1).unwrap();
+        let body = body.split("\nfrontend").next().unwrap();
+        for name in ["cas-a", "cas-b"] {
+            assert!(
+                body.contains(&format!("server {name} {name}:")),
+                "{} lacks {name}",
+                backend.trim()
+            );
+        }
+        assert!(body.contains("option httpchk GET /healthz"), "{backend}");
+    }
+    match std::process::Command::new("haproxy")
+        .args(["-c", "-f"])
+        .arg(deploy.join("haproxy.cfg"))
+        .output()
+    {
+        Ok(out) => assert!(
+            out.status.success(),
+            "haproxy -c: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ),
+        Err(_) => assert!(
+            !std::env::var("CAS_WINDOW_REQUIRED").is_ok_and(|v| v == "1"),
+            "haproxy is not installed (CAS_WINDOW_REQUIRED=1)"
+        ),
+    }
+}

@@ -97,18 +97,57 @@ fn free_port() -> u16 {
     l.local_addr().expect("addr").port()
 }
 
+/// The shipped `deploy/haproxy.cfg` with this test's addresses: its frontends bound to
+/// loopback ports, each backend's servers replaced by the replicas, and health checks every
+/// 200 ms so a killed replica is out within the test's frames. Every line it rewrites must be
+/// in the file, so the shipped configuration cannot drift from the one tested.
 fn haproxy(dir: &Path, port: u16, replicas: &[Replica]) -> Proc {
-    let mut config = format!(
-        "global\n  maxconn 256\n\
-         defaults\n  mode tcp\n  timeout connect 1s\n  timeout client 60s\n  \
-         timeout server 60s\n  retries 3\n  option redispatch\n\
-         frontend cas\n  bind 127.0.0.1:{port}\n  default_backend replicas\n\
-         backend replicas\n  balance roundrobin\n  option httpchk GET /healthz\n  \
-         default-server inter 200ms fall 1 rise 1\n"
-    );
-    for (i, r) in replicas.iter().enumerate() {
-        config += &format!("  server r{i} {} check port {}\n", r.tcp, r.http.port());
+    let shipped = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/haproxy.cfg"),
+    )
+    .expect("deploy/haproxy.cfg");
+    let http_port = free_port();
+    let mut config = String::new();
+    let mut backend = "";
+    let mut servers_written = false;
+    let mut rewritten = [false; 4];
+    for line in shipped.lines() {
+        let trimmed = line.trim();
+        if let Some(name) = trimmed.strip_prefix("backend ") {
+            backend = if name.ends_with("_tcp") {
+                "tcp"
+            } else {
+                "http"
+            };
+            servers_written = false;
+        }
+        if trimmed == "bind :7878" {
+            config += &format!("  bind 127.0.0.1:{port}\n");
+            rewritten[0] = true;
+        } else if trimmed == "bind :8080" {
+            config += &format!("  bind 127.0.0.1:{http_port}\n");
+            rewritten[1] = true;
+        } else if trimmed.starts_with("default-server ") {
+            config += &trimmed.replace("inter 2s fall 2 rise 2", "inter 200ms fall 1 rise 1");
+            config += "\n";
+            rewritten[2] = trimmed.contains("inter 2s fall 2 rise 2");
+        } else if trimmed.starts_with("server cas-") {
+            rewritten[3] = true;
+            if !servers_written {
+                for (i, r) in replicas.iter().enumerate() {
+                    config += &match backend {
+                        "tcp" => format!("  server r{i} {} check port {}\n", r.tcp, r.http.port()),
+                        _ => format!("  server r{i} {} check\n", r.http),
+                    };
+                }
+                servers_written = true;
+            }
+        } else {
+            config += line;
+            config += "\n";
+        }
     }
+    assert_eq!(rewritten, [true; 4], "deploy/haproxy.cfg changed shape");
     let path = dir.join("haproxy.cfg");
     std::fs::write(&path, config).expect("write config");
     let child = Command::new("haproxy")
