@@ -460,3 +460,11 @@ fn a_laz_decoder_panic_is_the_files_error() {
         "{message}"
     );
 }
+
+/// A LAZ file found by fuzzing with an extended VLR claiming ~6e17 bytes, which `las` once
+/// sized a buffer for.
+#[test]
+fn an_extended_vlr_larger_than_its_file_is_refused() {
+    let message = fuzz_finding("evlr-huge-length", ".laz");
+    assert!(message.contains("extended VLR"), "{message}");
+}

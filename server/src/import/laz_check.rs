@@ -1,7 +1,8 @@
-//! What the `laz` crate trusts in a LAZ file, checked before it sees the file: it panics on a
-//! LASzip record that lists no items, and sizes its chunk table from a count in the file
-//! before reading an entry (a forged count asks for gigabytes). Both were found by fuzzing.
-//! Anything this look does not understand is left for the reader to report.
+//! What the `las` and `laz` crates trust in a file, checked before they see it (each found by
+//! fuzzing): `las` sizes an extended VLR's buffer from its 64-bit length before reading it,
+//! `laz` panics on a LASzip record that lists no items and sizes its chunk table from a count
+//! in the file before reading an entry. Anything this look does not understand is left for
+//! the reader to report.
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -25,12 +26,68 @@ pub(super) fn check(path: &Path, file_bytes: u64) -> Result<(), ImportError> {
     let Ok(header) = las::raw::Header::read_from(&mut read) else {
         return Ok(());
     };
+    check_evlrs(path, &mut read, &header, file_bytes)?;
     // A LAZ writer sets the top bits of the point format.
     if header.point_data_record_format & 0xc0 == 0 {
         return Ok(());
     }
-    check_items(path, &mut read, &header)?;
+    check_items(path, &mut read, &header, file_bytes)?;
     check_chunk_count(path, &mut read, &header, file_bytes)
+}
+
+/// The file's error, worded as the reader's own refusals are.
+fn refuse(path: &Path, file_bytes: u64, detail: String) -> ImportError {
+    malformed(
+        path,
+        format!("cannot open a {file_bytes}-byte file: {detail}"),
+    )
+}
+
+/// Bytes of an extended VLR's header; its payload length is the u64 at byte 20.
+const EVLR_HEADER_BYTES: u64 = 60;
+const EVLR_LENGTH_AT: usize = 20;
+
+/// Every extended VLR (LAS 1.4) must fit in the file.
+fn check_evlrs(
+    path: &Path,
+    read: &mut BufReader<File>,
+    header: &las::raw::Header,
+    file_bytes: u64,
+) -> Result<(), ImportError> {
+    let Some(evlr) = &header.evlr else {
+        return Ok(());
+    };
+    let mut at = evlr.start_of_first_evlr;
+    for index in 0..evlr.number_of_evlrs {
+        let mut head = [0u8; EVLR_HEADER_BYTES as usize];
+        if read.seek(SeekFrom::Start(at)).is_err() || read.read_exact(&mut head).is_err() {
+            return Err(refuse(
+                path,
+                file_bytes,
+                format!(
+                    "extended VLR {index} of {} would start at byte {at}, past the end of the \
+                     {file_bytes}-byte file",
+                    evlr.number_of_evlrs
+                ),
+            ));
+        }
+        let mut length = [0u8; 8];
+        length.copy_from_slice(&head[EVLR_LENGTH_AT..EVLR_LENGTH_AT + 8]);
+        let length = u64::from_le_bytes(length);
+        let end = at.saturating_add(EVLR_HEADER_BYTES).saturating_add(length);
+        if end > file_bytes {
+            return Err(refuse(
+                path,
+                file_bytes,
+                format!(
+                    "extended VLR {index} claims {length} bytes, more than the {file_bytes}-byte \
+                     file holds"
+                ),
+            ));
+        }
+        at = end;
+    }
+    Ok(())
 }
 
 /// The LASzip record must list at least one item, in exactly the bytes it has.
@@ -38,6 +95,7 @@ fn check_items(
     path: &Path,
     read: &mut BufReader<File>,
     header: &las::raw::Header,
+    file_bytes: u64,
 ) -> Result<(), ImportError> {
     if read
         .seek(SeekFrom::Start(u64::from(header.header_size)))
@@ -60,8 +118,9 @@ fn check_items(
             Some(n) if n > 0 && vlr.data.len() == LASZIP_FIXED_BYTES + n * LASZIP_ITEM_BYTES => {
                 Ok(())
             }
-            _ => Err(malformed(
+            _ => Err(refuse(
                 path,
+                file_bytes,
                 format!(
                     "the LASzip record ({} bytes) lists no compressed items or not in the bytes \
                      it has",
@@ -107,8 +166,9 @@ fn check_chunk_count(
     };
     let chunks = (table as u64) >> 32;
     if chunks > file_bytes {
-        return Err(malformed(
+        return Err(refuse(
             path,
+            file_bytes,
             format!(
                 "LAZ chunk table claims {chunks} chunks, more than the {file_bytes}-byte file \
                  could hold"
