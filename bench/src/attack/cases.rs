@@ -253,11 +253,12 @@ async fn silent_sockets(t: &Target) -> anyhow::Result<Outcome> {
             held.push(s);
         }
     }
-    // While they sit there, fresh sessions (from the attacker's address too) must open.
+    // While they sit there, fresh sessions from another address must open (the attacker's
+    // own address may be refused: that is the per-address handshake allowance at work).
     let mut opened = 0u64;
     let fresh = t.n(8);
     for _ in 0..fresh {
-        let Ok(mut s) = raw::connect(t.tcp).await else {
+        let Ok(mut s) = raw::connect_from(t.tcp, raw::BYSTANDER_IP).await else {
             continue;
         };
         s.write_all(&raw::open_bytes(&t.model)?).await?;
@@ -679,31 +680,52 @@ async fn http_garbage(t: &Target) -> anyhow::Result<Outcome> {
         "GET / HTTP/1.1\r\nHost: localhost\r\nX-A: {}\r\n\r\n",
         "a".repeat(1 << 20)
     );
-    let pipelined = "GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n".repeat(t.n(1000));
-    let requests: Vec<Vec<u8>> = vec![
-        raw::noise(7, 4096),
-        b"GET\r\n\r\n".to_vec(),
-        b"GET / HTTP/9.9\r\nHost: x\r\n\r\n".to_vec(),
-        huge_header.into_bytes(),
-        b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999999\r\n\r\nabc".to_vec(),
-        b"GET / HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n".to_vec(),
-        pipelined.into_bytes(),
+    let pipelined_count = t.n(1000);
+    let pipelined = "GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n".repeat(pipelined_count);
+    // Each must end (an answer then a close, or a close) within the wait, except the
+    // pipelined requests, which a keep-alive connection answers one by one and holds open.
+    let requests: Vec<(&str, Vec<u8>)> = vec![
+        ("random bytes", raw::noise(7, 4096)),
+        ("a request line without a path", b"GET\r\n\r\n".to_vec()),
+        ("HTTP/9.9", b"GET / HTTP/9.9\r\nHost: x\r\n\r\n".to_vec()),
+        ("a 1 MiB header", huge_header.into_bytes()),
+        (
+            "a body of 100 GB announced",
+            b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999999\r\n\r\nabc".to_vec(),
+        ),
+        (
+            "a broken chunked body",
+            b"GET / HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n".to_vec(),
+        ),
     ];
-    let tried = requests.len() as u64;
+    let tried = requests.len() as u64 + 1;
     let mut handled = 0;
-    for request in requests {
+    let mut hung = Vec::new();
+    let wait = t.patience.min(Duration::from_secs(5));
+    for (name, request) in requests {
         let mut s = raw::connect(http).await?;
-        let reply =
-            raw::send_and_read(&mut s, &request, t.patience.min(Duration::from_secs(5))).await;
-        // Answered (any status) and closed, or simply closed: the server did not hang on it.
-        if reply.closed {
+        if raw::send_and_read(&mut s, &request, wait).await.closed {
             handled += 1;
+        } else {
+            hung.push(name);
         }
+    }
+    let mut s = raw::connect(http).await?;
+    s.write_all(pipelined.as_bytes()).await?;
+    let answers = raw::count_http_responses(&mut s, pipelined_count, wait).await;
+    if answers == pipelined_count {
+        handled += 1;
+    } else {
+        hung.push("pipelined requests");
     }
     Ok(Outcome {
         tried,
         handled,
-        note: "handled: the connection ended within the case".into(),
+        note: if hung.is_empty() {
+            format!("each ended within the wait; {answers} pipelined requests answered")
+        } else {
+            format!("still open after the wait: {}", hung.join(", "))
+        },
     })
 }
 
@@ -761,38 +783,51 @@ async fn websocket_abuse(t: &Target) -> anyhow::Result<Outcome> {
         });
     };
     let header = stream_header::header();
-    let mut cases: Vec<Vec<u8>> = vec![
-        ws_frame(1, true, b"hello as text"),
-        // A binary message declaring 1 TiB.
-        {
-            let mut f = vec![0x82, 0x80 | 127];
-            f.extend_from_slice(&(1u64 << 40).to_be_bytes());
-            f.extend_from_slice(&[1, 2, 3, 4]);
-            f
-        },
-        // The header, then a message over the frame limit.
-        [
-            ws_frame(2, true, &header),
-            ws_frame(2, true, &vec![0u8; 20 << 20]),
-        ]
-        .concat(),
-        // The header, then garbage as a binary message.
-        [
-            ws_frame(2, true, &header),
-            ws_frame(2, true, &raw::noise(3, 512)),
-        ]
-        .concat(),
-        // A ping flood.
-        (0..t.n(5000))
-            .flat_map(|_| ws_frame(9, true, b"p"))
-            .collect(),
-        // A frame with an unknown opcode.
-        ws_frame(0x3, true, b"?"),
+    // (name, bytes, whether an answer without a close is right: pings get pongs).
+    let cases: Vec<(&str, Vec<u8>, bool)> = vec![
+        ("a text frame", ws_frame(1, true, b"hello as text"), false),
+        (
+            "a binary message declaring 1 TiB",
+            {
+                let mut f = vec![0x82, 0x80 | 127];
+                f.extend_from_slice(&(1u64 << 40).to_be_bytes());
+                f.extend_from_slice(&[1, 2, 3, 4]);
+                f
+            },
+            false,
+        ),
+        (
+            "a message over the frame limit",
+            [
+                ws_frame(2, true, &header),
+                ws_frame(2, true, &vec![0u8; 20 << 20]),
+            ]
+            .concat(),
+            false,
+        ),
+        (
+            "garbage after the header",
+            [
+                ws_frame(2, true, &header),
+                ws_frame(2, true, &raw::noise(3, 512)),
+            ]
+            .concat(),
+            false,
+        ),
+        (
+            "a ping flood",
+            (0..t.n(5000))
+                .flat_map(|_| ws_frame(9, true, b"p"))
+                .collect(),
+            true,
+        ),
+        ("an unknown opcode", ws_frame(0x3, true, b"?"), false),
+        ("unframed garbage", raw::noise(11, 2048), false),
     ];
-    cases.push(raw::noise(11, 2048));
     let tried = cases.len() as u64 + 1;
     let mut handled = 0;
-    for bytes in cases {
+    let mut wrong = Vec::new();
+    for (name, bytes, answer_ok) in cases {
         let (mut s, status) = ws_upgrade(http, "http://localhost").await?;
         if status != 101 {
             handled += 1;
@@ -800,13 +835,18 @@ async fn websocket_abuse(t: &Target) -> anyhow::Result<Outcome> {
         }
         let reply =
             raw::send_and_read(&mut s, &bytes, t.patience.min(Duration::from_secs(5))).await;
-        if reply.closed {
+        if reply.closed || (answer_ok && reply.bytes > 0) {
             handled += 1;
+        } else {
+            wrong.push(name);
         }
     }
     // An upgrade from a foreign origin: refused when the server has an allow-list.
     let (_, status) = ws_upgrade(http, "http://evil.example").await?;
-    let note = format!("a foreign Origin got HTTP {status}");
+    let mut note = format!("a foreign Origin got HTTP {status}");
+    if !wrong.is_empty() {
+        note += &format!("; neither closed nor answered: {}", wrong.join(", "));
+    }
     if status == 403 {
         handled += 1;
     }

@@ -15,10 +15,19 @@ use tokio::net::{TcpSocket, TcpStream};
 /// The attacker's source address: loopback, but not the legitimate client's.
 pub const ATTACKER_IP: Ipv4Addr = Ipv4Addr::new(127, 0, 0, 2);
 
+/// A third loopback address: a bystander that shares neither the attacker's address nor the
+/// legitimate client's, for cases that check one address cannot lock out another.
+pub const BYSTANDER_IP: Ipv4Addr = Ipv4Addr::new(127, 0, 0, 3);
+
 /// A TCP connection from [`ATTACKER_IP`].
 pub async fn connect(addr: SocketAddr) -> anyhow::Result<TcpStream> {
+    connect_from(addr, ATTACKER_IP).await
+}
+
+/// A TCP connection from `source` (a loopback address).
+pub async fn connect_from(addr: SocketAddr, source: Ipv4Addr) -> anyhow::Result<TcpStream> {
     let socket = TcpSocket::new_v4()?;
-    socket.bind(SocketAddr::new(IpAddr::V4(ATTACKER_IP), 0))?;
+    socket.bind(SocketAddr::new(IpAddr::V4(source), 0))?;
     tokio::time::timeout(Duration::from_secs(5), socket.connect(addr))
         .await
         .context("connect timed out")?
@@ -124,4 +133,25 @@ pub async fn http_status(
     let text = String::from_utf8_lossy(&text).into_owned();
     let status = text.split_whitespace().nth(1)?.parse().ok()?;
     Some((status, text))
+}
+
+/// Reads until `expected` HTTP responses (status lines) have arrived, the server closes, or
+/// `wait` passes; returns how many arrived.
+pub async fn count_http_responses(
+    stream: &mut TcpStream,
+    expected: usize,
+    wait: Duration,
+) -> usize {
+    let deadline = Instant::now() + wait;
+    let mut text = Vec::new();
+    let mut buf = vec![0u8; 64 << 10];
+    let count = |t: &[u8]| t.windows(9).filter(|w| w == b"HTTP/1.1 ").count();
+    while count(&text) < expected {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match tokio::time::timeout(left, stream.read(&mut buf)).await {
+            Ok(Ok(n)) if n > 0 => text.extend_from_slice(&buf[..n]),
+            _ => break,
+        }
+    }
+    count(&text)
 }
