@@ -1,8 +1,6 @@
 //! The uncompressed packed body: header, sorted op ids, root record, then the split payloads
 //! (statistical records by field residual, anything else as length-prefixed bytes).
 
-use std::collections::HashMap;
-
 use super::bytes::{Reader, put_varint};
 use super::fields::{FieldLayout, Fields};
 use super::{PackError, RecordLayout};
@@ -103,13 +101,13 @@ pub(super) fn encode(update: &Update, layout: RecordLayout) -> Option<Vec<u8>> {
 
 fn encode_records(f: &FieldLayout, ops: &Ops, out: &mut Vec<u8>) -> Option<()> {
     let len = f.record_len();
-    let mut known: HashMap<u64, Fields> = HashMap::new();
+    let mut known = Created::with_capacity(2 * ops.splits.len() + 1);
     if let Some(root) = ops.root {
         if root.len() != len {
             return None;
         }
         out.extend_from_slice(root);
-        known.insert(NodeId::ROOT.0, f.split(root));
+        known.push(NodeId::ROOT.0, f.split(root));
     }
     let mut codes: Vec<Vec<u32>> = vec![Vec::with_capacity(2 * ops.splits.len()); f.len()];
     let mut previous_first = [0u32; super::fields::MAX_FIELDS];
@@ -118,9 +116,9 @@ fn encode_records(f: &FieldLayout, ops: &Ops, out: &mut Vec<u8>) -> Option<()> {
             return None;
         }
         let (a, b) = (f.split(&payload[..len]), f.split(&payload[len..]));
-        let parent = known.get(&id);
-        let pred_a = FieldLayout::predict_first(parent, &previous_first);
-        let pred_b = f.predict_second(parent, &a);
+        let parent = known.find(id);
+        let pred_a = FieldLayout::predict_first(parent.as_ref(), &previous_first);
+        let pred_b = f.predict_second(parent.as_ref(), &a);
         for (field, stream) in codes.iter_mut().enumerate() {
             let pa = FieldLayout::refine_prediction(field, &a, pred_a[field]);
             let pb = FieldLayout::refine_prediction(field, &b, pred_b[field]);
@@ -129,8 +127,8 @@ fn encode_records(f: &FieldLayout, ops: &Ops, out: &mut Vec<u8>) -> Option<()> {
         }
         previous_first = a;
         if let Some(left) = id.checked_mul(2) {
-            known.insert(left, a);
-            known.insert(left | 1, b);
+            known.push(left, a);
+            known.push(left | 1, b);
         }
     }
     for (field, stream) in codes.iter().enumerate() {
@@ -244,10 +242,10 @@ fn decode_records(
     root_op: &mut Option<Vec<u8>>,
 ) -> Result<Vec<Vec<u8>>, PackError> {
     let len = f.record_len();
-    let mut known: HashMap<u64, Fields> = HashMap::new();
+    let mut known = Created::with_capacity(0);
     if has_root {
         let root = r.take(len)?;
-        known.insert(NodeId::ROOT.0, f.split(root));
+        known.push(NodeId::ROOT.0, f.split(root));
         *root_op = Some(root.to_vec());
     }
     let records = 2 * split_ids.len();
@@ -255,6 +253,7 @@ fn decode_records(
     if r.remaining() / plane_bytes.max(1) < records {
         return Err(PackError::Truncated);
     }
+    known.entries.reserve(records);
     let mut codes: Vec<Vec<u32>> = Vec::with_capacity(f.len());
     for field in 0..f.len() {
         let mut stream = vec![0u32; records];
@@ -268,7 +267,7 @@ fn decode_records(
     let mut previous_first = [0u32; super::fields::MAX_FIELDS];
     let mut payloads = Vec::with_capacity(split_ids.len());
     for (i, &id) in split_ids.iter().enumerate() {
-        let parent = known.get(&id).copied();
+        let parent = known.find(id);
         let pred_a = FieldLayout::predict_first(parent.as_ref(), &previous_first);
         let mut a = [0u32; super::fields::MAX_FIELDS];
         for field in 0..f.len() {
@@ -287,9 +286,46 @@ fn decode_records(
         payloads.push(payload);
         previous_first = a;
         if let Some(left) = id.checked_mul(2) {
-            known.insert(left, a);
-            known.insert(left | 1, b);
+            known.push(left, a);
+            known.push(left | 1, b);
         }
     }
     Ok(payloads)
+}
+
+/// The records created earlier in this Update, by id, so a split's children are predicted
+/// from their parent when it travelled too. Splits come in strictly ascending id order and a
+/// split of `p` creates `2p` then `2p + 1`, so the entries are pushed in ascending order and
+/// looked up in ascending order: one forward cursor does what a map would, without hashing.
+struct Created {
+    entries: Vec<(u64, Fields)>,
+    cursor: usize,
+}
+
+impl Created {
+    fn with_capacity(n: usize) -> Self {
+        Created {
+            entries: Vec::with_capacity(n),
+            cursor: 0,
+        }
+    }
+
+    fn push(&mut self, id: u64, fields: Fields) {
+        self.entries.push((id, fields));
+    }
+
+    /// The record of `id`, if it was created earlier; `id` must not be below the last one
+    /// asked for (earlier entries are skipped for good).
+    fn find(&mut self, id: u64) -> Option<Fields> {
+        while let Some(&(at, fields)) = self.entries.get(self.cursor) {
+            if at > id {
+                return None;
+            }
+            if at == id {
+                return Some(fields);
+            }
+            self.cursor += 1;
+        }
+        None
+    }
 }

@@ -24,8 +24,13 @@ pub(super) const MAX_FIELDS: usize = 3 + SPATIAL_TAIL.len() + COLOR.len();
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub(super) struct FieldLayout {
     widths: Vec<u8>,
+    /// Bit offset of each field from the record's first (most significant) bit.
+    offsets: Vec<u16>,
     record_len: usize,
 }
+
+/// The longest record the field reader takes: 16 bytes in one integer, 8 in another.
+const MAX_RECORD_BYTES: usize = 24;
 
 pub(super) type Fields = [u32; MAX_FIELDS];
 
@@ -42,9 +47,21 @@ impl FieldLayout {
         if color {
             widths.extend_from_slice(&COLOR);
         }
+        let offsets = widths
+            .iter()
+            .scan(0u16, |bit, &w| {
+                let at = *bit;
+                *bit += u16::from(w);
+                Some(at)
+            })
+            .collect();
         let bits: usize = widths.iter().map(|&w| usize::from(w)).sum();
+        if bits / 8 > MAX_RECORD_BYTES {
+            return Err(PackError::BadLayout);
+        }
         Ok(FieldLayout {
             widths,
+            offsets,
             record_len: bits / 8,
         })
     }
@@ -62,35 +79,49 @@ impl FieldLayout {
         self.widths[field]
     }
 
-    /// The fields of a record of exactly `record_len()` bytes, MSB-first.
+    /// The fields of a record of exactly `record_len()` bytes, MSB-first. The record is read
+    /// once into two big-endian integers (bits 0..128 and 128..192), and each field is shifted
+    /// out of them: no per-bit loop, and no byte-wise copy read back as a word.
     pub fn split(&self, record: &[u8]) -> Fields {
+        let record = &record[..record.len().min(self.record_len)];
+        let hi = load_be(record);
+        let ext = (load_be(record.get(16..).unwrap_or(&[])) >> 64) as u64;
         let mut out = [0u32; MAX_FIELDS];
-        let mut bit = 0usize;
-        for (i, &w) in self.widths.iter().enumerate() {
-            let mut v = 0u32;
-            for _ in 0..w {
-                let byte = record.get(bit / 8).copied().unwrap_or(0);
-                v = (v << 1) | u32::from((byte >> (7 - bit % 8)) & 1);
-                bit += 1;
-            }
-            out[i] = v;
+        for (i, (&w, &at)) in self.widths.iter().zip(&self.offsets).enumerate() {
+            let at = u32::from(at);
+            // Bits at..at + 64 of the record.
+            let window = if at <= 64 {
+                (hi << at >> 64) as u64
+            } else if at < 128 {
+                ((hi << at) >> 64) as u64 | (ext >> (128 - at))
+            } else {
+                ext << (at - 128)
+            };
+            out[i] = (window >> (64 - u32::from(w))) as u32;
         }
         out
     }
 
-    /// Inverse of [`Self::split`]; appends `record_len()` bytes.
+    /// Inverse of [`Self::split`]; appends `record_len()` bytes. Bits of a field value above
+    /// its width are dropped.
     pub fn join(&self, fields: &Fields, out: &mut Vec<u8>) {
-        let start = out.len();
-        out.resize(start + self.record_len, 0);
-        let mut bit = 0usize;
-        for (i, &w) in self.widths.iter().enumerate() {
-            for k in (0..w).rev() {
-                if (fields[i] >> k) & 1 == 1 {
-                    out[start + bit / 8] |= 1 << (7 - bit % 8);
-                }
-                bit += 1;
+        let (mut hi, mut ext) = (0u128, 0u64);
+        for (i, (&w, &at)) in self.widths.iter().zip(&self.offsets).enumerate() {
+            let (at, w) = (u32::from(at), u32::from(w));
+            let value = u64::from(fields[i]) & ((1u64 << w) - 1);
+            if at + w <= 128 {
+                hi |= u128::from(value) << (128 - at - w);
+            } else if at >= 128 {
+                ext |= value << (64 - (at - 128) - w);
+            } else {
+                let low_bits = at + w - 128;
+                hi |= u128::from(value >> low_bits);
+                ext |= value << (64 - low_bits);
             }
         }
+        let head = self.record_len.min(16);
+        out.extend_from_slice(&hi.to_be_bytes()[..head]);
+        out.extend_from_slice(&ext.to_be_bytes()[..self.record_len - head]);
     }
 
     /// `value − prediction` modulo the field width, as a zigzag code of the nearest signed
@@ -153,6 +184,17 @@ impl FieldLayout {
     }
 }
 
+/// Up to the first 16 bytes of `bytes` as a big-endian integer, left-aligned (missing bytes
+/// are zero).
+fn load_be(bytes: &[u8]) -> u128 {
+    if let Some(Ok(word)) = bytes.get(..16).map(<[u8; 16]>::try_from) {
+        return u128::from_be_bytes(word);
+    }
+    let mut word = [0u8; 16];
+    word[..bytes.len()].copy_from_slice(bytes);
+    u128::from_be_bytes(word)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,6 +215,33 @@ mod tests {
                 let mut back = Vec::new();
                 layout.join(&fields, &mut back);
                 assert_eq!(back, record);
+            }
+        }
+    }
+
+    #[test]
+    fn every_bit_lands_in_its_field_msb_first() {
+        for color in [false, true] {
+            let layout = FieldLayout::statistical([10, 11, 11], color).expect("layout");
+            let bits = layout.record_len() * 8;
+            for k in 0..bits {
+                let mut record = vec![0u8; layout.record_len()];
+                record[k / 8] = 0x80 >> (k % 8);
+                let fields = layout.split(&record);
+                let mut start = 0;
+                for (field, &value) in fields.iter().enumerate().take(layout.len()) {
+                    let w = usize::from(layout.width(field));
+                    let expected = if (start..start + w).contains(&k) {
+                        1u32 << (start + w - 1 - k)
+                    } else {
+                        0
+                    };
+                    assert_eq!(value, expected, "bit {k}, field {field}");
+                    start += w;
+                }
+                let mut back = Vec::new();
+                layout.join(&fields, &mut back);
+                assert_eq!(back, record, "bit {k}");
             }
         }
     }
