@@ -6,25 +6,15 @@
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
+mod bunny_source;
+
+use bunny_source::bunny_obj;
+
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use cas_server::archive::Archive;
-
-fn bunny() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let found = [
-        root.join("../data/bunny.obj"),
-        root.join("../../shared/data/meshes/bunny.obj"),
-    ]
-    .into_iter()
-    .find(|p| p.exists());
-    if found.is_none() {
-        println!("bunny.obj not found (data/ or ../shared/data); skipping");
-    }
-    found
-}
 
 /// `cas-server -q build INPUT -o OUTPUT` under a file-size limit of `limit_kib` KiB; with
 /// `ignore_xfsz` the process ignores SIGXFSZ (inherited across exec) and sees EFBIG instead.
@@ -72,7 +62,7 @@ fn reference_build(input: &Path, dir: &Path) -> (PathBuf, Vec<u8>) {
 
 #[test]
 fn a_build_killed_mid_write_leaves_no_archive_under_the_output_name() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (_, reference) = reference_build(&input, dir.path());
     // A quarter of the archive: the kill lands in the middle of the section data.
@@ -118,7 +108,7 @@ fn a_build_killed_mid_write_leaves_no_archive_under_the_output_name() {
 
 #[test]
 fn a_build_out_of_space_says_so_removes_its_temporary_file_and_keeps_the_old_archive() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (_, reference) = reference_build(&input, dir.path());
     let limit_kib = (reference.len() as u64 / 4 / 1024).max(1);

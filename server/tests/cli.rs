@@ -3,7 +3,10 @@
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
-use std::path::{Path, PathBuf};
+mod bunny_source;
+
+use bunny_source::bunny_obj;
+
 use std::process::{Command, Output};
 
 use serde_json::Value;
@@ -14,20 +17,6 @@ fn bin() -> Command {
 
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().unwrap()
-}
-
-fn bunny() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let found = [
-        root.join("../data/bunny.obj"),
-        root.join("../../shared/data/meshes/bunny.obj"),
-    ]
-    .into_iter()
-    .find(|p| p.exists());
-    if found.is_none() {
-        println!("bunny.obj not found (data/ or ../shared/data); skipping");
-    }
-    found
 }
 
 fn stderr(out: &Output) -> String {
@@ -173,7 +162,7 @@ fn bad_arguments_are_errors_not_panics() {
 
 #[test]
 fn build_inspect_eval_on_bunny() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let input = input.to_str().unwrap();
     let dir = tempfile::tempdir().unwrap();
     let archive_path = dir.path().join("bunny.cas");
@@ -315,7 +304,7 @@ fn build_inspect_eval_on_bunny() {
 /// them and `eval` draws them as built, with better normals than the separate Gaussians.
 #[test]
 fn hybrid_build_is_inspected_and_evaluated_as_built() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let input = input.to_str().unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("hybrid.cas");
@@ -355,7 +344,7 @@ fn hybrid_build_is_inspected_and_evaluated_as_built() {
 
 #[test]
 fn differential_build_and_inspect() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bunny-dp.cas");
     let out_s = out.to_str().unwrap();

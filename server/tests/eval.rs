@@ -3,7 +3,11 @@
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
-use std::path::{Path, PathBuf};
+mod bunny_source;
+
+use bunny_source::bunny_obj;
+
+use std::path::Path;
 
 use cas_server::archive::{Archive, ArchiveParts, write_archive};
 use cas_server::cli::build::{BuildOptions, build_archive};
@@ -11,20 +15,6 @@ use cas_server::cli::progress::NoProgress;
 use cas_server::eval::{EvalError, Matching, cut_at_level, evaluate};
 use cas_server::import::{ImportOptions, PointCloud, import_paths};
 use cas_server::sp::BuildParams;
-
-fn bunny() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let found = [
-        root.join("../data/bunny.obj"),
-        root.join("../../shared/data/meshes/bunny.obj"),
-    ]
-    .into_iter()
-    .find(|p| p.exists());
-    if found.is_none() {
-        println!("bunny.obj not found (data/ or ../shared/data); skipping");
-    }
-    found
-}
 
 fn build_bunny(dir: &Path, input: &Path) -> (Archive, PointCloud) {
     let opts = BuildOptions {
@@ -40,7 +30,7 @@ fn build_bunny(dir: &Path, input: &Path) -> (Archive, PointCloud) {
 
 #[test]
 fn every_cut_covers_each_input_point_once() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (archive, _) = build_bunny(dir.path(), &input);
     for level in 0..=archive.max_depth() + 1 {
@@ -67,7 +57,7 @@ fn every_cut_covers_each_input_point_once() {
 
 #[test]
 fn quality_and_rate_grow_with_the_level() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (archive, cloud) = build_bunny(dir.path(), &input);
     let levels = [Some(4), Some(6), Some(8), Some(10), None];
@@ -97,7 +87,7 @@ fn quality_and_rate_grow_with_the_level() {
 
 #[test]
 fn whole_model_matching_is_never_worse_than_per_node() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (archive, cloud) = build_bunny(dir.path(), &input);
     // Same records without the point map, so the generated points are identical.
@@ -135,7 +125,7 @@ fn whole_model_matching_is_never_worse_than_per_node() {
 
 #[test]
 fn other_input_is_refused() {
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (archive, mut cloud) = build_bunny(dir.path(), &input);
     cloud.positions.truncate(1000);
@@ -153,7 +143,7 @@ fn other_input_is_refused() {
 #[test]
 fn greedy_cuts_keep_their_budget_and_thickness_first_beats_levels_on_the_bunny() {
     use cas_server::eval::{CutSpec, SplitPriority, evaluate_cuts};
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (archive, cloud) = build_bunny(dir.path(), &input);
     let bits_per_node = (archive.record_len() * 8) as f64;
@@ -218,7 +208,7 @@ fn greedy_cuts_keep_their_budget_and_thickness_first_beats_levels_on_the_bunny()
 #[test]
 fn unified_nodes_generate_better_normals_from_the_same_positions() {
     use cas_server::eval::{CutSpec, Pca, evaluate_cuts_with};
-    let Some(input) = bunny() else { return };
+    let Some(input) = bunny_obj() else { return };
     let dir = tempfile::tempdir().unwrap();
     let (archive, cloud) = build_bunny(dir.path(), &input);
     let cuts = [CutSpec::Level(Some(6)), CutSpec::Level(Some(10))];

@@ -29,15 +29,9 @@ pub const STEP: Duration = Duration::from_secs(10);
 /// Name the tests open.
 pub const MODEL: &str = "bunny";
 
-fn bunny_source() -> Option<PathBuf> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [
-        root.join("../data/bunny.obj"),
-        root.join("../../shared/data/meshes/bunny.obj"),
-    ]
-    .into_iter()
-    .find(|p| p.exists())
-}
+#[path = "../bunny_source/mod.rs"]
+mod bunny_source;
+use bunny_source::bunny_obj as bunny_source;
 
 fn build_options() -> BuildOptions {
     BuildOptions {
