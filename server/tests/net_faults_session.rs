@@ -217,7 +217,21 @@ async fn nan_inf_and_zero_size_cameras_and_viewports_are_bad_views() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn resume_naming_missing_nodes_is_refused_and_a_valid_resume_sends_no_payload() {
-    let server = TestServer::start(test_limits()).await;
+    resume_cases(test_limits()).await;
+}
+
+/// The same with every model "large": the mirror is rebuilt on the blocking pool.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn resume_of_a_large_model_on_the_pool_behaves_the_same() {
+    resume_cases(cas_server::net::Limits {
+        inline_refine_max_nodes: 0,
+        ..test_limits()
+    })
+    .await;
+}
+
+async fn resume_cases(limits: cas_server::net::Limits) {
+    let server = TestServer::start(limits).await;
     let healthy = HealthyPair::start(&server).await;
     for kind in BOTH {
         // A first connection refines, remembers its cut and drops.

@@ -35,8 +35,8 @@ pub struct Limits {
     pub open_burst: f64,
     /// Models of at most this many nodes are refined on the session's own task (a View of
     /// one costs about a millisecond or less); larger ones on the blocking pool, one per
-    /// core at a time in arrival order, so an expensive View never holds an async worker
-    /// that other sessions' messages need.
+    /// core at a time in arrival order, so an expensive View (or the rebuild of a Resume's
+    /// mirror) never holds an async worker that other sessions' messages need.
     pub inline_refine_max_nodes: u64,
     /// Writing one message may take this long before the peer counts as gone.
     pub write_timeout: Duration,

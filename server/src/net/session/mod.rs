@@ -440,7 +440,29 @@ impl<T: Transport> Session<T> {
             Err(flow) => return flow,
         };
         let started = Instant::now();
-        match CutMirror::resume(Arc::clone(&entry.served), cut) {
+        let resumed = if entry.info.nodes <= self.state.limits.inline_refine_max_nodes {
+            CutMirror::resume(Arc::clone(&entry.served), cut)
+        } else {
+            // Rebuilding the mirror of a large cut is refinement-sized work: on the blocking
+            // pool, under the same per-core slots as Views (`refine.rs`).
+            let Ok(permit) = Arc::clone(&self.state.refine_slots).acquire_owned().await else {
+                return Flow::Close;
+            };
+            let served = Arc::clone(&entry.served);
+            let cut = cut.to_vec();
+            let work = tokio::task::spawn_blocking(move || {
+                let _permit = permit;
+                CutMirror::resume(served, &cut)
+            });
+            match work.await {
+                Ok(resumed) => resumed,
+                Err(e) => {
+                    tracing::error!(peer = %self.peer, "resume failed: {e}");
+                    return self.fail(ErrorCode::Internal, "resume failed", true).await;
+                }
+            }
+        };
+        match resumed {
             Ok((mirror, update)) => self.start_model(entry, mirror, update, started).await,
             Err(e) => self.fail(ErrorCode::BadResume, e.to_string(), false).await,
         }
