@@ -444,22 +444,15 @@ impl<T: Transport> Session<T> {
             CutMirror::resume(Arc::clone(&entry.served), cut)
         } else {
             // Rebuilding the mirror of a large cut is refinement-sized work: on the blocking
-            // pool, under the same per-core slots as Views (`refine.rs`).
-            let Ok(permit) = Arc::clone(&self.state.refine_slots).acquire_owned().await else {
-                return Flow::Close;
-            };
+            // pool, under the same per-core slots as Views.
             let served = Arc::clone(&entry.served);
             let cut = cut.to_vec();
-            let work = tokio::task::spawn_blocking(move || {
-                let _permit = permit;
-                CutMirror::resume(served, &cut)
-            });
-            match work.await {
+            match self
+                .on_refine_pool("resume", move || CutMirror::resume(served, &cut))
+                .await
+            {
                 Ok(resumed) => resumed,
-                Err(e) => {
-                    tracing::error!(peer = %self.peer, "resume failed: {e}");
-                    return self.fail(ErrorCode::Internal, "resume failed", true).await;
-                }
+                Err(flow) => return flow,
             }
         };
         match resumed {

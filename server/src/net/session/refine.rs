@@ -26,31 +26,20 @@ impl<T: Transport> Session<T> {
                 Err(e) => self.refine_failed(e).await,
             };
         }
-        // A large model: refine and encode on the blocking pool, at most one refinement per
-        // core at a time, in the order sessions asked (tokio's semaphore is fair), so an
-        // expensive View delays the sessions of large models queued with it and no others.
-        let Ok(permit) = Arc::clone(&self.state.refine_slots).acquire_owned().await else {
-            return Flow::Close;
-        };
+        // A large model: refine and encode on the blocking pool.
         let view = *view;
         let packed = self.packed_updates;
-        let work = tokio::task::spawn_blocking(move || {
-            let _permit = permit;
+        let work = move || {
             let result = open.mirror.apply_view(&view).map(|update| {
                 let memory = open.mirror.memory_bytes();
                 (encode_for_wire(&open, update, packed), memory)
             });
             (open, result)
-        });
-        let (open, result) = match work.await {
+        };
+        // If the refinement panicked, the mirror went with it.
+        let (open, result) = match self.on_refine_pool("refinement", work).await {
             Ok(done) => done,
-            Err(e) => {
-                // The refinement panicked: the mirror went with it.
-                tracing::error!(peer = %self.peer, "refinement failed: {e}");
-                return self
-                    .fail(ErrorCode::Internal, "refinement failed", true)
-                    .await;
-            }
+            Err(flow) => return flow,
         };
         self.open = Some(open);
         match result {
@@ -62,6 +51,33 @@ impl<T: Transport> Session<T> {
             }
             Ok((Err(e), _)) => self.fail(ErrorCode::Internal, e.to_string(), true).await,
             Err(e) => self.refine_failed(e).await,
+        }
+    }
+
+    /// Runs `work` on the blocking pool, at most one per core at a time, in the order sessions
+    /// asked (tokio's semaphore is fair), so an expensive refinement delays the sessions of
+    /// large models queued with it and no others. `Err` is the flow to return: the slots are
+    /// gone (shutdown), or `work` panicked (`what` failed; the session is told and closed).
+    pub(super) async fn on_refine_pool<R: Send + 'static>(
+        &mut self,
+        what: &str,
+        work: impl FnOnce() -> R + Send + 'static,
+    ) -> Result<R, Flow> {
+        let Ok(permit) = Arc::clone(&self.state.refine_slots).acquire_owned().await else {
+            return Err(Flow::Close);
+        };
+        let done = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            work()
+        })
+        .await;
+        match done {
+            Ok(result) => Ok(result),
+            Err(e) => {
+                tracing::error!(peer = %self.peer, "{what} failed: {e}");
+                let message = format!("{what} failed");
+                Err(self.fail(ErrorCode::Internal, message, true).await)
+            }
         }
     }
 
