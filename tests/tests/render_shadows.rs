@@ -44,15 +44,40 @@ fn grey(image: &RenderedImage, i: usize) -> i32 {
     (i32::from(p[0]) + i32::from(p[1]) + i32::from(p[2])) / 3
 }
 
-/// Covered pixels the shadows darkened by more than 20 levels, and whether any pixel got
-/// brighter.
-fn darkened(shadowed: &RenderedImage, lit: &RenderedImage) -> (Vec<bool>, usize) {
+/// The brightest grey in the 3×3 neighbourhood of pixel `i`.
+fn neighbourhood_max_grey(image: &RenderedImage, i: usize) -> i32 {
+    let (w, h) = (image.width as usize, image.height as usize);
+    let (x, y) = (i % w, i / w);
+    let mut max = 0;
+    for ny in y.saturating_sub(1)..(y + 2).min(h) {
+        for nx in x.saturating_sub(1)..(x + 2).min(w) {
+            max = max.max(grey(image, ny * w + nx));
+        }
+    }
+    max
+}
+
+/// Covered pixels the shadows darkened by more than 20 levels, and how many pixels got
+/// brighter. With `tolerate_neighbours`, a pixel counts as brighter only if it is brighter than
+/// every pixel around it in the lit image: where two surfels meet at one depth, the GPU's draw
+/// order (set by atomic allocation, so it changes from frame to frame) picks which one a pixel
+/// shows, and that is not a shadow brightening anything.
+fn darkened(
+    shadowed: &RenderedImage,
+    lit: &RenderedImage,
+    tolerate_neighbours: bool,
+) -> (Vec<bool>, usize) {
     let n = shadowed.rgba.len() / 4;
     let mut brighter = 0;
     let mask = (0..n)
         .map(|i| {
             let (s, l) = (grey(shadowed, i), grey(lit, i));
-            if s > l + 2 {
+            let bound = if tolerate_neighbours {
+                neighbourhood_max_grey(lit, i)
+            } else {
+                l
+            };
+            if s > bound + 2 {
                 brighter += 1;
             }
             shadowed.rgba[4 * i + 3] > 0 && s + 20 < l
@@ -98,7 +123,7 @@ fn streamed_shadows_darken_the_bunny_alike_in_software_and_on_the_gpu() {
     unshadow(software.nodes());
     let (lit, _) = software.render(&camera, size, &settings);
     keep(&shadowed, "bunny-shadows-software.png");
-    let (mask, brighter) = darkened(&shadowed, &lit);
+    let (mask, brighter) = darkened(&shadowed, &lit, false);
     let covered = shadowed.covered_pixels();
     let dark = mask.iter().filter(|&&d| d).count();
     println!("shadowed fraction {shadowed_frac:.3}; {dark} of {covered} px darkened");
@@ -118,7 +143,8 @@ fn streamed_shadows_darken_the_bunny_alike_in_software_and_on_the_gpu() {
         unshadow(gpu.renderer.nodes());
         let (gpu_lit, _) = gpu.render_image(&camera, size, &settings).unwrap();
         keep(&gpu_shadowed, "bunny-shadows-gpu.png");
-        let (gpu_mask, gpu_brighter) = darkened(&gpu_shadowed, &gpu_lit);
+        let (gpu_mask, gpu_brighter) = darkened(&gpu_shadowed, &gpu_lit, true);
+        println!("GPU: {gpu_brighter} px brighter than their lit neighbourhood");
         // Multisampled edges resolve a few pixels differently from frame to frame.
         assert!(
             gpu_brighter * 1000 <= covered,
