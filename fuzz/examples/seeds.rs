@@ -85,11 +85,13 @@ fn main() -> anyhow::Result<()> {
         seed.extend_from_slice(&info_bytes);
         for op in first.ops.iter().take(64) {
             match op {
-                cas_protocol::msg::DeltaOp::Root { record } => seed.extend_from_slice(record),
+                cas_protocol::msg::DeltaOp::Root { record }
+                | cas_protocol::msg::DeltaOp::Merge { record, .. } => {
+                    seed.extend_from_slice(record.as_deref().unwrap_or(&[]))
+                }
                 cas_protocol::msg::DeltaOp::Split { children, .. } => {
                     seed.extend_from_slice(children)
                 }
-                cas_protocol::msg::DeltaOp::Merge { .. } => {}
             }
         }
         write(&corpus, "records", name, &seed)?;
@@ -119,6 +121,7 @@ fn main() -> anyhow::Result<()> {
     let resume = ClientMsg::Resume {
         model: "bunny".into(),
         cut: mirror.cut_ids().collect(),
+        hollow: mirror.hollow_ids().collect(),
     };
     write_frame(&encode_client(&resume)?, &mut stream)?;
     write_frame(&encode_client(&ClientMsg::View(view(4, 2.0)))?, &mut stream)?;
@@ -166,6 +169,7 @@ fn client_messages() -> Vec<ClientMsg> {
                 cas_protocol::NodeId(6),
                 cas_protocol::NodeId(7),
             ],
+            hollow: vec![cas_protocol::NodeId(3)],
         },
         ClientMsg::Ping { nonce: 9 },
         ClientMsg::SetLight {

@@ -1,7 +1,7 @@
 //! The server's cut mirror driven by a client: the input is frames of client messages. Views
 //! refine the bunny's cut, Resumes rebuild it from a named cut. Each Update, applied to a
 //! plain set of node ids the way a client applies it, must give the length and digest it
-//! carries.
+//! carries, and may leave no node whose record was elided in the cut.
 
 use std::collections::HashSet;
 use std::sync::{Arc, OnceLock};
@@ -17,7 +17,7 @@ const MAX_MESSAGES: usize = 32;
 pub fn mirror(data: &[u8]) {
     let model = Arc::clone(bunny());
     let (mut mirror, first) = CutMirror::new(Arc::clone(&model));
-    let mut cut = HashSet::new();
+    let mut cut = Held::default();
     apply(&mut cut, &first);
     let mut rest = data;
     for _ in 0..MAX_MESSAGES {
@@ -31,47 +31,82 @@ pub fn mirror(data: &[u8]) {
                     apply(&mut cut, &update);
                 }
             }
-            Ok(ClientMsg::Resume { cut: named, .. }) => {
-                if let Ok((resumed, update)) = CutMirror::resume(Arc::clone(&model), &named) {
+            Ok(ClientMsg::Resume {
+                cut: named, hollow, ..
+            }) => {
+                if let Ok((resumed, update)) =
+                    CutMirror::resume(Arc::clone(&model), &named, &hollow)
+                {
                     mirror = resumed;
-                    cut = named.iter().copied().collect();
+                    cut = Held {
+                        cut: named.iter().copied().collect(),
+                        hollow: hollow.iter().copied().collect(),
+                    };
                     assert_eq!(update.cut_digest, cut_digest(named.iter().copied()));
                     apply(&mut cut, &update);
                 }
             }
             _ => {}
         }
-        assert_eq!(mirror.cut_len(), cut.len());
-        assert_eq!(mirror.digest(), cut_digest(cut.iter().copied()));
+        assert_eq!(mirror.cut_len(), cut.cut.len());
+        assert_eq!(mirror.digest(), cut_digest(cut.cut.iter().copied()));
+        let mirrored: HashSet<NodeId> = mirror.hollow_ids().collect();
+        assert_eq!(mirrored, cut.hollow, "hollow sets");
     }
 }
 
-/// Applies `update` as a client does, checking every op names what the cut holds.
-fn apply(cut: &mut HashSet<NodeId>, update: &Update) {
+/// What a client holds: the cut, and the ancestors it holds without a record.
+#[derive(Default)]
+struct Held {
+    cut: HashSet<NodeId>,
+    hollow: HashSet<NodeId>,
+}
+
+/// Applies `update` as a client does, checking every op names what the cut holds and every
+/// record is elided or sent as the protocol says.
+fn apply(held: &mut Held, update: &Update) {
+    let Held { cut, hollow } = held;
     for op in &update.ops {
         match op {
-            DeltaOp::Root { .. } => {
+            DeltaOp::Root { record } => {
                 cut.clear();
+                hollow.clear();
                 cut.insert(NodeId::ROOT);
+                if record.is_none() {
+                    hollow.insert(NodeId::ROOT);
+                }
             }
-            DeltaOp::Split { node, .. } => {
+            DeltaOp::Split { node, elided, .. } => {
                 assert!(cut.remove(node), "split of {node:?}, not in the cut");
                 let [a, b] = children(*node);
                 assert!(
                     cut.insert(a) && cut.insert(b),
                     "{node:?}'s children already held"
                 );
+                for (child, gone) in [(a, elided.left), (b, elided.right)] {
+                    if gone {
+                        hollow.insert(child);
+                    }
+                }
             }
-            DeltaOp::Merge { node } => {
+            DeltaOp::Merge { node, record } => {
                 for child in children(*node) {
                     assert!(cut.remove(&child), "merge of {node:?} without {child:?}");
+                    hollow.remove(&child);
                 }
                 assert!(cut.insert(*node));
+                if record.is_some() {
+                    assert!(hollow.remove(node), "record of {node:?}, which was held");
+                }
             }
         }
     }
     assert_eq!(update.cut_len as usize, cut.len(), "cut length");
     assert_eq!(update.cut_digest, cut_digest(cut.iter().copied()), "digest");
+    assert!(
+        cut.iter().all(|id| !hollow.contains(id)),
+        "a node without its record left in the cut"
+    );
 }
 
 fn children(id: NodeId) -> [NodeId; 2] {

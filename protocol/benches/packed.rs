@@ -37,15 +37,12 @@ fn first_view(leaves: u64) -> (Update, usize) {
         .map(|i| i.wrapping_mul(37))
         .collect();
     let mut records = vec![Vec::new(), root.clone()];
-    let mut ops = vec![DeltaOp::Root { record: root }];
+    let mut ops = vec![DeltaOp::Root { record: Some(root) }];
     for id in 1..leaves {
         let parent = records[id as usize].clone();
         let a = child_of(&parent, 2 * id);
         let b = child_of(&parent, 2 * id + 1);
-        ops.push(DeltaOp::Split {
-            node: NodeId(id),
-            children: [a.clone(), b.clone()].concat(),
-        });
+        ops.push(DeltaOp::split(NodeId(id), [a.clone(), b.clone()].concat()));
         records.push(a);
         records.push(b);
     }
@@ -57,21 +54,14 @@ fn coherent_step() -> (Update, usize) {
     let mut ops = Vec::new();
     let mut merges: Vec<u64> = (0..150u64).map(|i| 40_000 + 97 * i).collect();
     merges.sort_unstable_by(|a, b| b.cmp(a));
-    ops.extend(
-        merges
-            .into_iter()
-            .map(|id| DeltaOp::Merge { node: NodeId(id) }),
-    );
+    ops.extend(merges.into_iter().map(|id| DeltaOp::merge(NodeId(id))));
     for i in 0..150u64 {
         let id = 20_000 + 131 * i;
         let parent: Vec<u8> = (0..RECORD_BYTES as u64)
             .map(|k| (splitmix64(id + k) & 0xff) as u8)
             .collect();
         let children = [child_of(&parent, 2 * id), child_of(&parent, 2 * id + 1)].concat();
-        ops.push(DeltaOp::Split {
-            node: NodeId(id),
-            children,
-        });
+        ops.push(DeltaOp::split(NodeId(id), children));
     }
     (update(ops, 30_000), 300)
 }

@@ -9,9 +9,10 @@ use cas_protocol::NodeId;
 use cas_protocol::codebook::Codebooks;
 use cas_protocol::codebook::grid::grid_value;
 use cas_protocol::msg::{
-    Camera, ClientMsg, DeltaOp, ErrorCode, LightRequest, LightSource, ModelInfo, ModelSummary,
-    PROTOCOL_VERSION, RecordLayout, ServerMsg, ShadowKind, ShadowUpdate, UpAxisHint, Update, View,
-    ViewMode, decode_client, decode_server, encode_client, encode_server, encode_update_packed,
+    Camera, ClientMsg, DeltaOp, Elided, ErrorCode, LightRequest, LightSource, ModelInfo,
+    ModelSummary, PROTOCOL_VERSION, RecordLayout, ServerMsg, ShadowKind, ShadowUpdate, UpAxisHint,
+    Update, View, ViewMode, decode_client, decode_server, encode_client, encode_server,
+    encode_update_packed,
 };
 use cas_protocol::quant::{ModelCodec, ModelKind, QuantParams};
 use cas_protocol::stream_header;
@@ -59,6 +60,7 @@ fn client_cases() -> Vec<(ClientMsg, &'static str)> {
             ClientMsg::Resume {
                 model: "bunny".into(),
                 cut: vec![NodeId(2), NodeId(6), NodeId(7)],
+                hollow: vec![NodeId(1), NodeId(3)],
             },
             GOLDEN_CLIENT[3],
         ),
@@ -127,14 +129,19 @@ fn update() -> Update {
         seq: 4,
         view_seq: 300,
         ops: vec![
-            DeltaOp::Merge { node: NodeId(12) },
-            DeltaOp::Split {
-                node: NodeId(3),
-                children: children(1),
+            DeltaOp::merge(NodeId(12)),
+            DeltaOp::Merge {
+                node: NodeId(13),
+                record: Some(record(9)),
             },
+            DeltaOp::split(NodeId(3), children(1)),
             DeltaOp::Split {
                 node: NodeId(2),
-                children: children(5),
+                children: record(5),
+                elided: Elided {
+                    left: true,
+                    right: false,
+                },
             },
         ],
         cut_len: 40,
@@ -143,27 +150,39 @@ fn update() -> Update {
     }
 }
 
-/// A first Update large enough that its packed form wins.
+/// A first Update large enough that its packed form wins, eliding the records of the nodes
+/// it splits again.
 fn first_update() -> Update {
     let record = |id: u64, k: u8| -> Vec<u8> {
         (0..13u8)
             .map(|i| (id as u8).wrapping_mul(3).wrapping_add(k).wrapping_add(i))
             .collect()
     };
-    let mut ops = vec![DeltaOp::Root {
-        record: record(1, 0),
-    }];
-    for id in 1..32u64 {
+    let mut ops = vec![DeltaOp::Root { record: None }];
+    for id in 1..64u64 {
+        let (left, right) = (2 * id, 2 * id + 1);
+        let elided = Elided {
+            left: left < 64,
+            right: right < 64,
+        };
+        let mut children = Vec::new();
+        if !elided.left {
+            children.extend(record(left, 0));
+        }
+        if !elided.right {
+            children.extend(record(right, 1));
+        }
         ops.push(DeltaOp::Split {
             node: NodeId(id),
-            children: [record(2 * id, 0), record(2 * id + 1, 1)].concat(),
+            children,
+            elided,
         });
     }
     Update {
         seq: 0,
         view_seq: 0,
         ops,
-        cut_len: 32,
+        cut_len: 64,
         cut_digest: 77,
         converged: true,
     }
@@ -237,21 +256,21 @@ fn server_cases() -> Vec<(ServerMsg, &'static str)> {
 }
 
 const GOLDEN_CLIENT: [&str; 9] = [
-    "000606676f6c64656e0100",
+    "000706676f6c64656e0100",
     "010562756e6e79",
     "02fb2c01000000000000003f00000040000000000000000000000000000000000000803f000000000000403f0ad7233c00002041fb0004fb0003010000402001fc00000100",
-    "030562756e6e7903020401",
+    "030562756e6e7903020401020102",
     "0409",
     "05",
     "06030101000000000000803f0000003f0000803e01",
     "060400",
-    "000606676f6c64656e010108636173312e782e79",
+    "000706676f6c64656e010108636173312e782e79",
 ];
 const GOLDEN_SERVER: [&str; 9] = [
-    "00000603636173010562756e6e7900fba71afb6b8c01",
+    "00000703636173010562756e6e7900fba71afb6b8c01",
     "00010562756e6e79000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f0c0163646438ce7802089345000000fba71a0ffb6b8c0101",
     "0001036f6c64000000000000005940000000000000000000000000000004c0000080bf000080bf000000bf0000803f0000803f0000003f1900636464983573a6ddd9333e407cc6968181c19e81a1c10e00000001000100",
-    "000204fb2c0103020c01031a1f202122232425262728292a2b3e3f404142434445464748494a01021a9b9c9d9e9fa0a1a2a3a4a5a6a7babbbcbdbebfc0c1c2c3c4c5c628fdefcdab896745230101",
+    "000204fb2c0104020c00020d010d1718191a1b1c1d1e1f2021222301031a1f202122232425262728292a2b3e3f404142434445464748494a000001020d9b9c9d9e9fa0a1a2a3a4a5a6a7010028fdefcdab896745230101",
     "000303026e6f",
     "000409",
     "0005",
@@ -259,32 +278,22 @@ const GOLDEN_SERVER: [&str; 9] = [
     "00030c0474696d65",
 ];
 const GOLDEN_PACKED_UPDATE: &str = concat!(
-    "01fb77020101a5924d48545114c7dfbbefbdfbfece4c2926317de16d1a6ca0164316ba109c86c926b516d562760d2a11",
-    "28244168e4e2f21c6a8220a988a816c31065e8a6349a76830e22b92813fba020f3038b166122e5aef39e82049305737e",
-    "70eee1bcf3eef9df7b8fa288a3ca8a69aadbed529472757dd374839b2872b93d1b36160753714586b2d929e6b3c2392b",
-    "9c4e4ceb2c12ce35e9e9c4504eaff3275b78229a1b995ef67744aa12cfee77cc2ef181ba03a7171f9c1fa9a4a6aa0353",
-    "6d34426736868dc6097305dd86138663ba8dc5d9b2bec41750faf3d6d29dc5e685530be9125f6945d964d9e4e6f1f9c1",
-    "b9ccdca199839f6b3f0d89b0afceffb4e271c5b1b76f26df4dec9ad839be4335685783aba6429b9a9ac118a9618c3a52",
-    "63d564dcd04d4d57491d69b2fb6aa64265a48169aab2fc6df17d49c05b3dd3f8e15120163c33d6357c21948cde1ee8ef",
-    "3b12cbc447ef7ebcb1a5fd4be7af6ecfc5af496f4fa0b5a6f9792ada1b3bd1d67025d3a96a9ae6dcb8f28f55d5987d3f",
-    "7fae1c1e94c08bedf0238020f6a3062144d1889388218e16b4a11d9de8420249f4e026ee21855ef46310197845508444",
-    "5cb48b1e911259f1caf74330e113fbc471d1242c715d3ca1ec14654b291ba6ec39caa629fb5acc0a258fa9796179c8a7",
-    "bc1655a8c41eec4639b661138a6142830e506519550aaadc4b95d5e00599f7bf6ceb5f924a4156d8b99b64562a962587",
-    "64983c93119993ba75897c843c97513922b99594a3324a1eb25ebe902eeb2af97af26b2f64bf80e6a03b180477301d40",
-    "1439b81cdc84adfc3be631e3287f89310cafce5a1f1eaeceda355c46b7336b67d18ae6d5596bc061d87faf9dab186e8a",
-    "148a3c149914e9eb7eff0d",
+    "01ac0201a58f310ac23014865f5e2486369393740a8e4e251730b8bb7802e9e211c42d144fe2e2354a6fe00dbc430757",
+    "07a985e4555adefff1c27b5f08bc00f8037cb314799e01ec042f9d3ff5ecabbe73c79fada8fba1f3127879e10231aefa",
+    "96ba9102942902294b72d55dcadb50960441a608d2925cb461f1b4654cb14d9d2d378eb0ce0ae0c530f757ccac27a618",
+    "91c0cc8af9ff476843139a7a38efd1dcfe9d15f07266eeaf63a3b259ef3f",
 );
 
 #[test]
 fn protocol_version_matches_the_golden_bytes() {
-    assert_eq!(PROTOCOL_VERSION, 6, "a new version needs new golden bytes");
+    assert_eq!(PROTOCOL_VERSION, 7, "a new version needs new golden bytes");
 }
 
 #[test]
 fn the_stream_header_is_pinned() {
     // "CASS", then the version as u32 little-endian: what each end sends before any message.
-    assert_eq!(hex(&stream_header::header()), "4341535306000000");
-    assert_eq!(stream_header::check(&unhex("4341535306000000")), Ok(6));
+    assert_eq!(hex(&stream_header::header()), "4341535307000000");
+    assert_eq!(stream_header::check(&unhex("4341535307000000")), Ok(7));
 }
 
 #[test]

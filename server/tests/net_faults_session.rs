@@ -256,6 +256,24 @@ async fn resume_cases(limits: cas_server::net::Limits) {
                 .send(&ClientMsg::Resume {
                     model: MODEL.into(),
                     cut,
+                    hollow: Vec::new(),
+                })
+                .await;
+            client.expect_error(ErrorCode::BadResume).await;
+        }
+        // A valid cut, with "held without a record" naming a node of the cut, a leaf, or
+        // one not in the model.
+        let cut: Vec<NodeId> = tracker.cut.iter().copied().collect();
+        for hollow in [
+            vec![cut[0]],
+            vec![NodeId(1 << 40)],
+            vec![NodeId(1), NodeId(1)],
+        ] {
+            client
+                .send(&ClientMsg::Resume {
+                    model: MODEL.into(),
+                    cut: cut.clone(),
+                    hollow,
                 })
                 .await;
             client.expect_error(ErrorCode::BadResume).await;
@@ -264,19 +282,15 @@ async fn resume_cases(limits: cas_server::net::Limits) {
             .send(&ClientMsg::Resume {
                 model: "nope".into(),
                 cut: vec![NodeId(1)],
+                hollow: Vec::new(),
             })
             .await;
         client.expect_error(ErrorCode::UnknownModel).await;
 
-        let cut: Vec<NodeId> = tracker.cut.iter().copied().collect();
-        client
-            .send(&ClientMsg::Resume {
-                model: MODEL.into(),
-                cut: cut.clone(),
-            })
-            .await;
+        client.send(&tracker.resume(MODEL)).await;
         assert!(matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))));
-        let mut resumed = CutTracker::resumed(&cut);
+        let mut resumed = tracker.clone();
+        resumed.payload_bytes = 0;
         let update = client.expect_update().await;
         assert_eq!(update.payload_bytes(), 0, "resume re-sent node payloads");
         resumed.apply(&update);

@@ -361,6 +361,7 @@ async fn reopening_a_model_in_a_loop_is_rate_limited_not_served() {
             .send(&ClientMsg::Resume {
                 model: MODEL.into(),
                 cut: vec![cas_protocol::NodeId(1)],
+                hollow: Vec::new(),
             })
             .await;
         client.expect_error(ErrorCode::RateLimited).await;

@@ -129,18 +129,13 @@ async fn a_light_streams_the_servers_visibility_of_the_cut_and_survives_resume()
         );
 
         // Reconnect with Resume, ask for the same light: the same values, no node resent.
-        let cut: Vec<NodeId> = tracker.cut.iter().copied().collect();
         drop(client);
         let mut client = Client::connect(&server, kind).await;
         client.hello().await;
-        client
-            .send(&ClientMsg::Resume {
-                model: MODEL.into(),
-                cut: cut.clone(),
-            })
-            .await;
+        client.send(&tracker.resume(MODEL)).await;
         assert!(matches!(client.recv().await, Some(ServerMsg::ModelInfo(_))));
-        let mut resumed = CutTracker::resumed(&cut);
+        let mut resumed = tracker.clone();
+        resumed.payload_bytes = 0;
         resumed.apply(&client.expect_update().await);
         assert_eq!(resumed.payload_bytes, 0);
         client

@@ -269,7 +269,7 @@ async fn resume_after_a_dropped_connection_resends_nothing() {
         drop(conn);
         let mut conn = hello(&url).await;
         let before = conn.bytes_in();
-        conn.send(&session.resume_request()).await.unwrap();
+        conn.send(&session.resume_request().unwrap()).await.unwrap();
         let ServerMsg::ModelInfo(info) = recv(&mut conn).await else {
             panic!("no ModelInfo on resume")
         };
@@ -287,10 +287,10 @@ async fn resume_after_a_dropped_connection_resends_nothing() {
             "resume took {resume_bytes} bytes, ModelInfo {info_bytes}"
         );
         // Streaming continues from the resumed cut; no split re-sends a held node.
-        let ClientMsg::Resume { cut, .. } = session.resume_request() else {
+        let Some(ClientMsg::Resume { cut, hollow, .. }) = session.resume_request() else {
             unreachable!()
         };
-        let (mut shadow, _) = CutMirror::resume(Arc::clone(&served), &cut).unwrap();
+        let (mut shadow, _) = CutMirror::resume(Arc::clone(&served), &cut, &hollow).unwrap();
         for (i, camera) in cameras.iter().skip(8).take(12).enumerate() {
             let v = view(50 + i as u32, *camera, ViewMode::ViewDependent, None);
             conn.send(&ClientMsg::View(v)).await.unwrap();

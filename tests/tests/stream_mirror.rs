@@ -92,7 +92,7 @@ fn bunny_on_demand_touches_only_the_window() {
                 DeltaOp::Split { node, .. } => {
                     assert!(touches(*node), "split {node:?} outside the window")
                 }
-                DeltaOp::Merge { node } => {
+                DeltaOp::Merge { node, .. } => {
                     let [a, b] = node.children().unwrap();
                     assert!(
                         touches(a) && touches(b),
@@ -129,28 +129,70 @@ fn resume_rebuilds_the_mirror_with_no_payload() {
     }
     // The connection drops; a new mirror is built from what the client names.
     drop(mirror);
-    let ClientMsg::Resume { model, cut } = session.resume_request() else {
+    let Some(ClientMsg::Resume { model, cut, hollow }) = session.resume_request() else {
         panic!("not a resume")
     };
     assert_eq!(model, "bunny");
+    assert!(
+        !hollow.is_empty(),
+        "the first Update elides the inner records"
+    );
     let held_before = session.held_len();
-    let (mut resumed, update) = CutMirror::resume(Arc::clone(&served), &cut).unwrap();
+    let (mut resumed, update) = CutMirror::resume(Arc::clone(&served), &cut, &hollow).unwrap();
     assert_eq!(update.payload_bytes(), 0);
     let stats = session.apply(&update).unwrap();
     assert_eq!((stats.payload_bytes, session.held_len()), (0, held_before));
-    // And streaming goes on from there, never re-sending a held node.
-    for (i, camera) in cameras.iter().skip(6).enumerate() {
+    // And streaming goes on from there, never re-sending a held node, then backs away to
+    // the whole model, so merges reach the ancestors held without records.
+    let far = far_camera(&served);
+    let path = cameras.iter().skip(6).chain(std::iter::once(&far));
+    let mut merged_records = 0;
+    for (i, camera) in path.enumerate() {
         let v = view(100 + i as u32, *camera, ViewMode::ViewDependent, None);
         let update = resumed.apply_view(&v).unwrap();
         for op in &update.ops {
-            if let DeltaOp::Split { node, .. } = op {
-                for c in node.children().unwrap() {
-                    assert!(session.record(c).is_none(), "{c:?} re-sent while held");
+            match op {
+                DeltaOp::Split { node, .. } => {
+                    for c in node.children().unwrap() {
+                        assert!(session.record(c).is_none(), "{c:?} re-sent while held");
+                    }
                 }
+                DeltaOp::Merge {
+                    node,
+                    record: Some(_),
+                } => {
+                    assert!(
+                        session.record(*node).is_none(),
+                        "{node:?} re-sent while held"
+                    );
+                    merged_records += 1;
+                }
+                _ => {}
             }
         }
         session.apply(&update).unwrap();
         check_update(&resumed, &session, &update, &v);
+    }
+    assert!(merged_records > 0, "no merge reached a hollow ancestor");
+    let mirrored: HashSet<NodeId> = resumed.hollow_ids().collect();
+    let Some(ClientMsg::Resume { hollow, .. }) = session.resume_request() else {
+        panic!("not a resume")
+    };
+    assert_eq!(mirrored, hollow.into_iter().collect(), "hollow sets agree");
+}
+
+/// A camera far enough away that the whole model shrinks to a few pixels.
+fn far_camera(served: &ServedModel) -> Camera {
+    let b = served.bounds(0);
+    let c = b.center;
+    let r = b.gamma_sigma_p.x;
+    Camera {
+        eye: [c.x, c.y, c.z + 400.0 * r],
+        target: c.to_array(),
+        up: [0.0, 1.0, 0.0],
+        fov_y_rad: 0.8,
+        near: 0.01 * r,
+        far: 1000.0 * r,
     }
 }
 

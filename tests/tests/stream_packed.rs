@@ -16,8 +16,8 @@ use std::sync::Arc;
 use cas_client::session::ClientSession;
 use cas_protocol::NodeId;
 use cas_protocol::msg::{
-    DeltaOp, RecordLayout, ServerMsg, Update, ViewMode, decode_server, encode_server,
-    encode_update_packed,
+    ClientMsg, DeltaOp, Elided, RecordLayout, ServerMsg, Update, ViewMode, decode_server,
+    encode_server, encode_update_packed,
 };
 use cas_server::cut::{CutMirror, ServedModel};
 use common::{BUNNY, BUNNY_DP, LION, Model, sequence, served, view};
@@ -36,15 +36,20 @@ fn through_wire(update: &Update, layout: RecordLayout) -> (Update, Update, usize
     (plain, packed, plain_bytes.len(), packed_bytes.len())
 }
 
-/// Records by node id: what each op brought (the same for both paths).
-fn records(update: &Update) -> HashMap<NodeId, Vec<u8>> {
+/// Records by node id: what each op brought (the same for both paths), with the children a
+/// split elided.
+fn records(update: &Update) -> HashMap<NodeId, (Vec<u8>, Option<Elided>)> {
     update
         .ops
         .iter()
         .filter_map(|op| match op {
-            DeltaOp::Split { node, children } => Some((*node, children.clone())),
-            DeltaOp::Root { record } => Some((NodeId::ROOT, record.clone())),
-            DeltaOp::Merge { .. } => None,
+            DeltaOp::Split {
+                node,
+                children,
+                elided,
+            } => Some((*node, (children.clone(), Some(*elided)))),
+            DeltaOp::Root { record } => Some((NodeId::ROOT, (record.clone()?, None))),
+            DeltaOp::Merge { node, record } => Some((*node, (record.clone()?, None))),
         })
         .collect()
 }
@@ -105,8 +110,11 @@ fn stream(model: &Model, served: &Arc<ServedModel>, budget: Option<u32>) -> (usi
     for (i, camera) in cameras.into_iter().enumerate() {
         if i == half {
             // Reconnect: both sessions resume with the cut they hold.
-            let cut: Vec<NodeId> = packed_session.cut().map(|(id, _)| id).collect();
-            let (resumed, update) = CutMirror::resume(Arc::clone(served), &cut).unwrap();
+            let Some(ClientMsg::Resume { cut, hollow, .. }) = packed_session.resume_request()
+            else {
+                panic!("no cut to resume")
+            };
+            let (resumed, update) = CutMirror::resume(Arc::clone(served), &cut, &hollow).unwrap();
             mirror = resumed;
             compare(
                 &update,

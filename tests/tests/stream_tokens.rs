@@ -124,6 +124,7 @@ async fn a_token_opens_its_model_and_no_other() {
         ClientMsg::Resume {
             model: "bunny-private".into(),
             cut: vec![NodeId(2), NodeId(3)],
+            hollow: Vec::new(),
         },
         // A name that does not exist is refused the same way: names cannot be probed.
         ClientMsg::OpenModel {

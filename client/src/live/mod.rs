@@ -535,10 +535,20 @@ impl<T: Transport> LiveStream<T> {
             } => {
                 self.server_name = server_name;
                 self.models = models;
-                match self.session.as_ref().map(ClientSession::resume_request) {
-                    Some(resume) => {
+                let held = self
+                    .session
+                    .as_ref()
+                    .map(|s| (s.info().name.clone(), s.resume_request()));
+                match held {
+                    Some((_, Some(resume))) => {
                         self.status = Status::Resuming;
                         self.send(&resume);
+                    }
+                    // A session without a cut to resume (none arrived yet, or the last
+                    // Update failed with elided records in it): the same model, afresh.
+                    Some((name, None)) => {
+                        self.wanted_model.get_or_insert(name);
+                        self.open_fresh();
                     }
                     None if self.open_on_welcome => self.open_fresh(),
                     None => self.status = Status::Connected,

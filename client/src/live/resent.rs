@@ -8,7 +8,7 @@ use cas_protocol::msg::{DeltaOp, Update};
 
 use crate::session::ClientSession;
 
-/// The cut and every ancestor of it: what a client holds.
+/// The cut and every ancestor of it whose record the client holds (not the hollow ones).
 pub(super) fn held_ids(session: &ClientSession) -> HashSet<NodeId> {
     let mut held = HashSet::new();
     for (id, _) in session.cut() {
@@ -20,6 +20,7 @@ pub(super) fn held_ids(session: &ClientSession) -> HashSet<NodeId> {
             node = n.parent();
         }
     }
+    held.retain(|&id| session.record(id).is_some());
     held
 }
 
@@ -28,15 +29,32 @@ pub(super) fn resent_bytes(held: &HashSet<NodeId>, update: &Update) -> u64 {
     let mut bytes = 0;
     for op in &update.ops {
         match op {
-            DeltaOp::Root { record } if held.contains(&NodeId::ROOT) => {
+            DeltaOp::Root {
+                record: Some(record),
+            } if held.contains(&NodeId::ROOT) => {
                 bytes += record.len() as u64;
             }
-            DeltaOp::Split { node, children }
-                if node
-                    .children()
-                    .is_some_and(|c| c.iter().all(|c| held.contains(c))) =>
-            {
-                bytes += children.len() as u64;
+            DeltaOp::Merge {
+                node,
+                record: Some(record),
+            } if held.contains(node) => {
+                bytes += record.len() as u64;
+            }
+            DeltaOp::Split {
+                node,
+                children,
+                elided,
+            } => {
+                let Some([left, right]) = node.children() else {
+                    continue;
+                };
+                let mut sent = [(left, elided.left), (right, elided.right)]
+                    .into_iter()
+                    .filter(|(_, gone)| !gone)
+                    .peekable();
+                if sent.peek().is_some() && sent.all(|(c, _)| held.contains(&c)) {
+                    bytes += children.len() as u64;
+                }
             }
             _ => {}
         }

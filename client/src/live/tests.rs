@@ -124,16 +124,13 @@ fn streaming(links: &mut Vec<Fake>) -> LiveStream<Fake> {
     );
     assert_eq!(s.status(), &Status::Opening);
     link.push(ServerMsg::ModelInfo(info()));
-    let split = DeltaOp::Split {
-        node: NodeId(1),
-        children: [record(-0.5), record(0.5)].concat(),
-    };
+    let split = DeltaOp::split(NodeId(1), [record(-0.5), record(0.5)].concat());
     link.push(update(
         1,
         0,
         vec![
             DeltaOp::Root {
-                record: record(0.0),
+                record: Some(record(0.0)),
             },
             split,
         ],
@@ -158,7 +155,7 @@ fn handshake_open_and_views_until_settled() {
         .send_view(0.0, &camera(), [64, 64], ViewMode::ViewDependent, None)
         .expect("sent");
     assert!(matches!(link.sent()[..], [ClientMsg::View(View { seq: q, .. })] if q == seq));
-    let merge = DeltaOp::Merge { node: NodeId(1) };
+    let merge = DeltaOp::merge(NodeId(1));
     link.push(update(2, seq, vec![merge], &[1], true));
     s.tick(4.0, &mut |_| Err("unused".into()));
     assert!(!s.settled(), "an answer with ops may not be the last");
@@ -199,7 +196,7 @@ fn a_lost_link_reconnects_and_resumes_the_held_cut() {
     fresh.push(welcome());
     s.tick(301.0, &mut |_| panic!("connected already"));
     match &fresh.sent()[..] {
-        [ClientMsg::Resume { model, cut }] => {
+        [ClientMsg::Resume { model, cut, .. }] => {
             assert_eq!(model, "plane");
             let mut ids: Vec<u64> = cut.iter().map(|n| n.0).collect();
             ids.sort_unstable();

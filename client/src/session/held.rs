@@ -1,6 +1,10 @@
 //! Storage of the held set (the cut and every ancestor of it, §5.2.3): node records in one slab
 //! with a free list, an id → slot map, and the cut as a dense array with each entry's culling
 //! data decoded once, so drawing a frame scans the cut without hashing or decoding.
+//!
+//! An ancestor whose record the server elided is held *hollow*: in the map, with no slot.
+//! While an Update is applied a hollow node may pass through the cut (created, then split
+//! again; or merged into, then folded away); it is then counted, not stored in the dense cut.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasher, Hasher};
@@ -61,6 +65,10 @@ impl Hasher for IdHasher {
 
 /// Marks a held node that is an ancestor of the cut, not in it.
 const NOT_IN_CUT: u32 = u32::MAX;
+/// Marks a hollow node in the cut (only while an Update is applied).
+const HOLLOW_IN_CUT: u32 = u32::MAX - 1;
+/// The slot of a hollow node.
+const HOLLOW_SLOT: u32 = u32::MAX;
 
 #[derive(Clone, Copy, Debug)]
 struct Held {
@@ -84,6 +92,8 @@ pub(super) struct HeldSet {
     free_slots: Vec<u32>,
     pub cut: Vec<CutNode>,
     pub digest: u64,
+    /// Hollow nodes in the cut (see the module doc).
+    hollow_in_cut: usize,
 }
 
 impl HeldSet {
@@ -95,6 +105,7 @@ impl HeldSet {
             free_slots: Vec::new(),
             cut: Vec::new(),
             digest: 0,
+            hollow_in_cut: 0,
         }
     }
 
@@ -104,6 +115,7 @@ impl HeldSet {
         self.free_slots.clear();
         self.cut.clear();
         self.digest = 0;
+        self.hollow_in_cut = 0;
     }
 
     pub fn len(&self) -> usize {
@@ -118,15 +130,56 @@ impl HeldSet {
         self.held.get(&id).is_some_and(|h| h.cut_pos != NOT_IN_CUT)
     }
 
+    pub fn is_hollow(&self, id: NodeId) -> bool {
+        self.held.get(&id).is_some_and(|h| h.slot == HOLLOW_SLOT)
+    }
+
+    /// Hollow nodes in the cut: zero between Updates.
+    pub fn hollow_in_cut(&self) -> usize {
+        self.hollow_in_cut
+    }
+
+    /// Held ancestors of the cut without a record.
+    pub fn hollow_ids(&self) -> impl Iterator<Item = NodeId> + '_ {
+        self.held
+            .iter()
+            .filter(|(_, h)| h.slot == HOLLOW_SLOT && h.cut_pos == NOT_IN_CUT)
+            .map(|(&id, _)| id)
+    }
+
+    /// The record of a held node that has one.
     pub fn record(&self, id: NodeId) -> Option<&[u8]> {
-        self.held.get(&id).map(|h| self.slot_record(h.slot))
+        self.held
+            .get(&id)
+            .filter(|h| h.slot != HOLLOW_SLOT)
+            .map(|h| self.slot_record(h.slot))
     }
 
     pub fn slot_record(&self, slot: u32) -> &[u8] {
-        let start = slot as usize * self.record_len;
+        let Some(start) = (slot as usize).checked_mul(self.record_len) else {
+            return &[];
+        };
         self.records
-            .get(start..start + self.record_len)
+            .get(start..start.saturating_add(self.record_len))
             .unwrap_or(&[])
+    }
+
+    /// Holds a node without its record (the caller checked it is not held).
+    pub fn insert_hollow(&mut self, id: NodeId) {
+        self.held.insert(
+            id,
+            Held {
+                slot: HOLLOW_SLOT,
+                cut_pos: NOT_IN_CUT,
+            },
+        );
+    }
+
+    /// Gives a hollow node its record; it must not be in the cut (the caller checked both).
+    pub fn fill(&mut self, id: NodeId, record: &[u8]) {
+        if self.is_hollow(id) && !self.in_cut(id) {
+            self.insert(id, record);
+        }
     }
 
     /// Stores a record for a node not yet held (the caller checked it is not).
@@ -154,8 +207,22 @@ impl HeldSet {
 
     /// Forgets a held node that is not in the cut.
     pub fn remove(&mut self, id: NodeId) {
-        if let Some(h) = self.held.remove(&id) {
+        if let Some(h) = self.held.remove(&id)
+            && h.slot != HOLLOW_SLOT
+        {
             self.free_slots.push(h.slot);
+        }
+    }
+
+    /// Puts a hollow node into the cut, for the rest of the Update being applied.
+    pub fn enter_cut_hollow(&mut self, id: NodeId) {
+        if let Some(h) = self.held.get_mut(&id)
+            && h.slot == HOLLOW_SLOT
+            && h.cut_pos == NOT_IN_CUT
+        {
+            h.cut_pos = HOLLOW_IN_CUT;
+            self.hollow_in_cut += 1;
+            self.digest = self.digest.wrapping_add(cut_digest_term(id));
         }
     }
 
@@ -163,6 +230,7 @@ impl HeldSet {
     pub fn enter_cut(&mut self, id: NodeId, bounds: NodeBounds) {
         if let Some(h) = self.held.get_mut(&id)
             && h.cut_pos == NOT_IN_CUT
+            && h.slot != HOLLOW_SLOT
         {
             h.cut_pos = self.cut.len() as u32;
             self.cut.push(CutNode {
@@ -180,6 +248,12 @@ impl HeldSet {
             return;
         };
         let pos = h.cut_pos as usize;
+        if h.cut_pos == HOLLOW_IN_CUT {
+            h.cut_pos = NOT_IN_CUT;
+            self.hollow_in_cut -= 1;
+            self.digest = self.digest.wrapping_sub(cut_digest_term(id));
+            return;
+        }
         if h.cut_pos == NOT_IN_CUT || pos >= self.cut.len() {
             return;
         }

@@ -1,6 +1,6 @@
 //! The client's side of a streaming session (thesis §5.2.1–5.2.3): it holds the model's codec
 //! (the startup phase), the held set — the cut and every ancestor of it, so a merge needs no
-//! payload — and applies each Update's splits and merges, checking the cut's length and digest
+//! payload unless the ancestor's record was elided — and applies each Update's splits and merges, checking the cut's length and digest
 //! against the server's mirror after every update. It answers what to draw: the cut's visible
 //! nodes, decoded, with the number of points each generates, by the same view functions the
 //! server refines with. No I/O and no runtime: it compiles for wasm32.
@@ -77,6 +77,8 @@ pub enum SessionError {
     CutLenMismatch { seq: u64, local: usize, server: u32 },
     #[error("update {seq}: cut digest {local:016x} differs from the server's {server:016x}")]
     DigestMismatch { seq: u64, local: u64, server: u64 },
+    #[error("update {seq}: {nodes} nodes whose records were elided are left in the cut")]
+    RecordlessInCut { seq: u64, nodes: usize },
 }
 
 /// What one Update did.
@@ -235,12 +237,25 @@ impl ClientSession {
             .map(|c| (c.id, self.held.slot_record(c.slot)))
     }
 
-    /// The message that reconnects to this cut without any node being re-sent.
-    pub fn resume_request(&self) -> ClientMsg {
-        ClientMsg::Resume {
+    /// The message that reconnects to this cut without any node being re-sent; `None` while
+    /// the session has no cut (before its first Update, or after one failed with elided
+    /// records in the cut): open the model afresh then.
+    pub fn resume_request(&self) -> Option<ClientMsg> {
+        if self.held.cut.is_empty() {
+            return None;
+        }
+        let mut hollow: Vec<NodeId> = self.held.hollow_ids().collect();
+        hollow.sort_unstable();
+        Some(ClientMsg::Resume {
             model: self.info.name.clone(),
             cut: self.held.cut.iter().map(|c| c.id).collect(),
-        }
+            hollow,
+        })
+    }
+
+    /// Held ancestors of the cut whose records were elided.
+    pub fn hollow_len(&self) -> usize {
+        self.held.hollow_ids().count()
     }
 
     /// Points the visible cut generates for a camera, without decoding anything.

@@ -19,10 +19,7 @@ fn pair() -> Vec<u8> {
 }
 
 fn split(n: u64) -> DeltaOp {
-    DeltaOp::Split {
-        node: NodeId(n),
-        children: pair(),
-    }
+    DeltaOp::split(NodeId(n), pair())
 }
 
 /// An update whose length and digest are those of `cut`.
@@ -43,7 +40,7 @@ fn started() -> ClientSession {
         0,
         vec![
             DeltaOp::Root {
-                record: record(0.0),
+                record: Some(record(0.0)),
             },
             split(1),
             split(2),
@@ -84,7 +81,7 @@ fn applies_root_splits_and_merges() {
     let stats = s
         .apply(&update(
             1,
-            vec![DeltaOp::Merge { node: NodeId(2) }, split(3)],
+            vec![DeltaOp::merge(NodeId(2)), split(3)],
             &[2, 6, 7],
         ))
         .unwrap();
@@ -95,7 +92,7 @@ fn applies_root_splits_and_merges() {
     assert_eq!(cut_ids(&s), vec![2, 6, 7]);
     assert_eq!(s.held_len(), 5, "4 and 5 dropped, 6 and 7 held");
     assert!(s.record(NodeId(4)).is_none());
-    let ClientMsg::Resume { model, mut cut } = s.resume_request() else {
+    let Some(ClientMsg::Resume { model, mut cut, .. }) = s.resume_request() else {
         panic!()
     };
     cut.sort_unstable();
@@ -107,7 +104,7 @@ fn applies_root_splits_and_merges() {
     s.apply(&update(
         2,
         vec![DeltaOp::Root {
-            record: record(0.0),
+            record: Some(record(0.0)),
         }],
         &[1],
     ))
@@ -167,33 +164,28 @@ fn hostile_ops_are_refused_with_typed_errors() {
                 }
             )
         }),
-        (vec![DeltaOp::Merge { node: NodeId(1) }], |e| {
+        (vec![DeltaOp::merge(NodeId(1))], |e| {
             matches!(e, SessionError::MergeChildrenNotInCut { .. })
         }),
-        (vec![DeltaOp::Merge { node: NodeId(3) }], |e| {
+        (vec![DeltaOp::merge(NodeId(3))], |e| {
             matches!(e, SessionError::MergeChildrenNotInCut { .. })
         }),
-        (vec![DeltaOp::Merge { node: NodeId(6) }], |e| {
+        (vec![DeltaOp::merge(NodeId(6))], |e| {
             matches!(e, SessionError::UnknownNode { .. })
         }),
-        (
-            vec![DeltaOp::Split {
-                node: NodeId(3),
-                children: vec![0; 5],
-            }],
-            |e| matches!(e, SessionError::WrongRecordLength { got: 5, .. }),
-        ),
-        (vec![DeltaOp::Root { record: vec![1, 2] }], |e| {
-            matches!(e, SessionError::WrongRecordLength { .. })
+        (vec![DeltaOp::split(NodeId(3), vec![0; 5])], |e| {
+            matches!(e, SessionError::WrongRecordLength { got: 5, .. })
         }),
-        // σ_p class 0xfff is outside the one-entry codebook.
         (
-            vec![DeltaOp::Split {
-                node: NodeId(3),
-                children: vec![0xff; 26],
+            vec![DeltaOp::Root {
+                record: Some(vec![1, 2]),
             }],
-            |e| matches!(e, SessionError::BadRecord { .. }),
+            |e| matches!(e, SessionError::WrongRecordLength { .. }),
         ),
+        // σ_p class 0xfff is outside the one-entry codebook.
+        (vec![DeltaOp::split(NodeId(3), vec![0xff; 26])], |e| {
+            matches!(e, SessionError::BadRecord { .. })
+        }),
     ];
     for (i, (ops, expected)) in cases.into_iter().enumerate() {
         let mut s = started();
@@ -224,7 +216,7 @@ fn held_set_cannot_outgrow_the_model() {
         0,
         vec![
             DeltaOp::Root {
-                record: record(0.0),
+                record: Some(record(0.0)),
             },
             split(1),
         ],
@@ -351,4 +343,132 @@ fn shadows_of_the_current_light_are_taken_and_the_rest_refused_or_ignored() {
     let _ = s.set_light(None);
     assert_eq!(s.visibility(NodeId(3)), None);
     assert!(!s.shadows_complete());
+}
+
+/// A split of `n` whose children named in `elide` travel without records.
+fn split_eliding(n: u64, left: bool, right: bool) -> DeltaOp {
+    let mut children = Vec::new();
+    if !left {
+        children.extend(record(-0.5));
+    }
+    if !right {
+        children.extend(record(0.5));
+    }
+    DeltaOp::Split {
+        node: NodeId(n),
+        children,
+        elided: cas_protocol::msg::Elided { left, right },
+    }
+}
+
+#[test]
+fn elided_records_are_held_hollow_and_filled_by_merges() {
+    let mut s = ClientSession::new(info());
+    let first = vec![
+        DeltaOp::Root { record: None },
+        split_eliding(1, true, false),
+        split(2),
+    ];
+    let stats = s.apply(&update(0, first, &[4, 5, 3])).unwrap();
+    assert_eq!(stats.payload_bytes, 3 * 13, "only the cut's records travel");
+    assert_eq!(s.held_len(), 5);
+    assert_eq!(s.hollow_len(), 2, "the root and node 2");
+    assert!(s.record(NodeId(2)).is_none() && s.record(NodeId(3)).is_some());
+    let Some(ClientMsg::Resume { hollow, .. }) = s.resume_request() else {
+        panic!("no resume")
+    };
+    assert_eq!(hollow, vec![NodeId(1), NodeId(2)]);
+    // A merge into hollow 2 carries its record; one into held 2 may not.
+    let fill = DeltaOp::Merge {
+        node: NodeId(2),
+        record: Some(record(0.0)),
+    };
+    let mut again = ClientSession::new(info());
+    again
+        .apply(&update(
+            0,
+            vec![
+                DeltaOp::Root {
+                    record: Some(record(0.0)),
+                },
+                split(1),
+                split(2),
+            ],
+            &[4, 5, 3],
+        ))
+        .unwrap();
+    assert!(matches!(
+        again.apply(&update(1, vec![fill.clone()], &[2, 3])),
+        Err(SessionError::AlreadyHeld { .. })
+    ));
+    s.apply(&update(1, vec![fill], &[2, 3])).unwrap();
+    assert_eq!((s.hollow_len(), s.record(NodeId(2)).is_some()), (1, true));
+    // Merges into hollow 2, then into hollow 1 without its record: 1 would stay in the cut
+    // without one, so the Update is refused and the session starts over.
+    let mut s = ClientSession::new(info());
+    s.apply(&update(
+        0,
+        vec![
+            DeltaOp::Root { record: None },
+            split_eliding(1, true, false),
+            split(2),
+        ],
+        &[4, 5, 3],
+    ))
+    .unwrap();
+    let folded = vec![DeltaOp::merge(NodeId(2)), DeltaOp::merge(NodeId(1))];
+    assert!(matches!(
+        s.apply(&update(1, folded, &[1])),
+        Err(SessionError::RecordlessInCut { nodes: 1, .. })
+    ));
+    assert_eq!((s.cut_len(), s.resume_request()), (0, None));
+    // With the root's record the same fold is fine.
+    let mut s = ClientSession::new(info());
+    s.apply(&update(
+        0,
+        vec![
+            DeltaOp::Root { record: None },
+            split_eliding(1, true, false),
+            split(2),
+        ],
+        &[4, 5, 3],
+    ))
+    .unwrap();
+    let folded = vec![
+        DeltaOp::merge(NodeId(2)),
+        DeltaOp::Merge {
+            node: NodeId(1),
+            record: Some(record(0.0)),
+        },
+    ];
+    s.apply(&update(1, folded, &[1])).unwrap();
+    assert_eq!((s.held_len(), s.hollow_len()), (1, 0));
+}
+
+#[test]
+fn an_elided_record_never_split_is_refused() {
+    let mut s = ClientSession::new(info());
+    let bad = vec![
+        DeltaOp::Root { record: None },
+        split_eliding(1, false, true),
+    ];
+    assert!(matches!(
+        s.apply(&update(0, bad, &[2, 3])),
+        Err(SessionError::RecordlessInCut { nodes: 1, .. })
+    ));
+    assert_eq!(s.resume_request(), None, "no drawable cut is kept");
+    // A split whose payload does not match its elisions.
+    let mut s = started();
+    let short = DeltaOp::Split {
+        node: NodeId(3),
+        children: pair(),
+        elided: cas_protocol::msg::Elided {
+            left: true,
+            right: false,
+        },
+    };
+    assert!(matches!(
+        s.apply(&update(1, vec![short], &[4, 5, 6, 7])),
+        Err(SessionError::WrongRecordLength { .. })
+    ));
 }

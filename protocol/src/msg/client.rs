@@ -36,6 +36,10 @@ pub enum ClientMsg {
         /// Travels sorted, as id gaps (`super::id_list`).
         #[serde(with = "super::id_list")]
         cut: Vec<NodeId>,
+        /// The ancestors of the cut the client holds without a record (see
+        /// [`crate::msg::DeltaOp`]'s elided records), sorted the same way.
+        #[serde(with = "super::id_list")]
+        hollow: Vec<NodeId>,
     },
     Ping {
         nonce: u64,

@@ -143,6 +143,7 @@ mod tests {
             ClientMsg::Resume {
                 model: "lion".into(),
                 cut: vec![NodeId(2), NodeId(6), NodeId(7)],
+                hollow: vec![NodeId(1)],
             },
             ClientMsg::Ping { nonce: u64::MAX },
             ClientMsg::Bye,
@@ -204,13 +205,22 @@ mod tests {
                 view_seq: 7,
                 ops: vec![
                     DeltaOp::Root {
-                        record: vec![9; 13],
+                        record: Some(vec![9; 13]),
                     },
+                    DeltaOp::split(NodeId(1), vec![1; 26]),
                     DeltaOp::Split {
-                        node: NodeId(1),
-                        children: vec![1; 26],
+                        node: NodeId(2),
+                        children: vec![1; 13],
+                        elided: crate::msg::Elided {
+                            left: true,
+                            right: false,
+                        },
                     },
-                    DeltaOp::Merge { node: NodeId(1) },
+                    DeltaOp::merge(NodeId(1)),
+                    DeltaOp::Merge {
+                        node: NodeId(2),
+                        record: Some(vec![3; 13]),
+                    },
                 ],
                 cut_len: 1,
                 cut_digest: 0xDEAD_BEEF,

@@ -43,9 +43,11 @@ mod tests {
     use crate::msg::{ClientMsg, decode_client, encode_client};
     use crate::node_id::NodeId;
 
+    /// The hollow list repeats the cut, so the last bytes of the message are an id list.
     fn resume(cut: Vec<NodeId>) -> ClientMsg {
         ClientMsg::Resume {
             model: "m".into(),
+            hollow: cut.clone(),
             cut,
         }
     }
@@ -54,7 +56,7 @@ mod tests {
     fn cuts_travel_sorted_and_small() {
         let cut: Vec<NodeId> = (0..2000u64).rev().map(|i| NodeId(4096 + 2 * i)).collect();
         let bytes = encode_client(&resume(cut.clone())).expect("encode");
-        assert!(bytes.len() < cut.len() + 16, "{} bytes", bytes.len());
+        assert!(bytes.len() < 2 * cut.len() + 16, "{} bytes", bytes.len());
         let mut sorted = cut;
         sorted.sort();
         assert_eq!(decode_client(&bytes).expect("decode"), resume(sorted));

@@ -23,8 +23,10 @@ pub use light::{
     parse_light_values, visibility_byte, visibility_fraction,
 };
 pub use packed::{PackError, RecordLayout, canonical_order};
-pub use server::{DeltaOp, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update};
+pub use server::{
+    DeltaOp, Elided, ErrorCode, ModelInfo, ModelSummary, ServerMsg, UpAxisHint, Update,
+};
 
 /// Version both ends put in their stream header (`crate::stream_header`) and in
 /// Hello/Welcome; a mismatch in Hello is answered with [`ErrorCode::BadVersion`].
-pub const PROTOCOL_VERSION: u32 = 6;
+pub const PROTOCOL_VERSION: u32 = 7;

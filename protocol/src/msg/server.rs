@@ -77,16 +77,66 @@ pub struct Update {
 }
 
 /// One change of the cut. Node ids are heap ids, so children and parents need no bytes.
+///
+/// **Elided records.** A node that an Update creates (the Root, or a child of a Split) and
+/// splits again in the same Update is never drawn, so its record does not travel: the client
+/// holds it *hollow* (in the tree, without a record). A hollow node is never in the cut after
+/// an Update. A Merge into a hollow node that stays in the cut carries its record; a Merge into
+/// a hollow node that a later Merge of the same Update folds away carries none.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DeltaOp {
-    /// First update of a session: the cut becomes {root}; `record` is the root's node record.
-    Root { record: Vec<u8> },
-    /// `node` leaves the cut, `2n` and `2n+1` enter; `children` = their two records
-    /// concatenated (2 × record length).
-    Split { node: NodeId, children: Vec<u8> },
-    /// The two children of `node` leave the cut and `node` re-enters; no payload, the client
-    /// keeps every ancestor of its cut.
-    Merge { node: NodeId },
+    /// First update of a session: the cut becomes {root}; `record` is the root's node record
+    /// (`None` when the same Update splits the root).
+    Root { record: Option<Vec<u8>> },
+    /// `node` leaves the cut, `2n` and `2n+1` enter; `children` = the records of the children
+    /// not `elided`, left before right.
+    Split {
+        node: NodeId,
+        children: Vec<u8>,
+        elided: Elided,
+    },
+    /// The two children of `node` leave the cut and `node` re-enters. The client keeps every
+    /// ancestor of its cut, so `record` is `None` unless the client holds `node` hollow.
+    Merge {
+        node: NodeId,
+        record: Option<Vec<u8>>,
+    },
+}
+
+/// Which children of a Split travel without a record, because the same Update splits them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Elided {
+    pub left: bool,
+    pub right: bool,
+}
+
+impl Elided {
+    /// Both records travel.
+    pub const NONE: Elided = Elided {
+        left: false,
+        right: false,
+    };
+
+    /// How many children records the Split carries.
+    pub fn records_sent(self) -> usize {
+        2 - usize::from(self.left) - usize::from(self.right)
+    }
+}
+
+impl DeltaOp {
+    /// A Split carrying both children's records.
+    pub fn split(node: NodeId, children: Vec<u8>) -> Self {
+        DeltaOp::Split {
+            node,
+            children,
+            elided: Elided::NONE,
+        }
+    }
+
+    /// A Merge into a node the client holds with its record.
+    pub fn merge(node: NodeId) -> Self {
+        DeltaOp::Merge { node, record: None }
+    }
 }
 
 /// Machine-readable reason of a [`ServerMsg::Error`].
@@ -155,9 +205,10 @@ impl Update {
         self.ops
             .iter()
             .map(|op| match op {
-                DeltaOp::Root { record } => record.len(),
+                DeltaOp::Root { record } | DeltaOp::Merge { record, .. } => {
+                    record.as_ref().map_or(0, Vec::len)
+                }
                 DeltaOp::Split { children, .. } => children.len(),
-                DeltaOp::Merge { .. } => 0,
             })
             .sum()
     }

@@ -4,6 +4,7 @@
 //! decoded once into [`ServedModel`] and shared by all sessions.
 
 mod coherence;
+mod elide;
 mod entry;
 mod mirror;
 mod model;

@@ -92,8 +92,17 @@ impl CutMirror {
         let model = std::sync::Arc::clone(&self.model);
         let mut ops = Vec::new();
         self.merge_pass(&model, &scope, &mut ops);
+        let mut merged = std::mem::take(&mut self.merged);
+        self.attach_merge_records(&mut ops, &merged);
+        merged.clear();
+        self.merged = merged;
         let converged = self.split_from_heap(&model, &scope, budget, &mut ops);
         if !self.split_nodes.is_empty() {
+            let order = self.split_nodes.clone();
+            self.split_nodes.sort_unstable();
+            let sorted = std::mem::take(&mut self.split_nodes);
+            self.elide_split_records(&mut ops, &order, &sorted);
+            self.split_nodes = sorted;
             self.rebuild_with_splits(&model);
         }
         self.trim_buffers();
@@ -107,6 +116,7 @@ impl CutMirror {
     fn merge_pass(&mut self, model: &ServedModel, scope: &Scope, ops: &mut Vec<DeltaOp>) {
         self.heap.clear();
         self.split_nodes.clear();
+        self.merged.clear();
         self.candidate_pos.clear();
         // Cleared here too (not only by the rebuild) so their lengths are this update's.
         self.expanded.clear();
@@ -183,6 +193,7 @@ impl CutMirror {
             self.heap.push(SplitCandidate {
                 alpha_bits: alpha_px.to_bits(),
                 index: entry.index,
+                fresh: false,
             });
         }
         if let Some(epoch) = scope.epoch {
@@ -254,7 +265,8 @@ impl CutMirror {
                 .wrapping_sub(cut_digest_term(left_id))
                 .wrapping_sub(cut_digest_term(NodeId(left_id.0 | 1)))
                 .wrapping_add(cut_digest_term(parent_id));
-            ops.push(DeltaOp::Merge { node: parent_id });
+            ops.push(DeltaOp::merge(parent_id));
+            self.merged.push(parent);
             let mut entry = CutEntry::new(parent, false);
             entry.set_mergeable(
                 decision.refinement.is_mergeable() && scope.in_window(parent_bounds),
@@ -321,6 +333,8 @@ impl CutMirror {
         trim(&mut self.expanded);
         trim(&mut self.expansions);
         trim(&mut self.split_nodes);
+        trim(&mut self.merged);
+        self.hollow.trim(KEEP_ENTRIES / 16);
         trim(&mut self.candidate_pos);
         trim(&mut self.expand_stack);
         // The heap now holds what a budget left over; its peak was at most that plus the
@@ -340,7 +354,18 @@ impl CutMirror {
         budget_bytes: usize,
         ops: &mut Vec<DeltaOp>,
     ) -> bool {
-        let mut payload_bytes = 0usize;
+        // Records the merge pass attached count against the budget too.
+        let mut payload_bytes: usize = ops
+            .iter()
+            .map(|op| match op {
+                DeltaOp::Merge {
+                    record: Some(record),
+                    ..
+                } => record.len(),
+                _ => 0,
+            })
+            .sum();
+        let elides = self.elides();
         while let Some(candidate) = self.heap.pop() {
             let Some(fc) = model.first_child(candidate.index) else {
                 continue;
@@ -351,6 +376,10 @@ impl CutMirror {
             }
             let children = model.sibling_records(fc);
             payload_bytes += children.len();
+            if candidate.fresh && elides {
+                // Its own record, counted when its parent split, is elided now.
+                payload_bytes = payload_bytes.saturating_sub(model.record_len());
+            }
             // Heap ids: the children of n are 2n and 2n + 1.
             let id = model.node_id(candidate.index);
             self.digest = self
@@ -358,10 +387,7 @@ impl CutMirror {
                 .wrapping_sub(cut_digest_term(id))
                 .wrapping_add(cut_digest_term(NodeId(id.0 << 1)))
                 .wrapping_add(cut_digest_term(NodeId((id.0 << 1) | 1)));
-            ops.push(DeltaOp::Split {
-                node: id,
-                children: children.to_vec(),
-            });
+            ops.push(DeltaOp::split(id, children.to_vec()));
             self.split_nodes.push(candidate.index);
             for child in [fc, fc + 1] {
                 if let Some(alpha) = scope.wants_split(model.bounds(child))
@@ -370,6 +396,7 @@ impl CutMirror {
                     self.heap.push(SplitCandidate {
                         alpha_bits: alpha.to_bits(),
                         index: child,
+                        fresh: true,
                     });
                 }
             }

@@ -18,16 +18,28 @@ use super::{Client, Kind, STEP, TestServer};
 #[derive(Debug, Default, Clone)]
 pub struct CutTracker {
     pub cut: HashSet<NodeId>,
+    /// Ancestors of the cut held without a record (elided).
+    pub hollow: HashSet<NodeId>,
     pub record_len: Option<usize>,
     pub updates: usize,
     pub payload_bytes: usize,
 }
 
 impl CutTracker {
-    pub fn resumed(cut: &[NodeId]) -> Self {
+    pub fn resumed(cut: &[NodeId], hollow: &[NodeId]) -> Self {
         Self {
             cut: cut.iter().copied().collect(),
+            hollow: hollow.iter().copied().collect(),
             ..Self::default()
+        }
+    }
+
+    /// The Resume that names this cut.
+    pub fn resume(&self, model: &str) -> ClientMsg {
+        ClientMsg::Resume {
+            model: model.into(),
+            cut: self.cut.iter().copied().collect(),
+            hollow: self.hollow.iter().copied().collect(),
         }
     }
 
@@ -36,26 +48,54 @@ impl CutTracker {
             match op {
                 DeltaOp::Root { record } => {
                     self.cut = HashSet::from([NodeId::ROOT]);
-                    self.record_len = Some(record.len());
+                    self.hollow.clear();
+                    match record {
+                        Some(record) => self.record_len = Some(record.len()),
+                        None => {
+                            self.hollow.insert(NodeId::ROOT);
+                        }
+                    }
                 }
-                DeltaOp::Split { node, children } => {
+                DeltaOp::Split {
+                    node,
+                    children,
+                    elided,
+                } => {
                     assert!(self.cut.remove(node), "split of {node:?} not in the cut");
                     let [a, b] = node.children().expect("children ids");
                     assert!(self.cut.insert(a) && self.cut.insert(b));
+                    for (child, gone) in [(a, elided.left), (b, elided.right)] {
+                        if gone {
+                            self.hollow.insert(child);
+                        }
+                    }
                     if let Some(len) = self.record_len {
-                        assert_eq!(children.len(), 2 * len, "split payload size");
+                        assert_eq!(
+                            children.len(),
+                            elided.records_sent() * len,
+                            "split payload size"
+                        );
                     }
                 }
-                DeltaOp::Merge { node } => {
+                DeltaOp::Merge { node, record } => {
                     let [a, b] = node.children().expect("children ids");
                     assert!(
                         self.cut.remove(&a) && self.cut.remove(&b),
                         "merge of {node:?}"
                     );
+                    self.hollow.remove(&a);
+                    self.hollow.remove(&b);
                     assert!(self.cut.insert(*node));
+                    if record.is_some() {
+                        assert!(self.hollow.remove(node), "record of held {node:?}");
+                    }
                 }
             }
         }
+        assert!(
+            self.cut.iter().all(|id| !self.hollow.contains(id)),
+            "a node without its record left in the cut"
+        );
         assert_eq!(
             self.cut.len(),
             update.cut_len as usize,

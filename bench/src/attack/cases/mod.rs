@@ -534,9 +534,15 @@ async fn bogus_resumes(t: &Target) -> anyhow::Result<Outcome> {
     for cut in cuts {
         let (addr, model, wait) = (t.tcp, t.model.clone(), t.patience);
         set.spawn(async move {
-            let bytes =
-                raw::session_bytes(&[ClientMsg::hello("attack"), ClientMsg::Resume { model, cut }])
-                    .ok()?;
+            let bytes = raw::session_bytes(&[
+                ClientMsg::hello("attack"),
+                ClientMsg::Resume {
+                    model,
+                    cut,
+                    hollow: Vec::new(),
+                },
+            ])
+            .ok()?;
             let mut s = raw::connect(addr).await.ok()?;
             s.write_all(&bytes).await.ok()?;
             let codes = [

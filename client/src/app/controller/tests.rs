@@ -92,7 +92,7 @@ impl Peer {
             seq: 1,
             view_seq: 0,
             ops: vec![DeltaOp::Root {
-                record: record(0.0),
+                record: Some(record(0.0)),
             }],
             cut_len: 1,
             cut_digest: cut_digest([NodeId::ROOT]),
@@ -265,10 +265,10 @@ fn an_unknown_node_keeps_the_last_cut_on_screen_and_reconnect_works() {
         p.send(&ServerMsg::Update(Update {
             seq: 2,
             view_seq: v.seq,
-            ops: vec![DeltaOp::Split {
-                node: NodeId(3),
-                children: [record(-0.5), record(0.5)].concat(),
-            }],
+            ops: vec![DeltaOp::split(
+                NodeId(3),
+                [record(-0.5), record(0.5)].concat(),
+            )],
             cut_len: 2,
             cut_digest: 0,
             converged: true,

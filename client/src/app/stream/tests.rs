@@ -75,7 +75,7 @@ fn fake_server(kind: ModelKind, bad_ops: Vec<DeltaOp>) -> String {
             seq: 1,
             view_seq: 0,
             ops: vec![DeltaOp::Root {
-                record: record(0.0),
+                record: Some(record(0.0)),
             }],
             cut_len: 1,
             cut_digest: cut_digest([NodeId::ROOT]),
@@ -108,10 +108,7 @@ fn a_bad_update_keeps_the_last_cut_and_the_client_reconnects_to_resume() {
     let children = [record(-0.5), record(0.5)].concat();
     let url = fake_server(
         ModelKind::Statistical,
-        vec![DeltaOp::Split {
-            node: NodeId(3),
-            children,
-        }],
+        vec![DeltaOp::split(NodeId(3), children)],
     );
     let mut client = StreamClient::connect(&url, "test").expect("connect");
     client.open("fake").expect("open");

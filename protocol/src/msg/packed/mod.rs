@@ -7,6 +7,10 @@
 //!   Applying them in that order gives the same cut and digest as the original order. An
 //!   Update of any other shape is not packed ([`pack_update`] returns `None`) and travels
 //!   plain.
+//! * **Elision implied.** In an Update flagged as eliding, a child (or the root) travels
+//!   without its record exactly when the Update splits it too, so the split list says which
+//!   records are absent; an Update that elides some but not all such records is not packed.
+//!   A bitmap after the merge ids says which Merges carry a record.
 //! * **Records by field.** Statistical records are split into their bit fields and each field
 //!   is coded as a residual against a prediction (`fields`), one byte plane per residual byte,
 //!   so the deflate stage sees long runs of small numbers. Other records (differential point
@@ -27,7 +31,7 @@ use thiserror::Error;
 use super::server::Update;
 
 /// Version byte of the packed body.
-const PACKED_FORMAT: u8 = 1;
+const PACKED_FORMAT: u8 = 2;
 const METHOD_STORED: u8 = 0;
 const METHOD_DEFLATE: u8 = 1;
 /// Deflate level: 6 (zlib's default) up to 1 MiB of body, 1 above, where the time to pack a
@@ -64,7 +68,7 @@ pub enum PackError {
     Truncated,
     #[error("packed update has {extra} bytes after its end")]
     TrailingBytes { extra: usize },
-    #[error("packed update format {0} is not known (this build reads format 1)")]
+    #[error("packed update format {0} is not known (this build reads format 2)")]
     UnknownFormat(u8),
     #[error("packed update compression method {0} is not known")]
     UnknownMethod(u8),
@@ -109,7 +113,7 @@ pub fn canonical_order(update: &Update) -> Update {
     let mut u = update.clone();
     u.ops.sort_by_key(|op| match op {
         DeltaOp::Root { .. } => (0, 0i128),
-        DeltaOp::Merge { node } => (1, -i128::from(node.0)),
+        DeltaOp::Merge { node, .. } => (1, -i128::from(node.0)),
         DeltaOp::Split { node, .. } => (2, i128::from(node.0)),
     });
     u

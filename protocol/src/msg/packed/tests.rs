@@ -1,5 +1,5 @@
 use super::*;
-use crate::msg::server::DeltaOp;
+use crate::msg::server::{DeltaOp, Elided};
 use crate::msg::splitmix64;
 use crate::node_id::NodeId;
 
@@ -17,16 +17,28 @@ const SP: RecordLayout = RecordLayout::Statistical {
     color: false,
 };
 
-/// A first update: the root, then every node of the top levels split breadth-first.
+/// A first update: the root, then every node of the top levels split breadth-first, with
+/// every record travelling.
 fn first_update(record_len: usize, levels: u32) -> Update {
+    first_update_eliding(record_len, levels, false)
+}
+
+/// The same, with the records of the nodes split again elided when `elide`.
+fn first_update_eliding(record_len: usize, levels: u32, elide: bool) -> Update {
     let mut state = 1u64;
+    let split_again = |id: u64| elide && id < (1u64 << levels);
     let mut ops = vec![DeltaOp::Root {
-        record: noise(&mut state, record_len),
+        record: (!split_again(1)).then(|| noise(&mut state, record_len)),
     }];
     for id in 1..(1u64 << levels) {
+        let elided = Elided {
+            left: split_again(2 * id),
+            right: split_again(2 * id + 1),
+        };
         ops.push(DeltaOp::Split {
             node: NodeId(id),
-            children: noise(&mut state, 2 * record_len),
+            children: noise(&mut state, elided.records_sent() * record_len),
+            elided,
         });
     }
     Update {
@@ -56,10 +68,44 @@ fn statistical_and_opaque_updates_round_trip() {
         ),
         (RecordLayout::Opaque, 15),
     ] {
-        let update = first_update(len, 7);
-        let packed = pack_update(&update, layout).expect("packs");
-        assert_eq!(unpack_update(&packed).expect("unpacks"), canonical(&update));
+        for elide in [false, true] {
+            let update = first_update_eliding(len, 7, elide);
+            let packed = pack_update(&update, layout).expect("packs");
+            assert_eq!(unpack_update(&packed).expect("unpacks"), canonical(&update));
+        }
     }
+}
+
+#[test]
+fn elided_records_cost_nothing_and_wrong_elisions_are_not_packed() {
+    let full = first_update_eliding(13, 6, false);
+    let elided = first_update_eliding(13, 6, true);
+    assert_eq!(
+        elided.payload_bytes(),
+        13 * 64,
+        "only the 64 cut nodes travel"
+    );
+    let (a, b) = (
+        pack_update(&full, SP).expect("packs"),
+        pack_update(&elided, SP).expect("packs"),
+    );
+    assert!(
+        b.len() * 3 < a.len() * 2,
+        "{} of {} bytes",
+        b.len(),
+        a.len()
+    );
+    // An elision the split list does not imply, and a record sent that it would elide.
+    let mut wrong = elided.clone();
+    if let Some(DeltaOp::Split { elided, .. }) = wrong.ops.last_mut() {
+        elided.left = true;
+    }
+    assert_eq!(pack_update(&wrong, SP), None, "elided leaf");
+    let mut wrong = elided.clone();
+    wrong.ops[0] = DeltaOp::Root {
+        record: Some(vec![0; 13]),
+    };
+    assert_eq!(pack_update(&wrong, SP), None, "root sent though split");
 }
 
 #[test]
@@ -69,21 +115,27 @@ fn later_update_with_merges_and_unsorted_splits_round_trips() {
         seq: 12,
         view_seq: 40_000,
         ops: vec![
-            DeltaOp::Merge { node: NodeId(40) },
-            DeltaOp::Merge { node: NodeId(20) },
-            DeltaOp::Merge { node: NodeId(77) },
-            DeltaOp::Split {
-                node: NodeId(300),
-                children: noise(&mut state, 26),
+            DeltaOp::merge(NodeId(40)),
+            DeltaOp::Merge {
+                node: NodeId(20),
+                record: Some(noise(&mut state, 13)),
             },
+            DeltaOp::merge(NodeId(77)),
+            DeltaOp::Merge {
+                node: NodeId(9),
+                record: Some(noise(&mut state, 13)),
+            },
+            DeltaOp::split(NodeId(300), noise(&mut state, 26)),
             DeltaOp::Split {
                 node: NodeId(5),
-                children: noise(&mut state, 26),
+                children: noise(&mut state, 13),
+                elided: Elided {
+                    left: false,
+                    right: true,
+                },
             },
-            DeltaOp::Split {
-                node: NodeId(1 << 40),
-                children: noise(&mut state, 26),
-            },
+            DeltaOp::split(NodeId(11), noise(&mut state, 26)),
+            DeltaOp::split(NodeId(1 << 40), noise(&mut state, 26)),
         ],
         cut_len: 1234,
         cut_digest: u64::MAX,
@@ -92,31 +144,31 @@ fn later_update_with_merges_and_unsorted_splits_round_trips() {
     let packed = pack_update(&update, SP).expect("packs");
     let back = unpack_update(&packed).expect("unpacks");
     assert_eq!(back, canonical(&update));
-    assert!(matches!(back.ops[0], DeltaOp::Merge { node: NodeId(77) }));
+    assert!(matches!(
+        back.ops[0],
+        DeltaOp::Merge {
+            node: NodeId(77),
+            record: None
+        }
+    ));
 }
 
 #[test]
 fn updates_that_cannot_be_reordered_are_not_packed() {
-    let split = DeltaOp::Split {
-        node: NodeId(2),
-        children: vec![0; 26],
-    };
+    let split = DeltaOp::split(NodeId(2), vec![0; 26]);
     let mut u = first_update(13, 2);
-    u.ops.push(DeltaOp::Merge { node: NodeId(1) });
+    u.ops.push(DeltaOp::merge(NodeId(1)));
     assert_eq!(pack_update(&u, SP), None, "merge after split");
     let mut u = first_update(13, 2);
     u.ops.push(split.clone());
     assert_eq!(pack_update(&u, SP), None, "split named twice");
     let mut u = first_update(13, 2);
     u.ops.push(DeltaOp::Root {
-        record: vec![0; 13],
+        record: Some(vec![0; 13]),
     });
     assert_eq!(pack_update(&u, SP), None, "second root");
     let mut u = first_update(13, 2);
-    u.ops.push(DeltaOp::Split {
-        node: NodeId(9),
-        children: vec![0; 25],
-    });
+    u.ops.push(DeltaOp::split(NodeId(9), vec![0; 25]));
     assert_eq!(pack_update(&u, SP), None, "record length off the layout");
 }
 
@@ -136,7 +188,7 @@ fn coherent_records_shrink() {
     let mut ops = Vec::new();
     let mut rec = Vec::new();
     f.join(&root, &mut rec);
-    ops.push(DeltaOp::Root { record: rec });
+    ops.push(DeltaOp::Root { record: Some(rec) });
     for id in 1u64..2048 {
         let parent = values[&id];
         let step = 512 >> (63 - id.leading_zeros()).min(9);
@@ -152,10 +204,7 @@ fn coherent_records_shrink() {
             f.join(&c, &mut children);
             values.insert(2 * id + k, c);
         }
-        ops.push(DeltaOp::Split {
-            node: NodeId(id),
-            children,
-        });
+        ops.push(DeltaOp::split(NodeId(id), children));
     }
     let update = Update {
         seq: 0,
@@ -180,9 +229,9 @@ fn malformed_packed_updates_are_errors() {
     let packed = pack_update(&first_update(13, 6), SP).expect("packs");
     assert_eq!(unpack_update(&[]), Err(PackError::Truncated));
     assert_eq!(unpack_update(&[9, 0]), Err(PackError::UnknownFormat(9)));
-    assert_eq!(unpack_update(&[1, 7, 0]), Err(PackError::UnknownMethod(7)));
+    assert_eq!(unpack_update(&[2, 7, 0]), Err(PackError::UnknownMethod(7)));
     assert!(matches!(
-        unpack_update(&[1, 1, 0xff, 0xff]),
+        unpack_update(&[2, 1, 0xff, 0xff]),
         Err(PackError::Inflate(_))
     ));
     for cut in 0..packed.len() {
@@ -191,7 +240,7 @@ fn malformed_packed_updates_are_errors() {
     // A stored body with trailing bytes, and one with a zero split gap.
     let mut body = body::encode(&first_update(13, 3), SP).expect("body");
     body.push(0);
-    let mut stored = vec![1, 0];
+    let mut stored = vec![2, 0];
     stored.extend_from_slice(&body);
     assert_eq!(
         unpack_update(&stored),
@@ -200,7 +249,7 @@ fn malformed_packed_updates_are_errors() {
     // A deflate bomb: far more than a frame once inflated.
     let bomb =
         miniz_oxide::deflate::compress_to_vec(&vec![0u8; crate::frame::MAX_FRAME_BYTES + 1024], 6);
-    let mut packed_bomb = vec![1, 1];
+    let mut packed_bomb = vec![2, 1];
     packed_bomb.extend_from_slice(&bomb);
     assert!(matches!(
         unpack_update(&packed_bomb),
@@ -211,7 +260,7 @@ fn malformed_packed_updates_are_errors() {
     for len in 0..400 {
         let mut bytes = noise(&mut state, len);
         if let Some(b) = bytes.first_mut() {
-            *b = 1;
+            *b = 2;
         }
         if let Some(b) = bytes.get_mut(1) {
             *b %= 2;

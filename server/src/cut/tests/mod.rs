@@ -38,10 +38,13 @@ fn view(seq: u32, camera: Camera) -> View {
     }
 }
 
-/// An independent replay of the ops on a plain set, checking each op is applicable.
+/// An independent replay of the ops on a plain set, checking each op is applicable and that
+/// records travel exactly when the client lacks them and draws them.
 #[derive(Default)]
 struct Replay {
     cut: HashSet<NodeId>,
+    /// Ancestors of the cut held without a record.
+    hollow: HashSet<NodeId>,
 }
 
 impl Replay {
@@ -49,29 +52,52 @@ impl Replay {
         for op in &update.ops {
             match op {
                 DeltaOp::Root { record } => {
-                    assert_eq!(record.len(), record_len);
                     self.cut = HashSet::from([NodeId::ROOT]);
-                }
-                DeltaOp::Split { node, children } => {
-                    assert_eq!(children.len(), 2 * record_len);
-                    assert!(self.cut.remove(node), "split of {node:?} not in the cut");
-                    for c in node.children().unwrap() {
-                        assert!(self.cut.insert(c));
+                    self.hollow.clear();
+                    match record {
+                        Some(record) => assert_eq!(record.len(), record_len),
+                        None => {
+                            self.hollow.insert(NodeId::ROOT);
+                        }
                     }
                 }
-                DeltaOp::Merge { node } => {
+                DeltaOp::Split {
+                    node,
+                    children,
+                    elided,
+                } => {
+                    assert_eq!(children.len(), elided.records_sent() * record_len);
+                    assert!(self.cut.remove(node), "split of {node:?} not in the cut");
+                    let [a, b] = node.children().unwrap();
+                    for (c, gone) in [(a, elided.left), (b, elided.right)] {
+                        assert!(self.cut.insert(c));
+                        if gone {
+                            self.hollow.insert(c);
+                        }
+                    }
+                }
+                DeltaOp::Merge { node, record } => {
                     for c in node.children().unwrap() {
                         assert!(
                             self.cut.remove(&c),
                             "merge of {node:?}: {c:?} not in the cut"
                         );
+                        self.hollow.remove(&c);
                     }
                     assert!(self.cut.insert(*node));
+                    if let Some(record) = record {
+                        assert_eq!(record.len(), record_len);
+                        assert!(self.hollow.remove(node), "record of held {node:?}");
+                    }
                 }
             }
         }
         assert_eq!(update.cut_len as usize, self.cut.len());
         assert_eq!(update.cut_digest, cut_digest(self.cut.iter().copied()));
+        assert!(
+            self.cut.iter().all(|id| !self.hollow.contains(id)),
+            "a node without its record left in the cut"
+        );
     }
 }
 
@@ -256,7 +282,7 @@ fn on_demand_changes_only_nodes_in_the_window() {
     for op in &update.ops {
         match op {
             DeltaOp::Split { node, .. } => assert!(touches(*node), "split {node:?} outside"),
-            DeltaOp::Merge { node } => {
+            DeltaOp::Merge { node, .. } => {
                 for c in node.children().unwrap() {
                     assert!(touches(c), "merge of {c:?} outside");
                 }
@@ -283,7 +309,9 @@ fn resume_rebuilds_the_mirror_without_payload() {
         .unwrap();
     let mut held: Vec<NodeId> = mirror.cut_ids().collect();
     held.reverse(); // any order
-    let (resumed, update) = CutMirror::resume(Arc::clone(&model), &held).unwrap();
+    let hollow: Vec<NodeId> = mirror.hollow_ids().collect();
+    assert!(!hollow.is_empty());
+    let (resumed, update) = CutMirror::resume(Arc::clone(&model), &held, &hollow).unwrap();
     assert!(update.ops.is_empty());
     assert_eq!(update.payload_bytes(), 0);
     assert_eq!(update.cut_digest, mirror.digest());
@@ -291,13 +319,30 @@ fn resume_rebuilds_the_mirror_without_payload() {
         resumed.cut_ids().collect::<Vec<_>>(),
         mirror.cut_ids().collect::<Vec<_>>()
     );
+    let sorted = |ids: &mut dyn Iterator<Item = NodeId>| {
+        let mut v: Vec<NodeId> = ids.collect();
+        v.sort();
+        v
+    };
+    assert_eq!(
+        sorted(&mut resumed.hollow_ids()),
+        sorted(&mut hollow.into_iter())
+    );
+    // Naming a cut node, a leaf or a stranger as held without a record is refused.
+    let leaf = held[0];
+    for bad in [held[1], leaf, NodeId(1 << 50)] {
+        assert!(matches!(
+            CutMirror::resume(Arc::clone(&model), &held, &[bad]),
+            Err(CutError::HollowNotAncestor(_))
+        ));
+    }
 }
 
 #[test]
 fn resume_refuses_bad_cuts() {
     let model = model();
     let resume = |cut: &[NodeId]| {
-        CutMirror::resume(Arc::clone(&model), cut)
+        CutMirror::resume(Arc::clone(&model), cut, &[])
             .map(|_| ())
             .unwrap_err()
     };

@@ -25,10 +25,14 @@ fn memory_follows_the_cut_down() {
     let close = mirror.apply_view(&near).unwrap();
     assert!(close.ops.len() > 100_000, "{} ops", close.ops.len());
     let large_cut = mirror.cut_len();
-    // Cut entries plus the trimmed buffers' floor.
-    let floor = 16_384 * (12 * 2 + 12 + 4 * 4 + 8);
+    // Cut entries, the ancestors held without records (a hash set: at most 12 bytes each),
+    // plus the trimmed buffers' floor.
+    // Five u32 buffers; the hollow set keeps 1024 places (at most 2048 buckets of 5 bytes).
+    let floor = 16_384 * (12 * 2 + 12 + 4 * 5 + 8) + 2048 * 5;
+    let hollow = mirror.hollow_ids().count();
+    assert!(hollow > large_cut / 2, "{hollow} hollow of {large_cut}");
     assert!(
-        mirror.memory_bytes() < 2 * 12 * large_cut + floor,
+        mirror.memory_bytes() < 2 * 12 * large_cut + 12 * hollow + floor,
         "{} bytes for a cut of {large_cut}",
         mirror.memory_bytes()
     );

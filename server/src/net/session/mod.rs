@@ -278,9 +278,9 @@ impl<T: Transport> Session<T> {
                 self.refund_failed_open(started);
                 flow
             }
-            ClientMsg::Resume { model, cut } => {
+            ClientMsg::Resume { model, cut, hollow } => {
                 let started = self.models_started;
-                let flow = self.resume(&model, &cut).await;
+                let flow = self.resume(&model, &cut, &hollow).await;
                 self.refund_failed_open(started);
                 flow
             }
@@ -434,21 +434,26 @@ impl<T: Transport> Session<T> {
         self.start_model(entry, mirror, update, started).await
     }
 
-    async fn resume(&mut self, name: &str, cut: &[cas_protocol::NodeId]) -> Flow {
+    async fn resume(
+        &mut self,
+        name: &str,
+        cut: &[cas_protocol::NodeId],
+        hollow: &[cas_protocol::NodeId],
+    ) -> Flow {
         let entry = match self.model_for(name).await {
             Ok(entry) => entry,
             Err(flow) => return flow,
         };
         let started = Instant::now();
         let resumed = if entry.info.nodes <= self.state.limits.inline_refine_max_nodes {
-            CutMirror::resume(Arc::clone(&entry.served), cut)
+            CutMirror::resume(Arc::clone(&entry.served), cut, hollow)
         } else {
             // Rebuilding the mirror of a large cut is refinement-sized work: on the blocking
             // pool, under the same per-core slots as Views.
             let served = Arc::clone(&entry.served);
-            let cut = cut.to_vec();
+            let (cut, hollow) = (cut.to_vec(), hollow.to_vec());
             match self
-                .on_refine_pool("resume", move || CutMirror::resume(served, &cut))
+                .on_refine_pool("resume", move || CutMirror::resume(served, &cut, &hollow))
                 .await
             {
                 Ok(resumed) => resumed,
