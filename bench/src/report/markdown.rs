@@ -158,13 +158,14 @@ pub fn report(runs: &[ModelRun], curves: &[CurveRun], paths: &[PathRun], info: &
         md,
         "Systems: **ours** — statistical points, split while α¹ = γσ_p¹·F/z > 2 px, the wire \
          bytes (4-byte TCP frames included) of the server's stream header, Welcome, ModelInfo, the initial Update and the \
-         view's Update, packed (protocol 4) and plain; **QSplat** — the real `.qs` file fetched \
-         group by group while a node's sphere projects above 4 px in diameter, with its \
+         view's Update, packed (protocol {}) and plain; **QSplat** — the real `.qs` file \
+         fetched group by group while a node's sphere projects above 4 px in diameter, with its \
          frustum and normal-cone culling, record and offset-word bytes only; **COPC** — a \
          Potree-style viewer fetching the header, hierarchy pages and the LAZ chunk of every \
          visible node whose parent's spacing projects above 2 px, 1 M point budget, exact \
          byte ranges only. Each column converges from scratch; *step* sums the bytes of \
-         moving from each distance to the next.\n"
+         moving from each distance to the next.\n",
+        cas_protocol::msg::PROTOCOL_VERSION
     );
     let _ = writeln!(
         md,
