@@ -2,7 +2,8 @@
 //! and an archive already there survives untouched. The file-size limit (`ulimit -f`) stands in
 //! for a full disk: with SIGXFSZ at its default the kernel kills the build in the middle of a
 //! write (as `kill -9` would, no cleanup runs); with SIGXFSZ ignored the write fails with EFBIG,
-//! the same path as ENOSPC, and the build must report it and remove its temporary file.
+//! the same path as ENOSPC, and the build must report it and remove its temporary file. What
+//! a killed build leaves, the next build into the same folder removes.
 
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] fns fail loudly by design
 
@@ -95,13 +96,27 @@ fn a_build_killed_mid_write_leaves_no_archive_under_the_output_name() {
         "a cut temporary file opened as an archive"
     );
 
-    // The next build into the same folder completes and is byte-identical to the reference.
+    // A killed build's work folder, as a job build without --work-dir leaves it.
+    let folder = work.path().join(".cas-build-killed");
+    std::fs::create_dir(&folder).unwrap();
+    std::fs::write(folder.join("part-0.bin"), b"partial").unwrap();
+    std::fs::write(folder.join(".lock"), b"").unwrap();
+
+    // A minute later (a fresh one may be a live writer's that has not locked it yet), the next
+    // build into the same folder removes both, completes, and is byte-identical to the
+    // reference.
+    let hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+    for file in [tmp.clone(), folder.join(".lock")] {
+        let handle = std::fs::File::options().write(true).open(&file).unwrap();
+        handle.set_modified(hour_ago).unwrap();
+    }
     let out = build_limited(&input, &output, 1 << 30, false);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    assert_eq!(names_in(work.path()), vec!["bunny.cas".to_owned()]);
     assert_eq!(std::fs::read(&output).unwrap(), reference);
     Archive::open(&output).unwrap();
 }

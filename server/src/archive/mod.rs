@@ -47,6 +47,7 @@ mod error;
 mod layout;
 mod model_header;
 mod read;
+pub(crate) mod stale;
 pub mod stats;
 pub mod topology;
 mod unified_section;

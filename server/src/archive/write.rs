@@ -1,6 +1,8 @@
 //! Writing an archive: the contents are validated with the same checks the reader applies, then
 //! written to a temporary file in the destination directory and renamed into place, so a build
 //! that is interrupted or fails leaves either the old file or none, never a partial archive.
+//! A temporary file that a killed write left behind is removed by the next write into the same
+//! directory (`super::stale`).
 
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
@@ -18,6 +20,7 @@ use super::layout::{
     section,
 };
 use super::model_header::ModelHeader;
+use super::stale;
 use super::topology;
 use crate::sp::SpTree;
 
@@ -227,10 +230,13 @@ pub fn write_archive(path: &Path, parts: &ArchiveParts) -> Result<u64, ArchiveEr
         _ => Path::new("."),
     };
     let io = |e| ArchiveError::io(path, e);
+    stale::remove_abandoned_temps(dir);
     let tmp = tempfile::Builder::new()
-        .prefix(".cas.tmp")
+        .prefix(stale::TEMP_PREFIX)
         .tempfile_in(dir)
         .map_err(io)?;
+    // Held until the rename, so that another write's clean-up leaves this file alone.
+    stale::hold(tmp.as_file(), tmp.path());
     let mut out = BufWriter::with_capacity(1 << 20, tmp.as_file());
 
     // The header and table go in last, once the checksums are known.

@@ -127,6 +127,7 @@ pub fn run(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, Pip
 
     // The whole build, resuming from a plan and finished subtrees already in the folder.
     let temp;
+    let _temp_lock;
     let (dir, explicit) = match &args.work_dir {
         Some(path) => (WorkDir::create(path)?, true),
         None => {
@@ -134,13 +135,21 @@ pub fn run(args: &BuildArgs, progress: &dyn PhaseProgress) -> Result<String, Pip
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
+            crate::archive::stale::remove_abandoned_temps(parent);
             temp = tempfile::Builder::new()
-                .prefix(".cas-build-")
+                .prefix(crate::archive::stale::BUILD_DIR_PREFIX)
                 .tempdir_in(parent)
                 .map_err(|source| JobError::Io {
                     path: parent.to_path_buf(),
                     source,
                 })?;
+            // Marks the folder as in use until the build ends (and `temp` removes it).
+            _temp_lock = crate::archive::stale::lock_build_dir(temp.path()).map_err(|source| {
+                JobError::Io {
+                    path: temp.path().to_path_buf(),
+                    source,
+                }
+            })?;
             (WorkDir::open(temp.path()), false)
         }
     };
