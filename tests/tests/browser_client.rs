@@ -48,8 +48,11 @@ fn check_clean_run(summary: &DriverSummary, backend: &str, generation: &str) -> 
     assert!(points > 0, "no points drawn: {r:#?}");
     assert!(r.payload_bytes as usize >= r.nodes_in_cut * 13, "{r:#?}");
     // The page asks for packed Updates and decodes them: fewer bytes crossed the socket than
-    // the node records it applied.
-    assert!(r.bytes_received < r.payload_bytes, "{r:#?}");
+    // the node records it applied. Shadow values come in messages of their own, beside the
+    // Updates, so a shadowed run is not held to this (the runs without shadows are).
+    if r.shadow_values == 0 {
+        assert!(r.bytes_received < r.payload_bytes, "{r:#?}");
+    }
     assert!(r.first_image_ms.is_some() && r.converged_ms.is_some());
     r
 }
